@@ -1,0 +1,170 @@
+<!--
+  Baxter for the APF reaching task. Written for apfjax from the Rethink URDF numbers
+  collected in shared/reference/baxter_facts.md; primitive geoms only (no meshes).
+
+  Frames
+    base          the URDF torso frame, lifted 0.9242 m so that the floor is z = 0.
+    origin        site at the right S0 joint frame for q = 0 (yaw -45 deg from the torso):
+                  every task position is expressed in this frame.
+    tip           site at the right_hand flange, 0.11355 m past W2.
+
+  Collision groups (contype / conaffinity bits)
+    right arm     contype 1; the env adds bit 2 for collision="full".
+    torso, pedestal                    conaffinity 1  (the authors' set)
+    head, left arm, floor              conaffinity 2  (added by the "full" set)
+    goal marker                        0 / 0: never collides.
+  All obstacle geoms are capsules, spheres or a plane: in MJX a box goes through the
+  convex (GJK) path, measured 2-4x slower per pair on the CPU (benchmarks/bench_env.py).
+-->
+<mujoco model="baxter_reach">
+  <compiler angle="radian" eulerseq="XYZ" autolimits="true"/>
+  <option timestep="0.05" iterations="2" ls_iterations="4" integrator="implicitfast">
+    <flag eulerdamp="disable"/>
+  </option>
+
+  <default>
+    <joint type="hinge" axis="0 0 1" armature="0.01" damping="0.7"/>
+    <geom contype="0" conaffinity="0" rgba="0.6 0.1 0.1 1" density="0"/>
+    <default class="arm">
+      <geom type="capsule" size="0.06" contype="1" conaffinity="0" rgba="0.75 0.15 0.15 1"/>
+    </default>
+    <default class="obstacle">
+      <geom type="capsule" contype="0" conaffinity="1" rgba="0.25 0.25 0.28 1"/>
+    </default>
+    <default class="extra">
+      <geom type="capsule" contype="0" conaffinity="2" rgba="0.45 0.45 0.5 1"/>
+    </default>
+    <position kp="800" kv="150"/>
+  </default>
+
+  <visual>
+    <global offwidth="640" offheight="480"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.3 0.4 0.5" width="300" height="300"/>
+    <material name="grid" texture="grid" texrepeat="4 4" reflectance="0.1"/>
+  </asset>
+
+  <worldbody>
+    <light pos="1 -1 3" dir="-0.3 0.3 -1" directional="true"/>
+    <geom name="floor" class="extra" type="plane" size="3 3 0.1" material="grid" rgba="1 1 1 1"/>
+
+    <body name="base" pos="0 0 0.9242">
+      <!-- torso (base_link_collision bounds, torso frame): shoulder block z 0.04..0.24 -->
+      <geom name="torso_shoulder_front" class="obstacle" size="0.1" fromto="0.091 -0.236 0.14 0.091 0.236 0.14"/>
+      <geom name="torso_shoulder_back" class="obstacle" size="0.1" fromto="-0.109 -0.236 0.14 -0.109 0.236 0.14"/>
+      <!-- spine plate z 0.24..0.44, x -0.119..-0.059 -->
+      <geom name="torso_spine" class="obstacle" size="0.05" fromto="-0.089 -0.139 0.34 -0.089 0.139 0.34"/>
+      <!-- chest z 0.44..0.54, x -0.218..0.123, |y| <= 0.226 -->
+      <geom name="torso_chest_front" class="obstacle" size="0.05" fromto="0.073 -0.176 0.49 0.073 0.176 0.49"/>
+      <geom name="torso_chest_back" class="obstacle" size="0.05" fromto="-0.168 -0.176 0.49 -0.168 0.176 0.49"/>
+      <geom name="torso_chest_mid" class="obstacle" size="0.05" fromto="-0.048 -0.176 0.49 -0.048 0.176 0.49"/>
+      <!-- neck z 0.54..0.74, |y| <= 0.082 -->
+      <geom name="torso_neck" class="obstacle" size="0.08" fromto="-0.05 0 0.56 -0.05 0 0.70"/>
+      <!-- pedestal: column (half-width ~0.162 at the top) and foot block z -0.924..-0.62 -->
+      <geom name="pedestal_column" class="obstacle" size="0.165" fromto="0 0 -0.60 0 0 -0.10"/>
+      <geom name="pedestal_foot_front" class="obstacle" size="0.15" fromto="0.267 -0.266 -0.774 0.267 0.266 -0.774"/>
+      <geom name="pedestal_foot_mid" class="obstacle" size="0.15" fromto="-0.042 -0.266 -0.774 -0.042 0.266 -0.774"/>
+      <geom name="pedestal_foot_back" class="obstacle" size="0.15" fromto="-0.352 -0.266 -0.774 -0.352 0.266 -0.774"/>
+
+      <!-- head collision spheres r=0.22 at (-0.07, -/+0.04, 0) in a frame at (0.11, 0, 0.75) -->
+      <geom name="head" class="extra" size="0.22" fromto="0.04 -0.04 0.75 0.04 0.04 0.75"/>
+
+      <!-- ================= right arm ================= -->
+      <body name="right_arm_mount" pos="0.024645 -0.219645 0.118588" euler="0 0 -0.7854">
+        <site name="origin" pos="0.055695 0 0.011038" size="0.02" rgba="0 0 1 0.5"/>
+        <body name="right_upper_shoulder" pos="0.055695 0 0.011038" gravcomp="1">
+          <inertial pos="0.01783 0.00086 0.19127" mass="5.70044" diaginertia="0.047 0.038 0.036"/>
+          <joint name="right_s0" range="-1.70167993878 1.70167993878"/>
+          <geom name="r_upper_shoulder" class="arm" fromto="0 0 0 0 0 0.2722"/>
+          <body name="right_lower_shoulder" pos="0.069 0 0.27035" euler="-1.57079632679 0 0" gravcomp="1">
+            <inertial pos="0.06845 0.00269 -0.00529" mass="3.22698" diaginertia="0.027 0.028 0.012"/>
+            <joint name="right_s1" range="-2.147 1.047"/>
+            <geom name="r_lower_shoulder" class="arm" fromto="0 0 -0.06 0 0 0.06"/>
+            <body name="right_upper_elbow" pos="0.102 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
+              <inertial pos="-0.00276 0.00132 0.18086" mass="4.31272" diaginertia="0.027 0.024 0.012"/>
+              <joint name="right_e0" range="-3.05417993878 3.05417993878"/>
+              <geom name="r_upper_elbow" class="arm" fromto="0 0 -0.107 0 0 0"/>
+              <!-- right_upper_elbow_visual: coaxial with e0, 0.107 along lower_shoulder x -->
+              <geom name="r_upper_elbow_long" class="arm" fromto="0 0 0.005 0 0 0.278"/>
+              <body name="right_lower_elbow" pos="0.069 0 0.26242" euler="-1.57079632679 -1.57079632679 0" gravcomp="1">
+                <inertial pos="0.02611 0.00159 -0.01117" mass="2.07206" diaginertia="0.007 0.013 0.010"/>
+                <joint name="right_e1" range="-0.05 2.618"/>
+                <geom name="r_lower_elbow" class="arm" fromto="0 0 -0.05 0 0 0.05"/>
+                <body name="right_upper_forearm" pos="0.10359 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
+                  <inertial pos="-0.00168 0.0046 0.13952" mass="2.24665" diaginertia="0.017 0.016 0.004"/>
+                  <joint name="right_w0" range="-3.059 3.059"/>
+                  <geom name="r_upper_forearm" class="arm" fromto="0 0 -0.088 0 0 0"/>
+                  <!-- right_upper_forearm_visual: coaxial with w0, 0.088 along lower_elbow x -->
+                  <geom name="r_upper_forearm_long" class="arm" fromto="0 0 -0.01559 0 0 0.25641"/>
+                  <body name="right_lower_forearm" pos="0.01 0 0.2707" euler="-1.57079632679 -1.57079632679 0" gravcomp="1">
+                    <inertial pos="0.06041 0.00697 0.006" mass="1.60979" diaginertia="0.003 0.005 0.004"/>
+                    <joint name="right_w1" range="-1.57079632679 2.094"/>
+                    <geom name="r_lower_forearm" class="arm" fromto="0 0 -0.05 0 0 0.05"/>
+                    <body name="right_wrist" pos="0.115975 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
+                      <inertial pos="0.00198 0.00125 0.01855" mass="0.35093" diaginertia="0.0003 0.0003 0.0004"/>
+                      <joint name="right_w2" range="-3.059 3.059"/>
+                      <geom name="r_wrist" class="arm" fromto="0 0 -0.0825 0 0 0.0825"/>
+                      <body name="right_hand" pos="0 0 0.11355" gravcomp="1">
+                        <inertial pos="0.01093 0.00042 -0.01532" mass="0.19125" diaginertia="0.0002 0.0002 0.0003"/>
+                        <geom name="r_hand" class="arm" size="0.04" fromto="0 0 -0.0464 0 0 0"/>
+                        <site name="tip" pos="0 0 0" size="0.015" rgba="0 1 0 1"/>
+                      </body>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <!-- ================= left arm (static, q = 0) ================= -->
+      <body name="left_arm_mount" pos="0.024645 0.219645 0.118588" euler="0 0 0.7854">
+        <body name="left_upper_shoulder" pos="0.055695 0 0.011038">
+          <geom name="l_upper_shoulder" class="extra" size="0.06" fromto="0 0 0 0 0 0.2722"/>
+          <body name="left_lower_shoulder" pos="0.069 0 0.27035" euler="-1.57079632679 0 0">
+            <geom name="l_lower_shoulder" class="extra" size="0.06" fromto="0 0 -0.06 0 0 0.06"/>
+            <body name="left_upper_elbow" pos="0.102 0 0" euler="1.57079632679 0 1.57079632679">
+              <geom name="l_upper_elbow" class="extra" size="0.06" fromto="0 0 -0.107 0 0 0.278"/>
+              <body name="left_lower_elbow" pos="0.069 0 0.26242" euler="-1.57079632679 -1.57079632679 0">
+                <geom name="l_lower_elbow" class="extra" size="0.06" fromto="0 0 -0.05 0 0 0.05"/>
+                <body name="left_upper_forearm" pos="0.10359 0 0" euler="1.57079632679 0 1.57079632679">
+                  <geom name="l_upper_forearm" class="extra" size="0.06" fromto="0 0 -0.088 0 0 0.25641"/>
+                  <body name="left_lower_forearm" pos="0.01 0 0.2707" euler="-1.57079632679 -1.57079632679 0">
+                    <geom name="l_lower_forearm" class="extra" size="0.06" fromto="0 0 -0.05 0 0 0.05"/>
+                    <body name="left_wrist" pos="0.115975 0 0" euler="1.57079632679 0 1.57079632679">
+                      <geom name="l_wrist" class="extra" size="0.06" fromto="0 0 -0.0825 0 0 0.1136"/>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+
+    <!-- goal marker: a 0.1 m cube that is only drawn; its pose is set through mocap_pos -->
+    <body name="goal" mocap="true" pos="0 0 0">
+      <geom name="goal" type="box" size="0.05 0.05 0.05" rgba="0.5 0.5 0.5 0.4" contype="0" conaffinity="0" group="2"/>
+    </body>
+  </worldbody>
+
+  <contact>
+    <exclude body1="base" body2="right_upper_shoulder"/>
+    <exclude body1="base" body2="right_lower_shoulder"/>
+  </contact>
+
+  <actuator>
+    <!-- used only by step_mode="dynamic"; P-gain position servos on all seven joints -->
+    <position name="a_s0" joint="right_s0" ctrlrange="-1.70167993878 1.70167993878" forcerange="-100 100"/>
+    <position name="a_s1" joint="right_s1" ctrlrange="-2.147 1.047" forcerange="-100 100"/>
+    <position name="a_e0" joint="right_e0" ctrlrange="-3.05417993878 3.05417993878" forcerange="-50 50"/>
+    <position name="a_e1" joint="right_e1" ctrlrange="-0.05 2.618" forcerange="-50 50"/>
+    <position name="a_w0" joint="right_w0" ctrlrange="-3.059 3.059" forcerange="-15 15" kp="60" kv="8"/>
+    <position name="a_w1" joint="right_w1" ctrlrange="-1.57079632679 2.094" forcerange="-15 15" kp="60" kv="8"/>
+    <position name="a_w2" joint="right_w2" ctrlrange="-3.059 3.059" forcerange="-15 15" kp="60" kv="8"/>
+  </actuator>
+</mujoco>
