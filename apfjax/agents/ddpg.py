@@ -1,0 +1,88 @@
+"""DDPG (Lillicrap et al., 2016) as pure functions: act and update.
+
+Critic: minimise (Q(s, a) − y)² with y = r + γ (1 − terminal) Q̂(s', μ̂(s')).
+Actor: maximise Q(s, μ(s)) under the freshly updated critic. Targets track the
+online networks by Polyak averaging with rate τ after every update.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from apfjax.agents import Agent
+from apfjax.networks import Actor, Critic
+
+
+class DDPGState(NamedTuple):
+    actor: dict
+    critic: dict
+    target_actor: dict
+    target_critic: dict
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+
+
+def make_optimizer() -> optax.GradientTransformation:
+    """Adam whose learning rate lives in the optimizer state (one per run)."""
+    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
+
+
+def make(cfg, obs_size: int, action_size: int) -> Agent:
+    """DDPG for ``cfg`` (an AgentConfig): exploration and network sizes are static."""
+    actor, critic = Actor(tuple(cfg.actor_hidden), action_size), Critic(tuple(cfg.critic_hidden))
+    tx = make_optimizer()
+
+    def init(rng, hp) -> DDPGState:
+        k_actor, k_critic = jax.random.split(rng)
+        obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
+        pa, pc = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
+        oa, oc = tx.init(pa), tx.init(pc)
+        oa.hyperparams["learning_rate"] = jnp.asarray(hp.actor_lr, jnp.float32)
+        oc.hyperparams["learning_rate"] = jnp.asarray(hp.critic_lr, jnp.float32)
+        return DDPGState(pa, pc, pa, pc, oa, oc)
+
+    def act(state: DDPGState, obs, rng, hp, explore: bool):
+        action = actor.apply(state.actor, obs)
+        if not explore:
+            return action
+        if cfg.exploration == "gaussian":
+            noise = hp.noise_sigma * jax.random.normal(rng, action.shape)
+            return jnp.clip(action + noise, -1.0, 1.0)
+        k_coin, k_uniform = jax.random.split(rng)
+        random_action = jax.random.uniform(k_uniform, action.shape, minval=-1.0, maxval=1.0)
+        return jnp.where(jax.random.uniform(k_coin) < hp.epsilon, random_action, action)
+
+    def update(state: DDPGState, batch, hp):
+        next_q = critic.apply(state.target_critic, batch.next_obs, actor.apply(state.target_actor, batch.next_obs))
+        y = jax.lax.stop_gradient(batch.reward + hp.gamma * (1.0 - batch.terminal) * next_q)
+
+        def critic_loss(params):
+            q = critic.apply(params, batch.obs, batch.action)
+            return jnp.mean((q - y) ** 2), q
+
+        (c_loss, q), c_grad = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
+        c_upd, critic_opt = tx.update(c_grad, state.critic_opt, state.critic)
+        critic_params = optax.apply_updates(state.critic, c_upd)
+
+        def actor_loss(params):
+            return -jnp.mean(critic.apply(critic_params, batch.obs, actor.apply(params, batch.obs)))
+
+        a_loss, a_grad = jax.value_and_grad(actor_loss)(state.actor)
+        a_upd, actor_opt = tx.update(a_grad, state.actor_opt, state.actor)
+        actor_params = optax.apply_updates(state.actor, a_upd)
+
+        new = DDPGState(
+            actor=actor_params,
+            critic=critic_params,
+            target_actor=optax.incremental_update(actor_params, state.target_actor, hp.tau),
+            target_critic=optax.incremental_update(critic_params, state.target_critic, hp.tau),
+            actor_opt=actor_opt,
+            critic_opt=critic_opt,
+        )
+        return new, {"critic_loss": c_loss, "actor_loss": a_loss, "q": jnp.mean(q)}
+
+    return Agent(init, act, update)

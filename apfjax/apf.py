@@ -1,0 +1,114 @@
+"""Adaptive potential function (APF): potential states, targets, update and shaping.
+
+Φ is an MLP over coarse *potential states* Z(s) = floor(x / cell) (integer cells;
+fed to Φ as cell · index, in metres). After each episode it regresses, for every
+distinct cell in 32 good and 32 bad sampled trajectories, the target
+(N_g − N_b) / (N_g + N_b). Shapes are static: each occurrence of a cell is weighted
+by 1 / (N_g + N_b), so the loss equals the mean over distinct cells.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from apfjax import trajectory_queue as tq
+from apfjax.networks import Potential
+
+_SENTINEL = jnp.iinfo(jnp.int32).max
+
+
+class APFState(NamedTuple):
+    params: dict
+    opt_state: optax.OptState
+    updates: jax.Array  # () int32, APF updates done so far
+
+
+def potential_state(obs: jax.Array, dim: int, cell: float) -> jax.Array:
+    """Z(s): obs (..., O) -> integer cells (..., dim) of the first ``dim`` entries
+    (tip xyz, or tip xyz + goal xyz)."""
+    return jnp.floor(obs[..., :dim] / cell).astype(jnp.int32)
+
+
+def make_optimizer() -> optax.GradientTransformation:
+    """Adam with the learning rate held in the state, so it can differ per run."""
+    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
+
+
+def init(rng: jax.Array, net: Potential, dim: int, lr: jax.Array) -> APFState:
+    params = net.init(rng, jnp.zeros((dim,), jnp.float32))
+    opt = make_optimizer().init(params)
+    opt.hyperparams["learning_rate"] = jnp.asarray(lr, jnp.float32)
+    return APFState(params, opt, jnp.zeros((), jnp.int32))
+
+
+def potential(net: Potential, params, z: jax.Array, cell: float) -> jax.Array:
+    """Φ(z) for integer cells z (..., dim) -> (...,)."""
+    return net.apply(params, z.astype(jnp.float32) * cell)
+
+
+def shaping(net, params, z, z_next, gamma_f, cell: float) -> jax.Array:
+    """F(s, s') = γ_F · Φ(Z(s')) − Φ(Z(s)); z, z_next: (..., dim) -> (...,)."""
+    return gamma_f * potential(net, params, z_next, cell) - potential(net, params, z, cell)
+
+
+def cell_targets(states: jax.Array, valid: jax.Array, is_good: jax.Array):
+    """Targets over the occurrences of sampled trajectories, with static shapes.
+
+    states: (N, Z) int cells; valid: (N,) bool; is_good: (N,) bool, all flattened over
+    trajectories × time. Returns, in a sorted order, (cells (N, Z), target (N,),
+    weight (N,), n_unique ()) where weight = 1 / (N_g + N_b) of the occurrence's cell
+    (0 for invalid ones), so Σ weight = number of distinct cells.
+    """
+    n, dim = states.shape
+    keys = jnp.where(valid[:, None], states, _SENTINEL)
+    good = (valid & is_good).astype(jnp.int32)
+    bad = (valid & ~is_good).astype(jnp.int32)
+    sorted_ops = jax.lax.sort((*keys.T, good, bad), num_keys=dim)
+    cells = jnp.stack(sorted_ops[:dim], axis=-1)
+    good, bad = sorted_ops[dim], sorted_ops[dim + 1]
+    starts = jnp.concatenate([jnp.ones((1,), bool), jnp.any(cells[1:] != cells[:-1], axis=-1)])
+    segment = jnp.cumsum(starts) - 1
+    n_good = jax.ops.segment_sum(good, segment, num_segments=n)[segment]
+    n_bad = jax.ops.segment_sum(bad, segment, num_segments=n)[segment]
+    total = n_good + n_bad
+    ok = (good + bad) > 0
+    safe = jnp.maximum(total, 1).astype(jnp.float32)
+    target = (n_good - n_bad).astype(jnp.float32) / safe
+    weight = jnp.where(ok, 1.0 / safe, 0.0)
+    return cells, target, weight, jnp.sum(weight)
+
+
+def gather_sample(queue: tq.Queue, idx, valid, is_good):
+    """Flatten sampled entries into per-occurrence arrays for ``cell_targets``."""
+    states = queue.states[idx]  # (n, T, Z)
+    n, t, _ = states.shape
+    in_traj = jnp.arange(t)[None, :] < queue.lengths[idx][:, None]
+    occ_valid = (in_traj & valid[:, None]).reshape(-1)
+    occ_good = jnp.broadcast_to(is_good[:, None], (n, t)).reshape(-1)
+    return states.reshape(n * t, -1), occ_valid, occ_good
+
+
+def loss_fn(params, net, cells, target, weight, n_unique, cell: float):
+    """Mean over distinct cells of (Φ(z) − target)²."""
+    err = potential(net, params, cells, cell) - target
+    return jnp.sum(weight * err**2) / jnp.maximum(n_unique, 1.0)
+
+
+def update(state: APFState, net, queue: tq.Queue, rng, *, enabled, good_fraction, n_good: int,
+           n_bad: int, min_trajectories: int, cell: float):
+    """One APF update from the queue, or no change when ``enabled`` is false, the queue
+    is short of ``min_trajectories`` or its best return equals its worst.
+    Returns (state, loss (), did_update ())."""
+    idx, valid, is_good = tq.sample(queue, rng, n_good, n_bad, good_fraction)
+    cells, target, weight, n_unique = cell_targets(*gather_sample(queue, idx, valid, is_good))
+    loss, grads = jax.value_and_grad(loss_fn)(state.params, net, cells, target, weight, n_unique, cell)
+    updates, opt_state = make_optimizer().update(grads, state.opt_state, state.params)
+    params = optax.apply_updates(state.params, updates)
+    do = jnp.logical_and(enabled, tq.has_signal(queue, min_trajectories))
+    new = APFState(params, opt_state, state.updates + 1)
+    state = jax.tree.map(lambda a, b: jnp.where(do, a, b), new, state)
+    return state, jnp.where(do, loss, 0.0), do

@@ -1,0 +1,313 @@
+"""Typed, frozen experiment config: YAML loading, validation and ``--set`` overrides.
+
+A config has five sections (``env``, ``agent``, ``apf``, ``train``, ``report``) plus
+its ``preset`` name. Every field is checked on construction: an unknown key or a bad
+value raises ``ConfigError`` naming the key and what is allowed.
+
+Fields marked ``vmap=True`` are numbers that may differ between runs of one jitted
+call (learning rates, γ_F, noise...). The others are static: they fix shapes or the
+program's structure, so runs that differ in them need separate compiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A config key or value is not allowed."""
+
+
+def _f(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open=False, doc=""):
+    meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "doc": doc}
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    name: str = _f("baxter_reach", choices=("baxter_reach",))
+    step_mode: str = _f("kinematic", choices=("kinematic", "dynamic"))
+    goal: str = _f("fixed", choices=("fixed", "box"))
+    observation: str = _f("paper", choices=("paper", "authors_code"))
+    collision: str = _f("authors", choices=("authors", "full"))
+    max_steps: int = _f(100, low=1)
+    time_limit_quirk: bool = _f(False, doc="authors: max_steps+1 steps, -1 on the last")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    algorithm: str = _f("ddpg", choices=("ddpg",))
+    actor_hidden: tuple = _f((512, 512))
+    critic_hidden: tuple = _f((512, 512))
+    actor_lr: float = _f(0.01, vmap=True, low=0.0, low_open=True)
+    critic_lr: float = _f(0.02, vmap=True, low=0.0, low_open=True)
+    gamma: float = _f(0.99, vmap=True, low=0.0, high=1.0)
+    tau: float = _f(0.005, vmap=True, low=0.0, high=1.0)
+    batch_size: int = _f(64, low=1)
+    buffer_size: int = _f(10_000, low=1)
+    exploration: str = _f("epsilon_greedy", choices=("epsilon_greedy", "gaussian"))
+    epsilon: float = _f(0.1, vmap=True, low=0.0, high=1.0, doc="epsilon_greedy: P(uniform action)")
+    noise_sigma: float = _f(0.1, vmap=True, low=0.0, doc="gaussian: std added to tanh output")
+    done_quirk: bool = _f(False, doc="authors: terminal = (shaped reward == 1)")
+
+
+@dataclass(frozen=True)
+class APFConfig:
+    potential_state: str = _f("tip", choices=("tip", "tip_goal"))
+    cell: float = _f(0.1, low=0.0, low_open=True, doc="potential-state grid, m")
+    hidden: tuple = _f((512, 256))
+    lr: float = _f(0.02, vmap=True, low=0.0, low_open=True)
+    gamma_f: float = _f(1.0, vmap=True, low=0.0, high=1.0)
+    warmup_updates: int = _f(0, vmap=True, low=0, doc="APF updates before shaping starts")
+    queue_capacity: int = _f(2000, low=2)
+    good_fraction: float = _f(0.5, vmap=True, low=0.0, high=1.0, low_open=True)
+    good_batch: int = _f(32, low=1)
+    bad_batch: int = _f(32, low=1)
+    min_trajectories: int = _f(64, low=1)
+    shaping: str = _f("collection", choices=("collection", "update"))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    agents: tuple = _f(("ddpg", "apf_ddpg"))
+    seeds: int = _f(20, low=1)
+    seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
+    episodes: int = _f(2000, low=1)
+    chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
+    matmul_precision: str = _f("highest", choices=("default", "high", "highest"))
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    smooth_window: int = _f(100, low=1)
+    last_window: int = _f(100, low=1)
+    failure_threshold: float = _f(-20.0, doc="a seed fails if its last-window mean return is below this")
+    ttest_on: str = _f("raw", choices=("raw", "smoothed"))
+    bootstrap_samples: int = _f(2000, low=1)
+    ci: float = _f(0.95, low=0.0, high=1.0, low_open=True)
+    seed: int = _f(0, low=0)
+
+
+SECTIONS = {
+    "env": EnvConfig,
+    "agent": AgentConfig,
+    "apf": APFConfig,
+    "train": TrainConfig,
+    "report": ReportConfig,
+}
+AGENT_NAMES = ("ddpg", "apf_ddpg")
+
+
+@dataclass(frozen=True)
+class Config:
+    preset: str = "paper"
+    env: EnvConfig = field(default_factory=EnvConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    apf: APFConfig = field(default_factory=APFConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+
+    def __post_init__(self):
+        for name, cls in SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"section {name!r} must be a {cls.__name__}")
+            _validate_section(name, getattr(self, name))
+        _validate_cross(self)
+
+    # ---------------------------------------------------------------- helpers
+    def replace(self, **overrides: Any) -> "Config":
+        """A copy with dotted-key overrides, e.g. ``replace(**{"agent.actor_lr": 1e-3})``."""
+        return from_dict(set_dotted(to_dict(self), overrides))
+
+    @property
+    def apf_state_dim(self) -> int:
+        return 3 if self.apf.potential_state == "tip" else 6
+
+
+# -------------------------------------------------------------------- validation
+def _validate_section(section: str, obj) -> None:
+    for f in dataclasses.fields(obj):
+        key, value, meta = f"{section}.{f.name}", getattr(obj, f.name), f.metadata
+        _check_type(key, value, f.type)
+        if meta.get("choices") and value not in meta["choices"]:
+            raise ConfigError(f"{key}={value!r} is not allowed; allowed values: {list(meta['choices'])}")
+        low, high = meta.get("low"), meta.get("high")
+        if low is not None and (value < low or (meta.get("low_open") and value == low)):
+            op = ">" if meta.get("low_open") else ">="
+            raise ConfigError(f"{key}={value!r} is out of range; allowed: {op} {low}" + (f" and <= {high}" if high is not None else ""))
+        if high is not None and value > high:
+            raise ConfigError(f"{key}={value!r} is out of range; allowed: <= {high}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{key}={value!r} must be finite")
+
+
+def _check_type(key: str, value, type_str) -> None:
+    expected = {"str": str, "int": int, "float": (int, float), "bool": bool, "tuple": tuple}[str(type_str)]
+    if str(type_str) in ("int", "float") and isinstance(value, bool):
+        raise ConfigError(f"{key}={value!r} must be a number, not a bool")
+    if not isinstance(value, expected):
+        raise ConfigError(f"{key}={value!r} must be of type {type_str}")
+    if str(type_str) == "tuple":
+        if key == "train.agents":
+            if not value or any(a not in AGENT_NAMES for a in value) or len(set(value)) != len(value):
+                raise ConfigError(f"{key}={list(value)!r}: each entry must be one of {list(AGENT_NAMES)}, no repeats")
+        elif not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
+            raise ConfigError(f"{key}={list(value)!r} must be a non-empty list of positive ints (layer widths)")
+
+
+def _validate_cross(cfg: Config) -> None:
+    if cfg.env.goal == "box" and cfg.env.observation == "paper":
+        raise ConfigError(
+            "env.goal='box' needs the goal in the observation; env.observation='paper' lacks it. "
+            "Allowed env.observation for a random goal: ['authors_code']"
+        )
+    if cfg.apf.potential_state == "tip_goal" and cfg.env.observation == "paper":
+        raise ConfigError(
+            "apf.potential_state='tip_goal' reads the goal from the observation; "
+            "allowed env.observation for it: ['authors_code']"
+        )
+    if cfg.agent.batch_size > cfg.agent.buffer_size:
+        raise ConfigError(f"agent.batch_size={cfg.agent.batch_size} must be <= agent.buffer_size={cfg.agent.buffer_size}")
+    apf = cfg.apf
+    if apf.min_trajectories > apf.queue_capacity:
+        raise ConfigError(f"apf.min_trajectories={apf.min_trajectories} must be <= apf.queue_capacity={apf.queue_capacity}")
+    if apf.good_batch + apf.bad_batch > apf.queue_capacity:
+        raise ConfigError("apf.good_batch + apf.bad_batch must be <= apf.queue_capacity")
+    if cfg.train.chunk_episodes > cfg.train.episodes:
+        raise ConfigError(
+            f"train.chunk_episodes={cfg.train.chunk_episodes} must be <= train.episodes={cfg.train.episodes}"
+        )
+
+
+# -------------------------------------------------------------------- dict / YAML
+def to_dict(cfg: Config) -> dict:
+    """Plain nested dict (lists for tuples), as written to ``config.yaml``."""
+    out: dict[str, Any] = {"preset": cfg.preset}
+    for name in SECTIONS:
+        section = dataclasses.asdict(getattr(cfg, name))
+        out[name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+    return out
+
+
+def from_dict(raw: dict) -> Config:
+    """Build a Config from a nested dict; unknown keys raise ``ConfigError``."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"a config must be a mapping, got {type(raw).__name__}")
+    allowed = ["preset", *SECTIONS]
+    unknown = [k for k in raw if k not in allowed]
+    if unknown:
+        raise ConfigError(f"unknown config key {unknown[0]!r}; allowed top-level keys: {allowed}")
+    preset = raw.get("preset", "paper")
+    if not isinstance(preset, str):
+        raise ConfigError(f"preset={preset!r} must be a string")
+    sections = {}
+    for name, cls in SECTIONS.items():
+        values = raw.get(name) or {}
+        if not isinstance(values, dict):
+            raise ConfigError(f"section {name!r} must be a mapping")
+        names = [f.name for f in dataclasses.fields(cls)]
+        for key in values:
+            if key not in names:
+                raise ConfigError(f"unknown config key '{name}.{key}'; allowed keys in '{name}': {names}")
+        kwargs = {}
+        hints = typing.get_type_hints(cls)
+        for key, value in values.items():
+            if hints[key] is tuple and isinstance(value, list):
+                value = tuple(value)
+            if hints[key] is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            kwargs[key] = value
+        sections[name] = cls(**kwargs)
+    return Config(preset=preset, **sections)
+
+
+def _read_yaml(path: str, seen: tuple = ()) -> dict:
+    """Read a config file, resolving ``extends: other.yaml`` (relative to the file)."""
+    path = os.path.abspath(path)
+    if path in seen:
+        raise ConfigError(f"config 'extends' loops back to {path}")
+    if not os.path.exists(path):
+        raise ConfigError(f"config file not found: {path}")
+    with open(path) as fh:
+        raw = yaml.safe_load(fh) or {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: a config must be a mapping")
+    parent = raw.pop("extends", None)
+    if parent is None:
+        return raw
+    base = _read_yaml(os.path.join(os.path.dirname(path), parent), seen + (path,))
+    return deep_merge(base, raw)
+
+
+def deep_merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def parse_overrides(pairs: list[str]) -> dict:
+    """``["agent.actor_lr=1e-3", "train.seeds=2"]`` -> {dotted key: YAML-parsed value}."""
+    out = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise ConfigError(f"--set expects key=value, got {pair!r}")
+        key, text = pair.split("=", 1)
+        out[key.strip()] = yaml.safe_load(text)
+    return out
+
+
+def set_dotted(raw: dict, overrides: dict) -> dict:
+    """Apply dotted-key overrides to a nested dict (keys are checked by ``from_dict``)."""
+    raw = deep_merge(raw, {})
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if len(parts) == 1:
+            raw[key] = value
+            continue
+        if len(parts) != 2:
+            raise ConfigError(f"override key {key!r} must look like 'section.field'")
+        section, name = parts
+        if section not in SECTIONS:
+            raise ConfigError(f"unknown config key {key!r}; allowed sections: {list(SECTIONS)}")
+        raw.setdefault(section, {})
+        raw[section] = dict(raw[section], **{name: value})
+    return raw
+
+
+def load(path: str | None = None, overrides: dict | None = None) -> Config:
+    """Load a YAML config (default: the paper preset's defaults) plus dotted overrides."""
+    raw = _read_yaml(path) if path else {}
+    return from_dict(set_dotted(raw, overrides or {}))
+
+
+def dump(cfg: Config) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+def vmappable_fields() -> list[str]:
+    """Dotted names of the fields that may differ between runs of one jitted call."""
+    return [
+        f"{name}.{f.name}"
+        for name, cls in SECTIONS.items()
+        for f in dataclasses.fields(cls)
+        if f.metadata.get("vmap")
+    ]
+
+
+def static_part(cfg: Config) -> Config:
+    """The config with every vmappable field reset to its default: two configs with the
+    same static part can share one compiled program."""
+    return cfg.replace(**{k: _default(k) for k in vmappable_fields()})
+
+
+def _default(dotted: str):
+    section, name = dotted.split(".")
+    return next(f.default for f in dataclasses.fields(SECTIONS[section]) if f.name == name)

@@ -1,0 +1,67 @@
+"""The run axis of one jitted call: points × agents × seeds, flattened in that order.
+
+A *point* is one config (a sweep has several that share a static part). Each run
+gets its hyperparameters from its point, APF on or off from its agent name, and its
+key from (point's ``train.seed``, seed index) only: both agents of a seed share the
+key (common random numbers: same initial networks, same goals).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from apfjax import hparams
+from apfjax.config import Config, ConfigError, static_part
+
+
+class Layout(NamedTuple):
+    points: tuple  # (P,) Config
+    agents: tuple  # (A,) names
+    seeds: int  # S
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.points) * len(self.agents) * self.seeds
+
+    def index(self, run: int) -> tuple[int, str, int]:
+        """Run index -> (point, agent name, seed)."""
+        per_point = len(self.agents) * self.seeds
+        p, rest = divmod(run, per_point)
+        a, s = divmod(rest, self.seeds)
+        return p, self.agents[a], s
+
+    def split(self, array: np.ndarray) -> list[np.ndarray]:
+        """(R, ...) -> one (A, S, ...) array per point."""
+        shaped = array.reshape((len(self.points), len(self.agents), self.seeds) + array.shape[1:])
+        return [shaped[p] for p in range(len(self.points))]
+
+
+def make_layout(points: Sequence[Config]) -> Layout:
+    points = tuple(points)
+    if not points:
+        raise ConfigError("an experiment needs at least one config")
+    base = static_part(points[0])
+    for cfg in points[1:]:
+        if static_part(cfg) != base:
+            raise ConfigError("configs batched in one call must differ only in vmappable fields")
+    first = points[0].train
+    for cfg in points[1:]:
+        if (cfg.train.agents, cfg.train.seeds, cfg.train.episodes) != (first.agents, first.seeds, first.episodes):
+            raise ConfigError("configs batched in one call must share train.agents, train.seeds, train.episodes")
+    return Layout(points, tuple(first.agents), first.seeds)
+
+
+def run_inputs(layout: Layout):
+    """(keys (R, 2) uint32, HyperParams (R,), apf_on (R,) bool) for ``Train.init``."""
+    keys, configs, apf_on = [], [], []
+    for run in range(layout.n_runs):
+        p, agent, seed = layout.index(run)
+        cfg = layout.points[p]
+        keys.append(jax.random.fold_in(jax.random.PRNGKey(cfg.train.seed), seed))
+        configs.append(cfg)
+        apf_on.append(agent.startswith("apf_"))
+    return jnp.stack(keys), hparams.stack(configs), jnp.asarray(apf_on)

@@ -1,0 +1,188 @@
+"""Host loop: chunks of jitted episodes, progress, checkpoints, metrics and resume.
+
+``train_points`` runs one or more configs that differ only in vmappable fields as a
+single batch of runs (points × agents × seeds). After every chunk it checks for
+NaN, checkpoints the whole state with orbax and rewrites each point's metrics, so an
+interrupted run resumes (``resume=True``) to the numbers it would have reached.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from typing import Sequence
+
+import jax
+import numpy as np
+import yaml
+
+from apfjax import checkpoint, config, io_utils, parallel
+from apfjax.experiment import Layout, make_layout, run_inputs
+from apfjax.train import EpisodeMetrics, make_train
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss or return became NaN/inf."""
+
+
+_COMPILED: dict = {}
+
+
+def _programs(cfg: config.Config, n_episodes: int, mesh):
+    """Jitted (init, chunk) for the static part of ``cfg``, reused across calls so
+    repeated runs of one config (tests, sweeps, resumes) compile once."""
+    key = (config.static_part(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
+    if key not in _COMPILED:
+        train = make_train(cfg)
+        _COMPILED[key] = (jax.jit(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))
+    return _COMPILED[key]
+
+
+def _check_out_dir(out_dir: str, cfg: config.Config, resume: bool) -> None:
+    path = os.path.join(out_dir, "config.yaml")
+    if resume and os.path.exists(path):
+        with open(path) as fh:
+            existing = config.from_dict(yaml.safe_load(fh))
+        if existing != cfg:
+            raise config.ConfigError(
+                f"--resume: {path} holds a different config; resume with the same config or use another --out"
+            )
+    os.makedirs(out_dir, exist_ok=True)
+    io_utils.write_text(path, config.dump(cfg))
+
+
+def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str | None:
+    bad = np.argwhere(~finite)
+    if bad.size == 0:
+        return None
+    e, r = bad[np.lexsort((bad[:, 1], bad[:, 0]))][0]
+    p, agent, seed = layout.index(int(r))
+    where = f" (sweep point {p})" if len(layout.points) > 1 else ""
+    return f"NaN/inf in training: agent {agent}, seed {seed}, episode {episode0 + int(e)}{where}"
+
+
+def _progress_text(layout: Layout, chunk: dict) -> str:
+    """Per agent: mean env return and success rate over the chunk's episodes."""
+    parts = []
+    for name in layout.agents:
+        runs = [r for r in range(layout.n_runs) if layout.index(r)[1] == name]
+        ret, succ = chunk["env_return"][:, runs].mean(), chunk["success"][:, runs].mean()
+        parts.append(f"{name} R={ret:.1f} succ={100 * succ:.0f}%")
+    return " | ".join(parts)
+
+
+def train_points(
+    points: Sequence[config.Config],
+    out_dirs: Sequence[str],
+    ckpt_dir: str,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    n_devices: int | None = None,
+    stop_after_chunks: int | None = None,
+) -> list[dict]:
+    """Train every run of ``points`` in one batch; write each point's run directory.
+
+    Returns, per point, its metrics dict with arrays (agents, seeds, episodes).
+    ``stop_after_chunks`` ends early (as an interruption would), for tests.
+    """
+    layout = make_layout(points)
+    if len(out_dirs) != len(points):
+        raise ValueError("one output directory per point")
+    cfg0 = points[0]
+    total, chunk = cfg0.train.episodes, cfg0.train.chunk_episodes
+    for cfg, out in zip(points, out_dirs):
+        _check_out_dir(out, cfg, resume)
+
+    mesh = parallel.make_mesh(n_devices)
+    n_runs = layout.n_runs
+    n_padded = parallel.padded_size(n_runs, mesh)
+    if n_padded != n_runs and progress:
+        print(
+            f"[apfjax] {n_runs} runs over {parallel.n_devices(mesh)} devices: padding to {n_padded} "
+            "with copies of the last run (their results are dropped)",
+            file=sys.stderr,
+        )
+
+    init_fn, _ = _programs(cfg0, chunk, mesh)
+    keys, hp, apf_on = parallel.pad_runs(run_inputs(layout), n_padded)
+    state = parallel.put(init_fn(keys, hp, apf_on), mesh)
+    metrics = {k: np.zeros((n_padded, total), np.float32) for k in EpisodeMetrics._fields}
+    done = 0
+
+    mngr = checkpoint.manager(ckpt_dir)
+    if not resume and mngr.latest_step() is not None:
+        raise FileExistsError(f"{ckpt_dir} already holds checkpoints; pass --resume or use another --out")
+    if resume:
+        restored = checkpoint.restore_latest(mngr, state, metrics)
+        if restored is not None:
+            state, metrics, info = restored
+            metrics = {k: np.asarray(v) for k, v in metrics.items()}
+            done = int(info["episodes_done"])
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
+    t_start, chunks_run, compile_s = time.time(), 0, None
+    while done < total:
+        n = min(chunk, total - done)
+        _, chunk_fn = _programs(cfg0, n, mesh)
+        t0 = time.time()
+        state, m = chunk_fn(state)
+        m = jax.device_get(m._asdict())
+        if chunks_run == 0:
+            compile_s = time.time() - t0
+        message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
+        if message is not None:
+            raise TrainingDiverged(message)
+        for k, v in m.items():
+            metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
+        done += n
+        chunks_run += 1
+        checkpoint.save(mngr, done, state, metrics, {"episodes_done": done, "n_runs": n_runs})
+        _write_points(layout, out_dirs, metrics, done)
+        if bar is not None:
+            bar.update(n)
+            bar.set_postfix_str(_progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
+        if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < total:
+            break
+    if bar is not None:
+        bar.close()
+    wall = time.time() - t_start
+    info = {
+        "wall_s": wall,
+        "first_chunk_s_incl_compile": compile_s,
+        "episodes_done": done,
+        "runs": n_runs,
+        "devices": [str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1])],
+        "backend": jax.default_backend(),
+        "jax": jax.__version__,
+        "python": platform.python_version(),
+        "resumed": bool(resume),
+    }
+    for out in out_dirs:
+        io_utils.write_text(os.path.join(out, "run_info.json"), json.dumps(info, indent=2))
+    return [
+        {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
+        for p in range(len(points))
+    ]
+
+
+def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
+    split = {k: layout.split(np.asarray(v)[: layout.n_runs]) for k, v in metrics.items()}
+    return [{k: split[k][p] for k in split} for p in range(len(layout.points))]
+
+
+def _write_points(layout: Layout, out_dirs, metrics: dict, done: int) -> None:
+    for out, arrays in zip(out_dirs, _point_arrays(layout, metrics)):
+        io_utils.write_metrics(out, layout.agents, arrays, done)
+
+
+def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:
+    """Train one config (agents × seeds) into ``out_dir``; see ``train_points``."""
+    return train_points([cfg], [out_dir], os.path.join(out_dir, "checkpoints"), **kwargs)[0]

@@ -1,0 +1,227 @@
+"""make_train(config): every run of an experiment as one jittable program.
+
+A *run* is one agent variant (APF off = ``ddpg``, on = ``apf_ddpg``) with one seed
+and one set of hyperparameters. All runs advance episode by episode together:
+
+  episode = reset all worlds
+            → lax.while_loop over steps while any run's episode is live
+              (act, env step, shape, store, DDPG update: masked per run)
+            → per run: trajectory into the queue, one APF update
+  chunk   = lax.scan over episodes (one jitted call; the runner checkpoints between)
+
+Random keys are derived from (run key, episode, step) rather than carried, so a
+run's numbers do not depend on how long the other runs in its batch kept the loop
+alive: a run gives the same results alone, batched, or sharded over devices.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+import envs
+from apfjax import agents, apf, replay
+from apfjax import trajectory_queue as tq
+from apfjax.config import Config
+from apfjax.hparams import HyperParams
+from apfjax.networks import Potential
+
+
+class RunState(NamedTuple):
+    """Everything one run carries between episodes (a leading run axis when batched)."""
+
+    agent: Any
+    apf: apf.APFState
+    replay: replay.Replay
+    queue: tq.Queue
+    key: jax.Array  # (2,) uint32, fixed per run
+    episode: jax.Array  # () int32, episodes finished
+    hp: HyperParams
+    apf_on: jax.Array  # () bool
+
+
+class EpisodeMetrics(NamedTuple):
+    """Per run and episode. Returns are sums of rewards over the steps taken."""
+
+    env_return: jax.Array
+    shaped_return: jax.Array
+    length: jax.Array
+    success: jax.Array
+    collision: jax.Array
+    final_distance: jax.Array
+    apf_updates: jax.Array
+    critic_loss: jax.Array  # mean over the episode's learning steps
+    apf_loss: jax.Array
+    finite: jax.Array  # False if any loss or return went NaN/inf
+
+
+class _StepCarry(NamedTuple):
+    t: jax.Array
+    runs: RunState
+    env_state: Any
+    traj: jax.Array  # (R, T + 1, Z) potential states of the episode
+    active: jax.Array  # (R,) episode still running
+    env_return: jax.Array
+    shaped_return: jax.Array
+    length: jax.Array
+    learn_steps: jax.Array
+    critic_loss: jax.Array
+    actor_loss: jax.Array
+
+
+class Train(NamedTuple):
+    """init(keys (R, 2), hp (R,), apf_on (R,)) -> RunState with a leading (R,) axis.
+    run_chunk(runs, n_episodes) -> (runs, EpisodeMetrics of shape (n_episodes, R)).
+    Both are pure; ``run_chunk`` is meant to be jitted with n_episodes static."""
+
+    init: Callable
+    run_chunk: Callable
+    env: Any
+
+
+def _where(cond, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(cond, a, b), new, old)
+
+
+def make_env(cfg: Config):
+    e = cfg.env
+    return envs.make(
+        e.name, step_mode=e.step_mode, goal=e.goal, observation=e.observation,
+        collision=e.collision, max_steps=e.max_steps, time_limit_quirk=e.time_limit_quirk,
+    )
+
+
+def make_train(cfg: Config) -> Train:
+    """Build the pure init / run_chunk functions for the static part of ``cfg``."""
+    env = make_env(cfg)
+    agent = agents.make(cfg, env.observation_size, env.action_size)
+    a_cfg, p_cfg = cfg.agent, cfg.apf
+    pnet = Potential(tuple(p_cfg.hidden))
+    dim, cell = cfg.apf_state_dim, p_cfg.cell
+    horizon = env.episode_limit
+
+    # ------------------------------------------------------------------ init
+    def init_run(key, hp: HyperParams, apf_on) -> RunState:
+        k_agent, k_apf = jax.random.split(jax.random.fold_in(key, 0x1A17))
+        return RunState(
+            agent=agent.init(k_agent, hp),
+            apf=apf.init(k_apf, pnet, dim, hp.apf_lr),
+            replay=replay.init(a_cfg.buffer_size, env.observation_size, env.action_size),
+            queue=tq.init(p_cfg.queue_capacity, horizon + 1, dim),
+            key=key,
+            episode=jnp.zeros((), jnp.int32),
+            hp=hp,
+            apf_on=jnp.asarray(apf_on, bool),
+        )
+
+    # ------------------------------------------------------------------ one step, one run
+    def z_of(obs):
+        return apf.potential_state(obs, dim, cell)
+
+    def shaping_term(run: RunState, z, z_next):
+        on = run.apf_on & (run.apf.updates >= run.hp.warmup_updates)
+        f = apf.shaping(pnet, run.apf.params, z, z_next, run.hp.gamma_f, cell)
+        return jnp.where(on, f, 0.0)
+
+    def step_run(run: RunState, env_state, active, key):
+        k_act, k_sample = jax.random.split(key)
+        obs = env_state.obs
+        action = agent.act(run.agent, obs, k_act, run.hp, explore=True)
+        nxt = env.step(env_state, action)
+        z_next = z_of(nxt.obs)
+        shaped = nxt.reward + shaping_term(run, z_of(obs), z_next)
+        if a_cfg.done_quirk:
+            terminal = shaped == 1.0
+        else:
+            terminal = nxt.info["terminated"]
+        item = replay.Transition(obs, action, nxt.reward, shaped, nxt.obs, terminal.astype(jnp.float32))
+        buffer = replay.add(run.replay, item, active)
+
+        learn = active & (buffer.size >= a_cfg.batch_size)
+        batch = replay.sample(buffer, k_sample, a_cfg.batch_size)
+        if p_cfg.shaping == "update":
+            f = shaping_term(run, z_of(batch.obs), z_of(batch.next_obs))
+            batch = batch._replace(reward=batch.env_reward + f)
+        new_agent, info = agent.update(run.agent, batch, run.hp)
+        run = run._replace(agent=_where(learn, new_agent, run.agent), replay=buffer)
+        return run, _where(active, nxt, env_state), z_next, nxt.reward, shaped, learn, info
+
+    # ------------------------------------------------------------------ one episode, all runs
+    def run_episode(runs: RunState):
+        n = runs.episode.shape[0]
+        ep_keys = jax.vmap(jax.random.fold_in)(runs.key, runs.episode)
+        k_reset, k_steps, k_apf = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(ep_keys), 1, 0)
+        env_state = jax.vmap(env.reset)(k_reset)
+        traj = jnp.zeros((n, horizon + 1, dim), jnp.int32).at[:, 0].set(z_of(env_state.obs))
+        zeros = jnp.zeros((n,), jnp.float32)
+        carry = _StepCarry(
+            jnp.zeros((), jnp.int32), runs, env_state, traj, jnp.ones((n,), bool),
+            zeros, zeros, jnp.zeros((n,), jnp.int32), jnp.zeros((n,), jnp.int32), zeros, zeros,
+        )
+
+        def live(c: _StepCarry):
+            return (c.t < horizon) & jnp.any(c.active)
+
+        def step_all(c: _StepCarry):
+            keys = jax.vmap(jax.random.fold_in, (0, None))(k_steps, c.t)
+            runs, env_state, z_next, reward, shaped, learn, info = jax.vmap(step_run)(
+                c.runs, c.env_state, c.active, keys
+            )
+            row = jnp.where(c.active[:, None], z_next, c.traj[:, c.t + 1])
+            on = c.active.astype(jnp.float32)
+            return _StepCarry(
+                t=c.t + 1,
+                runs=runs,
+                env_state=env_state,
+                traj=jax.lax.dynamic_update_index_in_dim(c.traj, row, c.t + 1, axis=1),
+                active=c.active & (env_state.done == 0.0),
+                env_return=c.env_return + on * reward,
+                shaped_return=c.shaped_return + on * shaped,
+                length=c.length + c.active.astype(jnp.int32),
+                learn_steps=c.learn_steps + learn.astype(jnp.int32),
+                critic_loss=c.critic_loss + jnp.where(learn, info["critic_loss"], 0.0),
+                actor_loss=c.actor_loss + jnp.where(learn, info["actor_loss"], 0.0),
+            )
+
+        c = jax.lax.while_loop(live, step_all, carry)
+
+        def finish(run: RunState, traj, length, ret, key):
+            queue = tq.insert(run.queue, ret, traj, length + 1)
+            state, loss, _ = apf.update(
+                run.apf, pnet, queue, key, enabled=run.apf_on, good_fraction=run.hp.good_fraction,
+                n_good=p_cfg.good_batch, n_bad=p_cfg.bad_batch,
+                min_trajectories=p_cfg.min_trajectories, cell=cell,
+            )
+            return run._replace(queue=queue, apf=state, episode=run.episode + 1), loss
+
+        runs, apf_loss = jax.vmap(finish)(c.runs, c.traj, c.length, c.env_return, k_apf)
+        critic_loss = c.critic_loss / jnp.maximum(c.learn_steps, 1)
+        finite = (
+            jnp.isfinite(c.shaped_return) & jnp.isfinite(c.critic_loss)
+            & jnp.isfinite(c.actor_loss) & jnp.isfinite(apf_loss)
+        )
+        metrics = EpisodeMetrics(
+            env_return=c.env_return,
+            shaped_return=c.shaped_return,
+            length=c.length,
+            success=c.env_state.metrics["success"] > 0,
+            collision=c.env_state.metrics["collision"] > 0,
+            final_distance=c.env_state.metrics["distance"],
+            apf_updates=runs.apf.updates,
+            critic_loss=critic_loss,
+            apf_loss=apf_loss,
+            finite=finite,
+        )
+        return runs, metrics
+
+    # ------------------------------------------------------------------ one chunk
+    def run_chunk(runs: RunState, n_episodes: int):
+        with jax.default_matmul_precision(cfg.train.matmul_precision):
+            return jax.lax.scan(lambda r, _: run_episode(r), runs, None, length=n_episodes)
+
+    def init(keys, hp: HyperParams, apf_on):
+        return jax.vmap(init_run)(keys, hp, apf_on)
+
+    return Train(init, run_chunk, env)
