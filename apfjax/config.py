@@ -81,7 +81,7 @@ class TrainConfig:
     seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
-    matmul_precision: str = _f("highest", choices=("default", "high", "highest"))
+    matmul_precision: str = _f("highest", choices=("highest", "tensorfloat32", "default"), doc="highest = full fp32 everywhere")
 
 
 @dataclass(frozen=True)
@@ -303,9 +303,20 @@ def vmappable_fields() -> list[str]:
 
 
 def static_part(cfg: Config) -> Config:
-    """The config with every vmappable field reset to its default: two configs with the
-    same static part can share one compiled program."""
+    """The config with every vmappable field reset to its default: configs with the
+    same static part can run as one batch of one compiled program."""
     return cfg.replace(**{k: _default(k) for k in vmappable_fields()})
+
+
+# Fields that only steer the host loop or the report, not the compiled program.
+_HOST_ONLY = ("train.agents", "train.seeds", "train.episodes", "train.chunk_episodes")
+
+
+def program_key(cfg: Config) -> Config:
+    """What the compiled training program depends on (its cache key); shapes such as
+    the number of runs are keyed separately by jit itself."""
+    keyed = static_part(cfg).replace(**{k: _default(k) for k in _HOST_ONLY})
+    return dataclasses.replace(keyed, preset="", report=ReportConfig())
 
 
 def _default(dotted: str):

@@ -55,13 +55,17 @@ def make_layout(points: Sequence[Config]) -> Layout:
     return Layout(points, tuple(first.agents), first.seeds)
 
 
-def run_inputs(layout: Layout):
-    """(keys (R, 2) uint32, HyperParams (R,), apf_on (R,) bool) for ``Train.init``."""
+def run_inputs(layout: Layout, base_key: jax.Array | None = None):
+    """(keys (R, 2) uint32, HyperParams (R,), apf_on (R,) bool) for ``Train.init``.
+
+    A run's key is fold_in(base, seed index), with base = PRNGKey(point's train.seed)
+    unless ``base_key`` is given (it may be traced)."""
     keys, configs, apf_on = [], [], []
     for run in range(layout.n_runs):
         p, agent, seed = layout.index(run)
         cfg = layout.points[p]
-        keys.append(jax.random.fold_in(jax.random.PRNGKey(cfg.train.seed), seed))
+        base = jax.random.PRNGKey(cfg.train.seed) if base_key is None else base_key
+        keys.append(jax.random.fold_in(base, seed))
         configs.append(cfg)
         apf_on.append(agent.startswith("apf_"))
     return jnp.stack(keys), hparams.stack(configs), jnp.asarray(apf_on)

@@ -34,7 +34,7 @@ _COMPILED: dict = {}
 def _programs(cfg: config.Config, n_episodes: int, mesh):
     """Jitted (init, chunk) for the static part of ``cfg``, reused across calls so
     repeated runs of one config (tests, sweeps, resumes) compile once."""
-    key = (config.static_part(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
+    key = (config.program_key(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
     if key not in _COMPILED:
         train = make_train(cfg)
         _COMPILED[key] = (jax.jit(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))

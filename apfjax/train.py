@@ -225,3 +225,18 @@ def make_train(cfg: Config) -> Train:
         return jax.vmap(init_run)(keys, hp, apf_on)
 
     return Train(init, run_chunk, env)
+
+
+def train(cfg: Config, rng: jax.Array):
+    """The whole experiment of ``cfg`` (agents × seeds, all episodes), in one call.
+
+    Pure: ``jax.jit(train, static_argnums=0)(cfg, jax.random.PRNGKey(0))``. Seed i of
+    every agent uses key fold_in(rng, i). Returns (RunState (R,), EpisodeMetrics
+    (episodes, R)) with runs ordered agent-major, as in ``experiment.Layout``.
+    No checkpoints: for those (and progress, files, resume) use ``runner.train``.
+    """
+    from apfjax.experiment import make_layout, run_inputs
+
+    program = make_train(cfg)
+    runs = program.init(*run_inputs(make_layout([cfg]), rng))
+    return program.run_chunk(runs, cfg.train.episodes)

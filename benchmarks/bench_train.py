@@ -1,0 +1,153 @@
+"""Training throughput: all runs (agents × seeds) of a config in one jitted chunk.
+
+    python benchmarks/bench_train.py [--config configs/paper.yaml] [--episodes 3]
+        [--precisions highest tensorfloat32] [--naive] [--json PATH]
+
+For each matmul precision it compiles one chunk of ``--episodes`` episodes, runs it
+twice, and reports the time per RL step (one loop iteration = every run's act, env
+step, shaping, replay write and DDPG update), the compile time, and a projection of
+the full protocol (episodes × max_steps iterations, early episodes last longest).
+
+``--naive`` also times the probe the brief quotes: a plain vmapped DDPG update
+(batch 64, same networks, Adam, soft targets, 10k replay) inside ``lax.scan``, on
+the same device, as the baseline to compare against.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import envs  # noqa: E402,F401
+from apfjax import settings  # noqa: E402
+
+settings.apply_before_jax()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from apfjax import agents, config, experiment, hparams, replay  # noqa: E402
+from apfjax.train import make_train  # noqa: E402
+
+
+def _device() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
+
+
+def bench_chunk(cfg: config.Config, episodes: int, precision: str, repeats: int) -> dict:
+    cfg = cfg.replace(**{"train.matmul_precision": precision, "train.episodes": episodes,
+                         "train.chunk_episodes": episodes})
+    layout = experiment.make_layout([cfg])
+    program = make_train(cfg)
+    state = jax.jit(program.init)(*experiment.run_inputs(layout))
+    chunk = jax.jit(lambda s: program.run_chunk(s, episodes))
+    t0 = time.perf_counter()
+    compiled = chunk.lower(state).compile()
+    compile_s = time.perf_counter() - t0
+    times, iters = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        new_state, m = compiled(state)
+        jax.block_until_ready((new_state, m))
+        times.append(time.perf_counter() - t0)
+        lengths = np.asarray(m.length)  # (episodes, runs)
+        iters.append(int(lengths.max(axis=1).sum()))
+        state = new_state
+    best = int(np.argmin(times))
+    step_us = times[best] / iters[best] * 1e6
+    horizon = cfg.env.max_steps + int(cfg.env.time_limit_quirk)
+    full_iters = 2000 * horizon
+    return {
+        "kind": "train_chunk", "device": _device(), "precision": precision, "runs": layout.n_runs,
+        "episodes": episodes, "loop_iterations": iters[best], "seconds": times[best],
+        "us_per_step": step_us, "compile_s": compile_s,
+        "projected_full_protocol_s": step_us * 1e-6 * full_iters,
+        "env_steps_per_s": float(np.asarray(m.length).sum() / times[best]),
+    }
+
+
+def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 200) -> dict:
+    """The plain vmapped DDPG update of the brief's probe, timed the same way."""
+    obs_size, act_size = (6 if cfg.env.observation == "paper" else 9), 3
+    agent = agents.make(cfg, obs_size, act_size)
+    hp = hparams.stack([cfg] * n_runs)
+    keys = jax.random.split(jax.random.PRNGKey(0), n_runs)
+    cap = cfg.agent.buffer_size
+
+    def init(key, h):
+        k1, k2 = jax.random.split(key)
+        buf = replay.init(cap, obs_size, act_size)
+        rnd = lambda k, *s: jax.random.normal(k, (cap, *s))  # noqa: E731
+        ks = jax.random.split(k2, 4)
+        data = replay.Transition(rnd(ks[0], obs_size), jnp.tanh(rnd(ks[1], act_size)), rnd(ks[2]), rnd(ks[2]),
+                                 rnd(ks[3], obs_size), jnp.zeros((cap,)))
+        return agent.init(k1, h), buf._replace(data=data, size=jnp.asarray(cap, jnp.int32))
+
+    def run(states, bufs, key):
+        def body(carry, k):
+            st = carry
+            ks = jax.random.split(k, n_runs)
+            batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size))(bufs, ks)
+            st, info = jax.vmap(agent.update)(st, batch, hp)
+            return st, info["critic_loss"]
+        with jax.default_matmul_precision(precision):
+            return jax.lax.scan(body, states, jax.random.split(key, steps))
+
+    states, bufs = jax.jit(jax.vmap(init))(keys, hp)
+    f = jax.jit(run)
+    t0 = time.perf_counter()
+    compiled = f.lower(states, bufs, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for i in range(3):
+        t0 = time.perf_counter()
+        out = compiled(states, bufs, jax.random.PRNGKey(i))
+        jax.block_until_ready(out)
+        times.append(time.perf_counter() - t0)
+    return {"kind": "naive_ddpg_update", "device": _device(), "precision": precision, "runs": n_runs,
+            "us_per_step": min(times) / steps * 1e6, "compile_s": compile_s}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="configs/paper.yaml")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--precisions", nargs="+", default=["highest"])
+    p.add_argument("--naive", action="store_true")
+    p.add_argument("--no-train", action="store_true")
+    p.add_argument("--json")
+    args = p.parse_args(argv)
+    cfg = config.load(args.config, config.parse_overrides(args.set))
+    n_runs = len(cfg.train.agents) * cfg.train.seeds
+    rows = []
+    for precision in args.precisions:
+        if args.naive:
+            rows.append(bench_naive(cfg, n_runs, precision))
+            print(json.dumps(rows[-1]), flush=True)
+        if not args.no_train:
+            rows.append(bench_chunk(cfg, args.episodes, precision, args.repeats))
+            print(json.dumps(rows[-1]), flush=True)
+    flags = os.environ.get("XLA_FLAGS", "")
+    print(f"\nXLA_FLAGS: {flags}\n")
+    print("| device | what | precision | runs | µs per step | projected 2000 episodes | compile s |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        proj = f"{r['projected_full_protocol_s']:.0f} s" if "projected_full_protocol_s" in r else "—"
+        print(f"| {r['device']} | {r['kind']} | {r['precision']} | {r['runs']} | {r['us_per_step']:.0f} | {proj} | {r['compile_s']:.1f} |")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"xla_flags": flags, "rows": rows}, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
