@@ -15,6 +15,19 @@ import sys
 import warnings
 
 CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+# jaxlib 0.10.x knows the flag; 0.11.2 removed it and aborts on unknown XLA flags.
+_LAST_JAXLIB_WITH_FLAG = (0, 10)
+
+
+def _jaxlib_knows_flag() -> bool:
+    from importlib import metadata
+
+    try:
+        version = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        return False
+    parts = tuple(int(p) for p in version.split(".")[:2] if p.isdigit())
+    return parts <= _LAST_JAXLIB_WITH_FLAG
 
 
 def ensure_cpu_flag() -> None:
@@ -24,7 +37,7 @@ def ensure_cpu_flag() -> None:
     started it without the flag, warn: MJX on the CPU will then be ~1000x slower.
     """
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" in flags:
+    if "xla_cpu_use_fusion_emitters" in flags or not _jaxlib_knows_flag():
         return
     os.environ["XLA_FLAGS"] = f"{flags} {CPU_FLAG}".strip()
     if _backend_started():

@@ -304,15 +304,21 @@ class BaxterReach:
         (data, _, collided), _ = jax.lax.scan(
             substep, (data, start, jnp.zeros((), bool)), None, length=self.substeps
         )
-        return data, collided
+        # mjx.step runs kinematics and collision before it integrates, so the data
+        # still describes the pose one substep back: bring it up to the new qpos.
+        data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
+        return data, collided | self._collided(data)
 
 
 @functools.lru_cache(maxsize=1)
 def _fk_model():
     model = load_model("authors", "kinematic")
-    mx = mjx.put_model(model)
-    origin_pos, origin_rot = _origin_frame(model)
-    return mx, mjx.make_data(mx), jnp.asarray(origin_pos), jnp.asarray(origin_rot), model.site("tip").id
+    # Concrete arrays even when first called while tracing: a cached tracer would
+    # leak into every later trace.
+    with jax.ensure_compile_time_eval():
+        mx = mjx.put_model(model)
+        origin_pos, origin_rot = _origin_frame(model)
+        return mx, mjx.make_data(mx), jnp.asarray(origin_pos), jnp.asarray(origin_rot), model.site("tip").id
 
 
 def tip_position(q7: jax.Array) -> jax.Array:
