@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 import optax
@@ -52,7 +53,8 @@ def potential(net: Potential, params, z: jax.Array, cell: float) -> jax.Array:
 
 def shaping(net, params, z, z_next, gamma_f, cell: float) -> jax.Array:
     """F(s, s') = γ_F · Φ(Z(s')) − Φ(Z(s)); z, z_next: (..., dim) -> (...,)."""
-    return gamma_f * potential(net, params, z_next, cell) - potential(net, params, z, cell)
+    phi = potential(net, params, jnp.stack([z, z_next]), cell)  # one pass for both
+    return gamma_f * phi[1] - phi[0]
 
 
 def cell_targets(states: jax.Array, valid: jax.Array, is_good: jax.Array):
@@ -63,6 +65,8 @@ def cell_targets(states: jax.Array, valid: jax.Array, is_good: jax.Array):
     weight (N,), n_unique ()) where weight = 1 / (N_g + N_b) of the occurrence's cell
     (0 for invalid ones), so Σ weight = number of distinct cells.
     """
+    chex.assert_rank(states, 2)
+    chex.assert_shape([valid, is_good], states.shape[:1])
     n, dim = states.shape
     keys = jnp.where(valid[:, None], states, _SENTINEL)
     good = (valid & is_good).astype(jnp.int32)
@@ -79,7 +83,9 @@ def cell_targets(states: jax.Array, valid: jax.Array, is_good: jax.Array):
     safe = jnp.maximum(total, 1).astype(jnp.float32)
     target = (n_good - n_bad).astype(jnp.float32) / safe
     weight = jnp.where(ok, 1.0 / safe, 0.0)
-    return cells, target, weight, jnp.sum(weight)
+    # an integer count: exact, whatever the batch shape (a float sum would not be)
+    n_unique = jnp.sum(starts & ok).astype(jnp.float32)
+    return cells, target, weight, n_unique
 
 
 def gather_sample(queue: tq.Queue, idx, valid, is_good):

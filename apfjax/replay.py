@@ -2,12 +2,15 @@
 
 The buffer keeps the ``capacity`` most recent transitions. ``add`` takes a ``mask`` so
 that steps the agent did not take (its episode already ended) leave it untouched.
+Transitions are stored packed, one float32 row each, so a write is one scatter and a
+batch one gather (per-field arrays would cost six of each per step on a GPU).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -29,31 +32,58 @@ class Transition(NamedTuple):
 
 
 class Replay(NamedTuple):
-    data: Transition  # every field has a leading (capacity,) axis
+    rows: jax.Array  # (capacity, 2 O + A + 3) packed transitions
     ptr: jax.Array  # () int32, next slot to write
     size: jax.Array  # () int32, filled slots
 
 
+def row_width(obs_size: int, action_size: int) -> int:
+    return 2 * obs_size + action_size + 3
+
+
 def init(capacity: int, obs_size: int, action_size: int) -> Replay:
-    z = lambda *shape: jnp.zeros((capacity, *shape), jnp.float32)  # noqa: E731
-    data = Transition(z(obs_size), z(action_size), z(), z(), z(obs_size), z())
-    return Replay(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    rows = jnp.zeros((capacity, row_width(obs_size, action_size)), jnp.float32)
+    return Replay(rows, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+
+
+def pack(t: Transition) -> jax.Array:
+    """Transition (leading axes ...) -> rows (..., 2 O + A + 3)."""
+    scalar = lambda x: jnp.asarray(x, jnp.float32)[..., None]  # noqa: E731
+    return jnp.concatenate(
+        [t.obs, t.action, scalar(t.env_reward), scalar(t.reward), t.next_obs, scalar(t.terminal)], axis=-1
+    ).astype(jnp.float32)
+
+
+def unpack(rows: jax.Array, obs_size: int) -> Transition:
+    """rows (..., 2 O + A + 3) -> Transition."""
+    action_size = rows.shape[-1] - 2 * obs_size - 3
+    cuts = [obs_size, obs_size + action_size]
+    cuts += [cuts[-1] + 1, cuts[-1] + 2, cuts[-1] + 2 + obs_size]
+    obs, action, env_reward, reward, next_obs, terminal = jnp.split(rows, cuts, axis=-1)
+    return Transition(obs, action, env_reward[..., 0], reward[..., 0], next_obs, terminal[..., 0])
 
 
 def capacity(buffer: Replay) -> int:
-    return buffer.data.obs.shape[0]
+    return buffer.rows.shape[0]
 
 
 def add(buffer: Replay, item: Transition, mask: jax.Array) -> Replay:
     """Write ``item`` over the oldest slot when ``mask`` is true; else change nothing."""
     ptr = buffer.ptr
-    data = jax.tree.map(lambda store, x: store.at[ptr].set(jnp.where(mask, x, store[ptr])), buffer.data, item)
-    step = mask.astype(jnp.int32)
-    return Replay(data, (ptr + step) % capacity(buffer), jnp.minimum(buffer.size + step, capacity(buffer)))
+    row = pack(item)
+    chex.assert_shape(row, buffer.rows.shape[1:])
+    rows = buffer.rows.at[ptr].set(jnp.where(mask, row, buffer.rows[ptr]))
+    step = jnp.asarray(mask).astype(jnp.int32)
+    return Replay(rows, (ptr + step) % capacity(buffer), jnp.minimum(buffer.size + step, capacity(buffer)))
 
 
-def sample(buffer: Replay, rng: jax.Array, batch_size: int) -> Transition:
+def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int) -> Transition:
     """Uniform batch (with replacement) from the filled part. With an empty buffer the
     batch is slot 0 (zeros): callers gate learning on ``size >= batch_size``."""
     idx = jax.random.randint(rng, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    return jax.tree.map(lambda store: store[idx], buffer.data)
+    return unpack(buffer.rows[idx], obs_size)
+
+
+def stored(buffer: Replay, obs_size: int) -> Transition:
+    """All slots as a Transition (filled ones are the first ``size``), for inspection."""
+    return unpack(buffer.rows, obs_size)

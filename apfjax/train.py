@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 
@@ -63,6 +64,7 @@ class _StepCarry(NamedTuple):
     env_state: Any
     traj: jax.Array  # (R, T + 1, Z) potential states of the episode
     active: jax.Array  # (R,) episode still running
+    final: dict  # (R,) success, collision, distance at each run's last real step
     env_return: jax.Array
     shaped_return: jax.Array
     length: jax.Array
@@ -140,13 +142,13 @@ def make_train(cfg: Config) -> Train:
         buffer = replay.add(run.replay, item, active)
 
         learn = active & (buffer.size >= a_cfg.batch_size)
-        batch = replay.sample(buffer, k_sample, a_cfg.batch_size)
+        batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size)
         if p_cfg.shaping == "update":
             f = shaping_term(run, z_of(batch.obs), z_of(batch.next_obs))
             batch = batch._replace(reward=batch.env_reward + f)
-        new_agent, info = agent.update(run.agent, batch, run.hp)
-        run = run._replace(agent=_where(learn, new_agent, run.agent), replay=buffer)
-        return run, _where(active, nxt, env_state), z_next, nxt.reward, shaped, learn, info
+        new_agent, info = agent.update(run.agent, batch, run.hp, learn)
+        run = run._replace(agent=new_agent, replay=buffer)
+        return run, nxt, z_next, nxt.reward, shaped, learn, info
 
     # ------------------------------------------------------------------ one episode, all runs
     def run_episode(runs: RunState):
@@ -157,7 +159,7 @@ def make_train(cfg: Config) -> Train:
         traj = jnp.zeros((n, horizon + 1, dim), jnp.int32).at[:, 0].set(z_of(env_state.obs))
         zeros = jnp.zeros((n,), jnp.float32)
         carry = _StepCarry(
-            jnp.zeros((), jnp.int32), runs, env_state, traj, jnp.ones((n,), bool),
+            jnp.zeros((), jnp.int32), runs, env_state, traj, jnp.ones((n,), bool), dict(env_state.metrics),
             zeros, zeros, jnp.zeros((n,), jnp.int32), jnp.zeros((n,), jnp.int32), zeros, zeros,
         )
 
@@ -169,16 +171,19 @@ def make_train(cfg: Config) -> Train:
             runs, env_state, z_next, reward, shaped, learn, info = jax.vmap(step_run)(
                 c.runs, c.env_state, c.active, keys
             )
-            row = jnp.where(c.active[:, None], z_next, c.traj[:, c.t + 1])
-            on = c.active.astype(jnp.float32)
+            # A finished run's world keeps stepping (cheaper than freezing its whole
+            # mjx.Data); everything it produces is masked out below.
+            on = c.active
+            row = jnp.where(on[:, None], z_next, c.traj[:, c.t + 1])
             return _StepCarry(
                 t=c.t + 1,
                 runs=runs,
                 env_state=env_state,
                 traj=jax.lax.dynamic_update_index_in_dim(c.traj, row, c.t + 1, axis=1),
-                active=c.active & (env_state.done == 0.0),
-                env_return=c.env_return + on * reward,
-                shaped_return=c.shaped_return + on * shaped,
+                active=on & (env_state.done == 0.0),
+                final=_where(on, env_state.metrics, c.final),
+                env_return=c.env_return + jnp.where(on, reward, 0.0),
+                shaped_return=c.shaped_return + jnp.where(on, shaped, 0.0),
                 length=c.length + c.active.astype(jnp.int32),
                 learn_steps=c.learn_steps + learn.astype(jnp.int32),
                 critic_loss=c.critic_loss + jnp.where(learn, info["critic_loss"], 0.0),
@@ -186,6 +191,7 @@ def make_train(cfg: Config) -> Train:
             )
 
         c = jax.lax.while_loop(live, step_all, carry)
+        chex.assert_shape(c.traj, (n, horizon + 1, dim))
 
         def finish(run: RunState, traj, length, ret, key):
             queue = tq.insert(run.queue, ret, traj, length + 1)
@@ -206,9 +212,9 @@ def make_train(cfg: Config) -> Train:
             env_return=c.env_return,
             shaped_return=c.shaped_return,
             length=c.length,
-            success=c.env_state.metrics["success"] > 0,
-            collision=c.env_state.metrics["collision"] > 0,
-            final_distance=c.env_state.metrics["distance"],
+            success=c.final["success"] > 0,
+            collision=c.final["collision"] > 0,
+            final_distance=c.final["distance"],
             apf_updates=runs.apf.updates,
             critic_loss=critic_loss,
             apf_loss=apf_loss,
@@ -222,7 +228,9 @@ def make_train(cfg: Config) -> Train:
             return jax.lax.scan(lambda r, _: run_episode(r), runs, None, length=n_episodes)
 
     def init(keys, hp: HyperParams, apf_on):
-        return jax.vmap(init_run)(keys, hp, apf_on)
+        runs = jax.vmap(init_run)(keys, hp, apf_on)
+        chex.assert_tree_shape_prefix(runs, (keys.shape[0],))
+        return runs
 
     return Train(init, run_chunk, env)
 

@@ -12,7 +12,8 @@ from typing import Callable, NamedTuple
 class Agent(NamedTuple):
     """init(rng, hp) -> state
     act(state, obs (O,), rng, hp, explore: bool) -> action (A,) in [-1, 1]
-    update(state, batch: replay.Transition with a (B,) axis, hp) -> (state, info dict)
+    update(state, batch: replay.Transition with a (B,) axis, hp, mask) -> (state, info dict);
+        mask false must return the state unchanged, exactly (steps not taken)
     """
 
     init: Callable

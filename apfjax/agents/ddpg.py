@@ -56,7 +56,12 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         random_action = jax.random.uniform(k_uniform, action.shape, minval=-1.0, maxval=1.0)
         return jnp.where(jax.random.uniform(k_coin) < hp.epsilon, random_action, action)
 
-    def update(state: DDPGState, batch, hp):
+    def update(state: DDPGState, batch, hp, mask=True):
+        """One DDPG update; with ``mask`` false the state comes back unchanged, exactly.
+
+        The mask selects between the whole new and old state. (Folding it into the
+        update, params + mask·Δ, measured no faster on an H100 and made XLA:CPU round
+        a lone run differently from a batched one.)"""
         next_q = critic.apply(state.target_critic, batch.next_obs, actor.apply(state.target_actor, batch.next_obs))
         y = jax.lax.stop_gradient(batch.reward + hp.gamma * (1.0 - batch.terminal) * next_q)
 
@@ -83,6 +88,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
             actor_opt=actor_opt,
             critic_opt=critic_opt,
         )
+        new = jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, state)
         return new, {"critic_loss": c_loss, "actor_loss": a_loss, "q": jnp.mean(q)}
 
     return Agent(init, act, update)
