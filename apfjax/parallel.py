@@ -1,8 +1,16 @@
-"""Spread the run axis over devices with jax.sharding (a 1-D ``Mesh`` + ``shard_map``).
+"""Spread the run axis over devices with jax.sharding (a 1-D ``Mesh`` + ``NamedSharding``).
 
-Runs never talk to each other, so each device runs the single-device program on its
-slice of runs (``shard_map``): no collectives in the step loop, and each device's
-while-loop stops as soon as its own episodes end. With one device nothing changes.
+The train state is one global ``jax.Array`` pytree sharded on its run axis, so orbax
+saves and restores it as such. Runs never talk to each other, so each device runs
+the *single-device* program on its own shard: JAX dispatches the D calls
+asynchronously and they overlap; there are no collectives in the step loop, and
+each device's while-loop stops as soon as its own episodes end.
+
+Why not ``shard_map`` or ``pmap``: XLA compiles a multi-device executable with other
+fusion choices than a single-device one (seen on the CPU in optax's Adam update:
+last-bit differences that RL then amplifies), so a seed's numbers would depend on
+the device count. One single-device executable per shard, whose per-run numbers do
+not depend on the batch size (see ``networks.Affine``), keeps them identical.
 """
 
 from __future__ import annotations
@@ -53,10 +61,35 @@ def put(tree, mesh: Mesh | None):
 
 
 def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
-    """jit(run_chunk) for a fixed number of episodes, sharded over ``mesh`` if given.
+    """jit(run_chunk) for a fixed number of episodes, over ``mesh``'s devices if given.
 
-    Input: run-batched state (R, ...). Output: (state, metrics (n_episodes, R))."""
-    fn = functools.partial(run_chunk, n_episodes=n_episodes)
-    if mesh is not None:
-        fn = jax.shard_map(fn, mesh=mesh, in_specs=P(AXIS), out_specs=(P(AXIS), P(None, AXIS)), check_vma=False)
-    return jax.jit(fn, donate_argnums=0)
+    Input: run-batched state (R, ...), sharded by ``put``. Output: (state sharded the
+    same way, metrics (n_episodes, R) on the host for a mesh, else on the device)."""
+    fn = jax.jit(functools.partial(run_chunk, n_episodes=n_episodes), donate_argnums=0)
+    if mesh is None:
+        return fn
+
+    def call(state):
+        leaves, treedef = jax.tree.flatten(state)
+        shards = [_device_shards(x, mesh) for x in leaves]
+        outs = [fn(jax.tree.unflatten(treedef, [s[d] for s in shards])) for d in range(n_devices(mesh))]
+        new_leaves = [
+            _assemble([jax.tree.leaves(o[0])[i] for o in outs], mesh)
+            for i in range(len(leaves))
+        ]
+        metrics = jax.tree.map(lambda *m: np.concatenate([np.asarray(x) for x in m], axis=1), *[o[1] for o in outs])
+        return jax.tree.unflatten(treedef, new_leaves), metrics
+
+    return call
+
+
+def _device_shards(x: jax.Array, mesh: Mesh) -> list:
+    """The per-device pieces of a run-sharded array, in mesh order."""
+    by_device = {s.device: s.data for s in x.addressable_shards}
+    return [by_device[d] for d in mesh.devices.flat]
+
+
+def _assemble(pieces: list, mesh: Mesh) -> jax.Array:
+    """Per-device pieces (in mesh order) -> one global array sharded on axis 0."""
+    shape = (sum(p.shape[0] for p in pieces),) + pieces[0].shape[1:]
+    return jax.make_array_from_single_device_arrays(shape, NamedSharding(mesh, P(AXIS)), pieces)
