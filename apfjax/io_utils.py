@@ -15,14 +15,22 @@ METRIC_DTYPES = {"length": np.int32, "success": bool, "collision": bool, "apf_up
 
 
 @contextlib.contextmanager
-def atomic_path(path: str):
-    """Yield a temporary path next to ``path``; rename it over ``path`` on success."""
+def atomic_path(path):
+    """Yield a temporary path next to ``path``; rename it over ``path`` on success.
+
+    Readers never see a half-written file: the temporary file is in the same
+    directory (same filesystem), where ``os.replace`` is atomic.
+    """
+    path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.splitext(path)[1])
     os.close(fd)
     try:
         yield tmp
+        umask = os.umask(0)  # mkstemp makes 0600; give the mode a plain open() would
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -6,14 +6,13 @@ when other code has already configured pyplot.
 """
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+
+from apfjax.io_utils import atomic_path
 
 from . import stats
 
@@ -33,27 +32,8 @@ _LABELS = {"ddpg": "DDPG", "apf_ddpg": "APF-DDPG"}
 _FIXED_COLORS = {"ddpg": "C0", "apf_ddpg": "C1"}
 
 
-@contextlib.contextmanager
-def atomic_file(path) -> Iterator[str]:
-    """Yield a temp path beside `path`; on success move it onto `path` atomically.
-
-    Readers never see a half-written file: the temp file lives in the same
-    directory (same filesystem), and os.replace is atomic there.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        yield tmp
-        # mkstemp makes the file 0600; give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
+# Every figure is written atomically (shared with the run directory writers).
+atomic_file = atomic_path
 
 
 def agent_label(name: str) -> str:
@@ -75,7 +55,7 @@ def _save(fig: Figure, out_dir, stem: str) -> list[Path]:
     for ext in ("png", "pdf"):
         target = out_dir / f"{stem}.{ext}"
         with atomic_file(target) as tmp:
-            # Temp names end in .tmp, so the format must be given explicitly.
+            # the format is explicit: it must not depend on the temporary name
             fig.savefig(tmp, format=ext, dpi=DPI, bbox_inches="tight")
         paths.append(target)
     return paths

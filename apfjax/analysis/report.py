@@ -18,6 +18,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from apfjax.io_utils import write_text
+
 from . import plots, stats
 
 __all__ = [
@@ -348,8 +350,7 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
 # --------------------------------------------------------------------------- driver
 
 def _write_text(path: Path, text: str) -> None:
-    with plots.atomic_file(path) as tmp:
-        Path(tmp).write_text(text)
+    write_text(path, text)
 
 
 def write_report(out_dir, report_dir=None) -> dict:
