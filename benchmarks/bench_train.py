@@ -41,16 +41,41 @@ def _device() -> str:
     return f"{d.platform}:{getattr(d, 'device_kind', d)}"
 
 
-def bench_chunk(cfg: config.Config, episodes: int, precision: str, repeats: int) -> dict:
-    cfg = cfg.replace(**{"train.matmul_precision": precision, "train.episodes": episodes,
-                         "train.chunk_episodes": episodes})
+def _compile_chunk(cfg: config.Config, episodes: int):
     layout = experiment.make_layout([cfg])
     program = make_train(cfg)
     state = jax.jit(program.init)(*experiment.run_inputs(layout))
     chunk = jax.jit(lambda s: program.run_chunk(s, episodes))
     t0 = time.perf_counter()
     compiled = chunk.lower(state).compile()
-    compile_s = time.perf_counter() - t0
+    return layout, state, compiled, time.perf_counter() - t0
+
+
+def check_reproducible(cfg: config.Config, episodes: int, precision: str) -> dict:
+    """Bitwise checks on this device: the same chunk twice from the same state, and
+    the first half of the seeds run alone (a different batch shape) against the
+    same seeds inside the full batch."""
+    cfg = cfg.replace(**{"train.matmul_precision": precision, "train.episodes": episodes,
+                         "train.chunk_episodes": episodes})
+    layout, state, compiled, _ = _compile_chunk(cfg, episodes)
+    a = np.asarray(compiled(state)[1].env_return)
+    b = np.asarray(compiled(state)[1].env_return)
+    half = max(1, cfg.train.seeds // 2)
+    small = cfg.replace(**{"train.seeds": half})
+    _, s_state, s_compiled, _ = _compile_chunk(small, episodes)
+    c = np.asarray(s_compiled(s_state)[1].env_return)  # (E, A * half)
+    full = a.reshape(episodes, len(layout.agents), cfg.train.seeds)[:, :, :half]
+    return {"kind": "reproducibility", "device": _device(), "precision": precision,
+            "same_state_twice_identical": bool(np.array_equal(a, b)),
+            "half_batch_identical": bool(np.array_equal(full.reshape(episodes, -1), c)),
+            "half_batch_max_abs_diff": float(np.abs(full.reshape(episodes, -1) - c).max()),
+            "runs": layout.n_runs, "us_per_step": float("nan"), "compile_s": float("nan")}
+
+
+def bench_chunk(cfg: config.Config, episodes: int, precision: str, repeats: int) -> dict:
+    cfg = cfg.replace(**{"train.matmul_precision": precision, "train.episodes": episodes,
+                         "train.chunk_episodes": episodes})
+    layout, state, compiled, compile_s = _compile_chunk(cfg, episodes)
     times, iters = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -88,13 +113,13 @@ def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 20
         ks = jax.random.split(k2, 4)
         data = replay.Transition(rnd(ks[0], obs_size), jnp.tanh(rnd(ks[1], act_size)), rnd(ks[2]), rnd(ks[2]),
                                  rnd(ks[3], obs_size), jnp.zeros((cap,)))
-        return agent.init(k1, h), buf._replace(data=data, size=jnp.asarray(cap, jnp.int32))
+        return agent.init(k1, h), buf._replace(rows=replay.pack(data), size=jnp.asarray(cap, jnp.int32))
 
     def run(states, bufs, key):
         def body(carry, k):
             st = carry
             ks = jax.random.split(k, n_runs)
-            batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size))(bufs, ks)
+            batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size, obs_size))(bufs, ks)
             st, info = jax.vmap(agent.update)(st, batch, hp)
             return st, info["critic_loss"]
         with jax.default_matmul_precision(precision):
@@ -124,6 +149,7 @@ def main(argv=None) -> int:
     p.add_argument("--precisions", nargs="+", default=["highest"])
     p.add_argument("--naive", action="store_true")
     p.add_argument("--no-train", action="store_true")
+    p.add_argument("--check", action="store_true", help="bitwise reproducibility checks (first precision)")
     p.add_argument("--json")
     args = p.parse_args(argv)
     cfg = config.load(args.config, config.parse_overrides(args.set))
@@ -136,11 +162,19 @@ def main(argv=None) -> int:
         if not args.no_train:
             rows.append(bench_chunk(cfg, args.episodes, precision, args.repeats))
             print(json.dumps(rows[-1]), flush=True)
+    if args.check:
+        rows.append(check_reproducible(cfg, args.episodes, args.precisions[0]))
+        print(json.dumps(rows[-1]), flush=True)
     flags = os.environ.get("XLA_FLAGS", "")
     print(f"\nXLA_FLAGS: {flags}\n")
     print("| device | what | precision | runs | µs per step | projected 2000 episodes | compile s |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
+        if r["kind"] == "reproducibility":
+            print(f"| {r['device']} | same state twice identical: {r['same_state_twice_identical']}; "
+                  f"half batch identical: {r['half_batch_identical']} (max diff {r['half_batch_max_abs_diff']:.3g}) "
+                  f"| {r['precision']} | {r['runs']} | | | |")
+            continue
         proj = f"{r['projected_full_protocol_s']:.0f} s" if "projected_full_protocol_s" in r else "—"
         print(f"| {r['device']} | {r['kind']} | {r['precision']} | {r['runs']} | {r['us_per_step']:.0f} | {proj} | {r['compile_s']:.1f} |")
     if args.json:

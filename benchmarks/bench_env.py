@@ -1,0 +1,146 @@
+"""Environment throughput: Baxter reach env steps per second, vmapped worlds, per step mode.
+
+    python benchmarks/bench_env.py [--steps 200] [--dynamic-steps 50] [--worlds 1 20 40]
+        [--modes kinematic dynamic] [--repeats 5] [--compare-cpu-flag] [--json PATH]
+
+For every (mode, worlds) it jits one call = ``lax.scan`` over ``steps`` steps of
+``vmap(env.step)`` with random actions in [-1, 1], times its compile (lower + compile),
+runs it once to warm up, then times ``--repeats`` calls with ``block_until_ready`` and
+keeps the median. Reported: µs per step (one vmapped call of step, i.e. the call time
+divided by ``steps``), env-steps/s (worlds × steps / call time), and the compile time.
+Episodes are not reset inside the call: a finished world keeps stepping, at the same cost.
+
+It runs on whatever backend JAX picks (CPU here, GPU where there is one). The
+persistent compilation cache is turned off so that the compile column is a real compile.
+
+``--compare-cpu-flag`` also times kinematic mode at 20 worlds on the CPU in two
+subprocesses, with XLA's default fusion emitters and with the ``envs`` flag
+(--xla_cpu_use_fusion_emitters=false); XLA reads XLA_FLAGS once per process, hence the
+subprocesses. The default path takes ~1 s per step, so it runs only ``--flag-steps``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import envs  # noqa: E402  (first: sets the XLA:CPU flag before JAX starts)
+import jax  # noqa: E402
+
+FLAG_NAME = "xla_cpu_use_fusion_emitters"
+
+
+def _device() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
+
+
+def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> dict:
+    """Time one jitted lax.scan of ``steps`` vmapped env steps over ``worlds`` worlds."""
+    env = envs.make("baxter_reach", step_mode=mode)
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), worlds))
+    actions = jax.random.uniform(jax.random.PRNGKey(seed + 1), (steps, worlds, env.action_size),
+                                 minval=-1.0, maxval=1.0)
+    vstep = jax.vmap(env.step)
+
+    def rollout(s, acts):
+        def body(s, a):
+            s = vstep(s, a)
+            return s, s.reward
+
+        return jax.lax.scan(body, s, acts)
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(rollout).lower(state, actions).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(state, actions))  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state, actions))
+        times.append(time.perf_counter() - t0)
+    call_s = statistics.median(times)
+    return {
+        "device": _device(),
+        "mode": mode,
+        "worlds": worlds,
+        "steps": steps,
+        "repeats": repeats,
+        "us_per_step": call_s / steps * 1e6,
+        "env_steps_per_s": worlds * steps / call_s,
+        "compile_s": compile_s,
+        "call_s": times,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
+
+
+def _flag_child(emitters_on: bool, steps: int, repeats: int) -> dict:
+    """Run one kinematic, 20-world bench on the CPU in a subprocess with the given flag."""
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if FLAG_NAME not in f)
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=f"{flags} --{FLAG_NAME}={'true' if emitters_on else 'false'}".strip())
+    cmd = [sys.executable, os.path.abspath(__file__), "--_child", "--steps", str(steps),
+           "--repeats", str(repeats)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    row["device"] += " (fusion emitters on: XLA default)" if emitters_on else " (emitters off: envs flag)"
+    return row
+
+
+def table(rows) -> str:
+    lines = ["| device | mode | worlds | steps/call | µs per step | env-steps/s | compile s |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['device']} | {r['mode']} | {r['worlds']} | {r['steps']} | {r['us_per_step']:,.1f} "
+                     f"| {r['env_steps_per_s']:,.0f} | {r['compile_s']:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int, default=200, help="steps per call, kinematic mode")
+    p.add_argument("--dynamic-steps", type=int, default=50, help="steps per call, dynamic mode")
+    p.add_argument("--worlds", type=int, nargs="+", default=[1, 20, 40])
+    p.add_argument("--modes", nargs="+", default=["kinematic", "dynamic"], choices=["kinematic", "dynamic"])
+    p.add_argument("--repeats", type=int, default=5, help="timed calls; the median is reported")
+    p.add_argument("--compare-cpu-flag", action="store_true",
+                   help="also time kinematic/20 worlds on the CPU with and without the fusion-emitter flag")
+    p.add_argument("--flag-steps", type=int, default=3, help="steps per call for --compare-cpu-flag")
+    p.add_argument("--flag-repeats", type=int, default=3)
+    p.add_argument("--json", help="write the results here")
+    p.add_argument("--_child", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+
+    jax.config.update("jax_enable_compilation_cache", False)
+    if args._child:  # one row for --compare-cpu-flag, as JSON on the last line
+        print(json.dumps(bench("kinematic", 20, args.steps, args.repeats)))
+        return
+
+    rows = []
+    for mode in args.modes:
+        steps = args.steps if mode == "kinematic" else args.dynamic_steps
+        for n in args.worlds:
+            rows.append(bench(mode, n, steps, args.repeats))
+            print(f"  {mode:9s} {n:3d} worlds: {rows[-1]['us_per_step']:10.1f} µs/step, "
+                  f"compile {rows[-1]['compile_s']:.1f} s", file=sys.stderr, flush=True)
+    if args.compare_cpu_flag:
+        for on in (False, True):
+            rows.append(_flag_child(on, args.flag_steps, args.flag_repeats))
+            print(f"  cpu flag child (emitters {'on' if on else 'off'}) done", file=sys.stderr, flush=True)
+
+    print(table(rows))
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump({"jax": jax.__version__, "backend": jax.default_backend(), "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,287 @@
+"""Replay, trajectory queue, APF targets and shaping, and one DDPG update, each
+checked against an independent reference (deque, heapq, numpy, hand-derived
+gradients). No MJX here: these compile in seconds."""
+
+from __future__ import annotations
+
+import collections
+import heapq
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from apfjax import apf, config, hparams, replay
+from apfjax import trajectory_queue as tq
+from apfjax.agents import ddpg
+from apfjax.networks import Potential
+
+# ----------------------------------------------------------------------------- replay
+
+
+def test_replay_is_fifo_over_the_most_recent_and_masked_adds_are_noops():
+    cap, rng = 5, np.random.default_rng(0)
+    buf = replay.init(cap, 2, 1)
+    add = jax.jit(replay.add)
+    ref = collections.deque(maxlen=cap)
+    for i in range(13):
+        mask = bool(rng.random() < 0.7)
+        item = replay.Transition(
+            jnp.full((2,), i, jnp.float32), jnp.full((1,), i, jnp.float32), jnp.float32(i),
+            jnp.float32(-i), jnp.full((2,), i + 0.5, jnp.float32), jnp.float32(i % 2),
+        )
+        buf = add(buf, item, jnp.asarray(mask))
+        if mask:
+            ref.append(i)
+        stored = np.asarray(replay.stored(buf, 2).env_reward)[: int(buf.size)]
+        assert int(buf.size) == len(ref)
+        assert sorted(stored.tolist()) == sorted(ref), f"step {i}"
+        # the next write goes over the oldest entry
+        if len(ref) == cap:
+            assert stored[int(buf.ptr)] == ref[0]
+    batch = replay.sample(buf, jax.random.PRNGKey(1), 256, 2)
+    assert set(np.asarray(batch.env_reward).tolist()) <= set(ref)
+    np.testing.assert_array_equal(np.asarray(batch.next_obs)[:, 0], np.asarray(batch.env_reward) + 0.5)
+
+
+# ----------------------------------------------------------------------------- queue
+
+
+def _heap_reference(returns, capacity):
+    """Keep the top-K by return; a newcomer must beat the lowest strictly; among equal
+    lowest returns the newest is evicted first. Returns [(return, id)] best first."""
+    heap = []  # (return, -id): heap[0] is the lowest return, newest among ties
+    for i, r in enumerate(returns):
+        if len(heap) < capacity:
+            heapq.heappush(heap, (r, -i))
+        elif r > heap[0][0]:
+            heapq.heapreplace(heap, (r, -i))
+    return sorted(((r, -neg) for r, neg in heap), key=lambda x: (-x[0], x[1]))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_queue_keeps_top_k_sorted_like_heapq(seed):
+    rng = np.random.default_rng(seed)
+    capacity, horizon = 16, 5
+    returns = np.round(rng.normal(size=120), 1).astype(np.float32)  # rounding makes ties
+    q = tq.init(capacity, horizon, 3)
+    insert = jax.jit(tq.insert)
+    for i, r in enumerate(returns):
+        states = jnp.full((horizon, 3), i, jnp.int32)
+        q = insert(q, jnp.float32(r), states, jnp.int32(1 + i % horizon))
+        ref = _heap_reference(returns[: i + 1].tolist(), capacity)
+        n = int(q.count)
+        assert n == len(ref)
+        got = list(zip(np.asarray(q.returns)[:n].tolist(), np.asarray(q.states)[:n, 0, 0].tolist()))
+        assert got == [(float(np.float32(r_)), j) for r_, j in ref], f"after insert {i}"
+        assert np.all(np.diff(np.asarray(q.returns)[:n]) <= 0)
+        np.testing.assert_array_equal(np.asarray(q.lengths)[:n], [1 + j % horizon for _, j in ref])
+
+
+def _queue_with(returns):
+    q = tq.init(8, 2, 3)
+    for i, r in enumerate(returns):
+        q = tq.insert(q, jnp.float32(r), jnp.full((2, 3), i, jnp.int32), jnp.int32(2))
+    return q
+
+
+def test_split_ties_at_the_threshold_count_as_good():
+    q = _queue_with([3.0, 5.0, 1.0, 3.0, 4.0, 3.0])  # sorted: 5 4 3 3 3 1
+    good, bad = tq.split(q, 0.5)  # top 3 → threshold 3 → every 3 is good
+    np.testing.assert_array_equal(np.asarray(q.returns)[:6], [5, 4, 3, 3, 3, 1])
+    np.testing.assert_array_equal(np.asarray(good), [1, 1, 1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(np.asarray(bad), [0, 0, 0, 0, 0, 1, 0, 0])
+    good, bad = tq.split(_queue_with([4.0, 3.0, 2.0, 1.0]), 0.5)
+    np.testing.assert_array_equal(np.asarray(good)[:4], [1, 1, 0, 0])
+    np.testing.assert_array_equal(np.asarray(bad)[:4], [0, 0, 1, 1])
+
+
+def test_sampler_never_repeats_and_respects_good_and_bad():
+    q = _queue_with([8.0, 7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0])
+    good, bad = (np.asarray(m) for m in tq.split(q, 0.5))
+    sample = jax.jit(lambda k: tq.sample(q, k, 3, 3, 0.5))
+    for i in range(50):
+        idx, valid, is_good = (np.asarray(x) for x in sample(jax.random.PRNGKey(i)))
+        assert valid.all() and len(set(idx.tolist())) == 6
+        assert good[idx[is_good]].all() and bad[idx[~is_good]].all()
+    # asking for more than a group holds: the extra draws are flagged invalid, never repeated
+    idx, valid, is_good = (np.asarray(x) for x in tq.sample(q, jax.random.PRNGKey(0), 6, 2, 0.5))
+    assert valid[:6].sum() == 4 and good[idx[:6][valid[:6]]].all()
+    assert len(set(idx[valid].tolist())) == valid.sum()
+    assert not bool(tq.has_signal(_queue_with([2.0, 2.0, 2.0]), 2))
+    assert bool(tq.has_signal(_queue_with([2.0, 2.0, 1.0]), 2))
+    assert not bool(tq.has_signal(_queue_with([2.0, 1.0]), 3))
+
+
+# ----------------------------------------------------------------------------- APF
+
+
+def _numpy_apf_loss(phi, states, valid, is_good):
+    cells = [tuple(s) for s, v in zip(states.tolist(), valid) if v]
+    goods = [g for g, v in zip(is_good, valid) if v]
+    counts = collections.defaultdict(lambda: [0, 0])
+    for c, g in zip(cells, goods):
+        counts[c][0 if g else 1] += 1
+    errs = [(phi(np.asarray(c)) - (ng - nb) / (ng + nb)) ** 2 for c, (ng, nb) in counts.items()]
+    return float(np.mean(errs)), {c: (ng - nb) / (ng + nb) for c, (ng, nb) in counts.items()}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_apf_targets_and_loss_match_numpy(seed):
+    rng = np.random.default_rng(seed)
+    n = 300
+    states = rng.integers(-2, 3, size=(n, 3)).astype(np.int32)  # few cells: many repeats
+    valid = rng.random(n) < 0.8
+    is_good = rng.random(n) < 0.5
+    cells, target, weight, n_unique = apf.cell_targets(jnp.asarray(states), jnp.asarray(valid), jnp.asarray(is_good))
+    net = Potential((8, 4))
+    params = net.init(jax.random.PRNGKey(seed), jnp.zeros(3))
+    phi = lambda z: float(net.apply(params, jnp.asarray(z, jnp.float32) * 0.1))  # noqa: E731
+    ref_loss, ref_targets = _numpy_apf_loss(phi, states, valid, is_good)
+    assert int(round(float(n_unique))) == len(ref_targets)
+    cells, target, weight = np.asarray(cells), np.asarray(target), np.asarray(weight)
+    for c, t, w in zip(cells, target, weight):
+        if w > 0:
+            assert t == pytest.approx(ref_targets[tuple(c)], abs=1e-6)
+    loss = apf.loss_fn(params, net, jnp.asarray(cells), jnp.asarray(target), jnp.asarray(weight), n_unique, 0.1)
+    assert float(loss) == pytest.approx(ref_loss, rel=1e-5)
+
+
+def test_potential_state_floors_to_cells():
+    obs = jnp.asarray([[0.19, -0.01, 1.0, 9.0, 9.0, 9.0], [-0.25, 0.3, 0.0999, 0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(np.asarray(apf.potential_state(obs, 3, 0.1)), [[1, -1, 10], [-3, 3, 0]])
+    np.testing.assert_array_equal(np.asarray(apf.potential_state(obs, 6, 0.5))[0], [0, -1, 2, 18, 18, 18])
+
+
+def test_shaping_is_gamma_phi_next_minus_phi():
+    net = Potential((16, 8))
+    params = net.init(jax.random.PRNGKey(3), jnp.zeros(3))
+    z, z_next = jnp.asarray([[1, 2, 3], [0, 0, 0]]), jnp.asarray([[1, 2, 4], [5, -1, 2]])
+    phi = lambda c: np.asarray(net.apply(params, np.asarray(c, np.float32) * 0.1))  # noqa: E731
+    for gamma_f in (1.0, 0.99):
+        got = np.asarray(apf.shaping(net, params, z, z_next, gamma_f, 0.1))
+        np.testing.assert_allclose(got, gamma_f * phi(z_next) - phi(z), rtol=1e-6, atol=1e-7)
+
+
+# ----------------------------------------------------------------------------- DDPG
+
+
+def _mlp(p, x):
+    """numpy one-hidden-layer ReLU MLP on our layout (each layer's W = [kernel; bias]);
+    returns the output and the hidden pre-activation."""
+    w0, w1 = p["Affine_0"]["w"], p["Affine_1"]["w"]
+    pre = x @ w0[:-1] + w0[-1]
+    return np.maximum(pre, 0) @ w1[:-1] + w1[-1], pre
+
+
+def _mlp_backward(p, x, pre, dout):
+    """Gradients of sum(dout * out) w.r.t. params and input."""
+    w0, w1 = p["Affine_0"]["w"], p["Affine_1"]["w"]
+    h = np.maximum(pre, 0)
+    dpre = (dout @ w1[:-1].T) * (pre > 0)
+    grads = {
+        "Affine_0": {"w": np.vstack([x.T @ dpre, dpre.sum(0)])},
+        "Affine_1": {"w": np.vstack([h.T @ dout, dout.sum(0)])},
+    }
+    return grads, dpre @ w0[:-1].T
+
+
+def _adam_first_step(p, g, lr, b1=0.9, b2=0.999, eps=1e-8):
+    m, v = (1 - b1) * g, (1 - b2) * g**2
+    return p - lr * (m / (1 - b1)) / (np.sqrt(v / (1 - b2)) + eps)
+
+
+def _tree(f, *trees):
+    return jax.tree.map(f, *trees)
+
+
+def test_one_ddpg_update_matches_hand_computed_reference():
+    cfg = config.Config().replace(**{"agent.actor_hidden": [5], "agent.critic_hidden": [4], "agent.tau": 0.1})
+    obs_size, act_size, batch_size = 3, 2, 6
+    agent = ddpg.make(cfg.agent, obs_size, act_size)
+    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
+    state = agent.init(jax.random.PRNGKey(0), hp)
+    # distinct targets so that the target networks matter
+    state = state._replace(
+        target_actor=_tree(lambda x: x * 0.5, state.target_actor),
+        target_critic=_tree(lambda x: x + 0.05, state.target_critic),
+    )
+    rng = np.random.default_rng(0)
+    batch = replay.Transition(
+        obs=rng.normal(size=(batch_size, obs_size)).astype(np.float32),
+        action=rng.uniform(-1, 1, (batch_size, act_size)).astype(np.float32),
+        env_reward=np.zeros(batch_size, np.float32),
+        reward=rng.normal(size=batch_size).astype(np.float32),
+        next_obs=rng.normal(size=(batch_size, obs_size)).astype(np.float32),
+        terminal=np.asarray([0, 1, 0, 0, 1, 0], np.float32),
+    )
+    with jax.default_matmul_precision("highest"):
+        new, info = jax.jit(agent.update)(state, jax.tree.map(jnp.asarray, batch), hp)
+
+    P = lambda t: jax.tree.map(lambda x: np.asarray(x, np.float64), t["params"]["MLP_0"])  # noqa: E731
+    actor, critic, t_actor, t_critic = P(state.actor), P(state.critic), P(state.target_actor), P(state.target_critic)
+    b = jax.tree.map(lambda x: np.asarray(x, np.float64), batch)
+    gamma, tau = cfg.agent.gamma, cfg.agent.tau
+
+    # critic: y = r + γ (1 − d) Q̂(s', μ̂(s'))
+    next_a = np.tanh(_mlp(t_actor, b.next_obs)[0])
+    q_next = _mlp(t_critic, np.concatenate([b.next_obs, next_a], 1))[0][:, 0]
+    y = b.reward + gamma * (1 - b.terminal) * q_next
+    x = np.concatenate([b.obs, b.action], 1)
+    q, pre = _mlp(critic, x)
+    loss = np.mean((q[:, 0] - y) ** 2)
+    g_critic, _ = _mlp_backward(critic, x, pre, (2 * (q[:, 0] - y) / batch_size)[:, None])
+    critic_new = _tree(lambda p, g: _adam_first_step(p, g, cfg.agent.critic_lr), critic, g_critic)
+
+    # actor: maximise Q_new(s, μ(s))
+    out, a_pre = _mlp(actor, b.obs)
+    a = np.tanh(out)
+    xa = np.concatenate([b.obs, a], 1)
+    qa, c_pre = _mlp(critic_new, xa)
+    _, dx = _mlp_backward(critic_new, xa, c_pre, np.full((batch_size, 1), -1.0 / batch_size))
+    d_out = dx[:, obs_size:] * (1 - a**2)
+    g_actor, _ = _mlp_backward(actor, b.obs, a_pre, d_out)
+    actor_new = _tree(lambda p, g: _adam_first_step(p, g, cfg.agent.actor_lr), actor, g_actor)
+
+    close = lambda got, want: np.testing.assert_allclose(np.asarray(got), want, rtol=2e-4, atol=2e-6)  # noqa: E731
+    assert float(info["critic_loss"]) == pytest.approx(loss, rel=1e-5)
+    assert float(info["actor_loss"]) == pytest.approx(-qa.mean(), rel=1e-4, abs=1e-6)
+    jax.tree.map(close, P(new.critic), critic_new)
+    jax.tree.map(close, P(new.actor), actor_new)
+    jax.tree.map(close, P(new.target_critic), _tree(lambda t, p: (1 - tau) * t + tau * p, t_critic, critic_new))
+    jax.tree.map(close, P(new.target_actor), _tree(lambda t, p: (1 - tau) * t + tau * p, t_actor, actor_new))
+
+
+def test_exploration_modes():
+    cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.epsilon": 0.3})
+    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
+    agent = ddpg.make(cfg.agent, 6, 3)
+    state = agent.init(jax.random.PRNGKey(0), hp)
+    obs = jnp.ones(6)
+    greedy = np.asarray(agent.act(state, obs, jax.random.PRNGKey(0), hp, False))
+    acts = np.asarray(jax.vmap(lambda k: agent.act(state, obs, k, hp, True))(jax.random.split(jax.random.PRNGKey(1), 4000)))
+    is_greedy = np.all(np.isclose(acts, greedy, atol=1e-6), axis=1)
+    assert abs((1 - is_greedy.mean()) - 0.3) < 0.03 and np.abs(acts).max() <= 1.0
+    gauss = config.Config().replace(**{"agent.actor_hidden": [8], "agent.exploration": "gaussian", "agent.noise_sigma": 0.2})
+    hp_g = jax.tree.map(lambda x: x[0], hparams.stack([gauss]))
+    agent_g = ddpg.make(gauss.agent, 6, 3)
+    acts = np.asarray(jax.vmap(lambda k: agent_g.act(state, obs, k, hp_g, True))(jax.random.split(jax.random.PRNGKey(2), 4000)))
+    inside = np.abs(acts) < 0.999
+    noise = (acts - greedy)[inside]
+    assert abs(noise.std() - 0.2) < 0.02 and np.abs(acts).max() <= 1.0
+
+
+def test_masked_ddpg_update_leaves_the_state_unchanged():
+    cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.critic_hidden": [8]})
+    agent = ddpg.make(cfg.agent, 3, 2)
+    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
+    state = agent.init(jax.random.PRNGKey(0), hp)
+    rng = np.random.default_rng(1)
+    batch = replay.Transition(*(jnp.asarray(rng.normal(size=(4,) + s).astype(np.float32)) for s in [(3,), (2,), (), (), (3,), ()]))
+    update = jax.jit(agent.update)
+    held, _ = update(state, batch, hp, jnp.asarray(False))
+    for a, b in zip(jax.tree.leaves(held), jax.tree.leaves(state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    moved, _ = update(state, batch, hp, jnp.asarray(True))
+    assert any(not np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(jax.tree.leaves(moved), jax.tree.leaves(state)))

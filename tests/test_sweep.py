@@ -1,0 +1,69 @@
+"""A two-point sweep on the smoke config: vectorised into one call, reproducible
+from its file, with per-point run directories and a comparison across points."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from apfjax import io_utils, sweep
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _write_sweep(tmp_path) -> str:
+    path = tmp_path / "gamma.yaml"
+    path.write_text(yaml.safe_dump({
+        "base": os.path.join(ROOT, "configs", "smoke.yaml"),
+        "seed": 0,
+        "set": {"train.seeds": 1},  # 2 points x 2 agents x 1 seed: the smoke run's shape
+        "grid": {"apf.gamma_f": [1.0, 0.5]},
+    }))
+    return str(path)
+
+
+def test_every_shipped_sweep_file_expands():
+    files = sorted(os.listdir(os.path.join(ROOT, "configs", "sweeps")))
+    assert len(files) >= 8
+    for name in files:
+        points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", name))
+        assert len(points) >= 2 and len({p.name for p in points}) == len(points), name
+        assert len({p.cfg for p in points}) == len(points), name  # the points really differ
+
+
+def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
+    path = _write_sweep(tmp_path)
+    points = sweep.load_sweep(path)
+    assert [p.cfg.apf.gamma_f for p in points] == [1.0, 0.5]
+    assert sweep.groups(points) == [[0, 1]]  # only a vmappable field differs: one call
+
+    rows = sweep.run_sweep(path, str(tmp_path / "a"), progress=False)
+    again = sweep.run_sweep(path, str(tmp_path / "b"), progress=False)
+    for name in ("gamma_f=1.0", "gamma_f=0.5"):
+        first = io_utils.load_metrics(str(tmp_path / "a" / name))
+        second = io_utils.load_metrics(str(tmp_path / "b" / name))
+        for k in ("env_return", "shaped_return", "apf_updates"):
+            np.testing.assert_array_equal(first[k], second[k])
+        with open(tmp_path / "a" / name / "config.yaml") as fh:
+            assert yaml.safe_load(fh)["apf"]["gamma_f"] == float(name.split("=")[1])
+        assert (tmp_path / "a" / name / "stats.json").exists()
+    one = io_utils.load_metrics(str(tmp_path / "a" / "gamma_f=1.0"))
+    half = io_utils.load_metrics(str(tmp_path / "a" / "gamma_f=0.5"))
+    # common random numbers: DDPG ignores γ_F, so its runs are identical across points;
+    # APF-DDPG's shaping (and so its shaped returns) differs once Φ is trained
+    np.testing.assert_array_equal(one["env_return"][0], half["env_return"][0])
+    assert not np.array_equal(one["shaped_return"][1], half["shaped_return"][1])
+
+    assert rows == again
+    with open(tmp_path / "a" / "comparison.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert [(r["point"], r["agent"]) for r in table] == [
+        ("gamma_f=1.0", "ddpg"), ("gamma_f=1.0", "apf_ddpg"), ("gamma_f=0.5", "ddpg"), ("gamma_f=0.5", "apf_ddpg")]
+    last = one["env_return"][1][:, -5:].mean()
+    assert float(table[1]["last_mean"]) == pytest.approx(float(last), rel=1e-6)
+    assert (tmp_path / "a" / "fig_sweep.png").stat().st_size > 0
+    assert "| gamma_f=0.5 | apf_ddpg |" in (tmp_path / "a" / "comparison.md").read_text()

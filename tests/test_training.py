@@ -1,0 +1,239 @@
+"""End-to-end training on the smoke config: metrics against the task's own rules,
+determinism, resume (in-process and after kill -9), NaN stop, config errors, the pure
+``train`` function, and sharding over fake CPU devices.
+
+The smoke program compiles once per session (the runner caches it; subprocesses
+reuse it through the persistent compile cache set up in conftest.py)."""
+
+from __future__ import annotations
+
+import glob
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from apfjax import config, io_utils, runner
+from apfjax.train import train as pure_train
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
+KEYS = ("env_return", "shaped_return", "length", "success", "collision", "final_distance", "apf_updates")
+
+
+@pytest.fixture(scope="module")
+def smoke_cfg():
+    return config.load(SMOKE)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(smoke_cfg, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("smoke"))
+    metrics = runner.train(smoke_cfg, out, progress=False)
+    return out, metrics
+
+
+def _same(a: dict, b: dict, keys=KEYS):
+    for k in keys:
+        np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
+
+
+def test_smoke_run_files_and_shapes(smoke_cfg, smoke_run):
+    out, _ = smoke_run
+    saved = io_utils.load_metrics(out)
+    assert saved["agents"].tolist() == ["ddpg", "apf_ddpg"]
+    for k in KEYS:
+        assert saved[k].shape == (2, 2, 20), k
+    with open(os.path.join(out, "config.yaml")) as fh:
+        assert config.from_dict(yaml.safe_load(fh)) == smoke_cfg
+    with open(os.path.join(out, "metrics.csv")) as fh:
+        lines = fh.read().strip().splitlines()
+    assert len(lines) == 1 + 2 * 2 * 20 and lines[0].startswith("agent,seed,episode,env_return")
+    assert glob.glob(os.path.join(out, "checkpoints", "20"))
+
+
+def test_smoke_metrics_obey_the_task_rules(smoke_cfg, smoke_run):
+    _, m = smoke_run
+    limit = smoke_cfg.env.max_steps
+    ret, length = m["env_return"], m["length"].astype(int)
+    success, collision, dist = m["success"].astype(bool), m["collision"].astype(bool), m["final_distance"]
+    assert np.all((length >= 1) & (length <= limit))
+    np.testing.assert_array_equal(success, dist < 0.1)
+    assert not np.any(success & collision)
+    ended_early = success | collision
+    np.testing.assert_array_equal(length < limit, ended_early & (length < limit))
+    plain = ~ended_early
+    # every non-final reward is one of -0.5, -1, -5
+    assert np.all(ret[plain] <= -0.5 * length[plain] + 1e-4) and np.all(ret[plain] >= -5 * length[plain] - 1e-4)
+    assert np.all(ret[success] <= 1 - 0.5 * (length[success] - 1) + 1e-4)
+    assert np.all(ret[collision] <= -limit - 0.5 * (length[collision] - 1) + 1e-4)
+    # DDPG is never shaped; APF-DDPG is once Φ has been trained
+    np.testing.assert_array_equal(m["shaped_return"][0], m["env_return"][0])
+    trained = m["apf_updates"][1] > 0
+    assert np.any(np.abs(m["shaped_return"][1][trained] - m["env_return"][1][trained]) > 1e-3)
+
+
+def _expected_apf_updates(returns: np.ndarray, capacity: int, min_traj: int) -> np.ndarray:
+    """Replay the queue rules in plain Python: an update happens after an episode
+    once the queue holds min_traj entries and its best return beats its worst."""
+    kept, updates, out = [], 0, []
+    for r in returns:
+        if len(kept) < capacity:
+            kept.append(r)
+        elif r > min(kept):
+            kept.remove(min(kept))
+            kept.append(r)
+        if len(kept) >= min_traj and max(kept) > min(kept):
+            updates += 1
+        out.append(updates)
+    return np.asarray(out)
+
+
+def test_apf_updates_once_per_episode_when_the_queue_allows(smoke_cfg, smoke_run):
+    _, m = smoke_run
+    np.testing.assert_array_equal(m["apf_updates"][0], 0)
+    for s in range(smoke_cfg.train.seeds):
+        want = _expected_apf_updates(m["env_return"][1, s], smoke_cfg.apf.queue_capacity, smoke_cfg.apf.min_trajectories)
+        np.testing.assert_array_equal(m["apf_updates"][1, s], want)
+    assert m["apf_updates"][1, :, -1].min() > 0
+
+
+def test_same_seed_same_numbers_and_other_seed_differs(smoke_cfg, smoke_run, tmp_path):
+    _, first = smoke_run
+    again = runner.train(smoke_cfg, str(tmp_path / "again"), progress=False)
+    _same(first, again)
+    other = runner.train(smoke_cfg.replace(**{"train.seed": 7}), str(tmp_path / "other"), progress=False)
+    assert not np.array_equal(first["env_return"], other["env_return"])
+
+
+def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
+    _, full = smoke_run
+    out = str(tmp_path / "resumed")
+    part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
+    assert part["env_return"].shape[-1] == 10
+    with pytest.raises(FileExistsError):
+        runner.train(smoke_cfg, out, progress=False)
+    resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
+    _same(full, resumed)
+    _same(full, io_utils.load_metrics(out))
+    with pytest.raises(config.ConfigError, match="different config"):
+        runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
+
+
+def test_resume_after_kill_9(smoke_run, tmp_path):
+    _, full = smoke_run
+    out = str(tmp_path / "killed")
+    cmd = [sys.executable, os.path.join(ROOT, "run.py"), "--config", SMOKE, "--out", out, "--quiet", "--no-report"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 240
+    while not os.path.isdir(os.path.join(out, "checkpoints", "10")) and time.time() < deadline:
+        if proc.poll() is not None:
+            pytest.fail("training ended before its first checkpoint: " + proc.stderr.read().decode()[-2000:])
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = subprocess.run([*cmd, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    _same(full, io_utils.load_metrics(out))
+
+
+def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
+    bad = smoke_cfg.replace(**{"agent.critic_lr": 1e38, "agent.actor_lr": 1e38})
+    with pytest.raises(runner.TrainingDiverged, match=r"agent (ddpg|apf_ddpg), seed \d+, episode \d+"):
+        runner.train(bad, str(tmp_path / "nan"), progress=False)
+
+
+def test_bad_config_errors_name_the_key_and_allowed_values(tmp_path):
+    with pytest.raises(config.ConfigError, match=r"agent\.actr_lr.*allowed keys in 'agent'.*actor_lr"):
+        config.load(SMOKE, {"agent.actr_lr": 0.1})
+    with pytest.raises(config.ConfigError, match=r"agent\.exploration='greedy'.*\['epsilon_greedy', 'gaussian'\]"):
+        config.load(SMOKE, {"agent.exploration": "greedy"})
+    with pytest.raises(config.ConfigError, match=r"agent\.gamma=1\.5 is out of range"):
+        config.load(SMOKE, {"agent.gamma": 1.5})
+    with pytest.raises(config.ConfigError, match=r"train\.seeds=.*must be of type int"):
+        config.load(SMOKE, {"train.seeds": "two"})
+    with pytest.raises(config.ConfigError, match=r"env\.goal='box'.*authors_code"):
+        config.load(SMOKE, {"env.goal": "box"})
+    with pytest.raises(config.ConfigError, match="unknown config key 'trian'"):
+        config.from_dict({"trian": {}})
+    path = tmp_path / "bad.yaml"
+    path.write_text("extends: " + SMOKE + "\napf:\n  shaping: later\n")
+    with pytest.raises(config.ConfigError, match=r"apf\.shaping='later'.*\['collection', 'update'\]"):
+        config.load(str(path))
+    cli = subprocess.run([sys.executable, "run.py", "--config", SMOKE, "--set", "env.collision=none"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert cli.returncode != 0 and "env.collision='none'" in cli.stderr and "'authors', 'full'" in cli.stderr
+
+
+def test_presets_load_and_differ_where_the_spec_says():
+    paper = config.load(os.path.join(ROOT, "configs", "paper.yaml"))
+    authors = config.load(os.path.join(ROOT, "configs", "authors_code.yaml"))
+    assert paper == config.Config()  # the dataclass defaults are the paper's text
+    assert (paper.agent.actor_lr, paper.agent.critic_lr, paper.apf.lr) == (0.01, 0.02, 0.02)
+    assert (authors.agent.actor_lr, authors.agent.critic_lr, authors.apf.lr) == (0.001, 0.002, 0.002)
+    assert (authors.apf.cell, authors.apf.potential_state, authors.apf.gamma_f) == (0.01, "tip_goal", 0.99)
+    assert authors.apf.warmup_updates == 100 and authors.agent.exploration == "gaussian"
+    assert (authors.env.goal, authors.env.observation, authors.env.step_mode) == ("box", "authors_code", "dynamic")
+
+
+def test_pure_train_function_is_jittable_and_deterministic(smoke_cfg, smoke_run):
+    """train(config, rng) is pure and jittable. It is a different XLA program from the
+    runner's chunks (init and all episodes in one call), so it rounds differently in
+    the last bit: it matches the runner exactly at first, then only statistically."""
+    _, full = smoke_run
+    cfg = smoke_cfg
+    fn = jax.jit(pure_train, static_argnums=0)
+    first = jax.device_get(fn(cfg, jax.random.PRNGKey(cfg.train.seed))[1])
+    second = jax.device_get(fn(cfg, jax.random.PRNGKey(cfg.train.seed))[1])
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    ret = np.asarray(first.env_return).T.reshape(2, cfg.train.seeds, cfg.train.episodes)
+    np.testing.assert_array_equal(ret[..., :3], full["env_return"][..., :3])
+    assert np.asarray(first.apf_updates)[-1].tolist() == full["apf_updates"][..., -1].reshape(-1).tolist()
+
+
+SHARDED = r"""
+import os, sys, json
+sys.path.insert(0, {root!r})
+import envs
+from apfjax import settings; settings.apply_before_jax()
+import jax, numpy as np
+from apfjax import config, runner
+assert len(jax.devices()) == 4, jax.devices()
+cfg = config.load({smoke!r})
+out = {out!r}
+single = runner.train(cfg, out + '/d1', progress=False, n_devices=1)
+full = runner.train(cfg, out + '/d4', progress=False, n_devices=4)
+runner.train(cfg, out + '/d4r', progress=False, n_devices=4, stop_after_chunks=1)
+resumed = runner.train(cfg, out + '/d4r', progress=False, n_devices=4, resume=True)
+padded = runner.train(cfg, out + '/d3', progress=False, n_devices=3)
+runs = [('single', single), ('full', full), ('resumed', resumed), ('padded', padded)]
+np.savez(out + '/sharded.npz', **{{f'{{n}}_{{k}}': v for n, m in runs for k, v in m.items()}})
+"""
+
+
+def test_sharded_runs_equal_single_device(tmp_path):
+    """4 fake CPU devices (1 run each), the same interrupted and resumed, and 3 devices
+    (padded to 6 runs) all give the single-device numbers, bitwise. The reference runs
+    in the same process: XLA:CPU compiles for a 4-device client slightly differently
+    from a 1-device one, so numbers are compared within one client configuration."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    env["APFJAX_CACHE_DIR"] = ""  # compile everything in this client, not from 1-device cache entries
+    script = SHARDED.format(root=ROOT, smoke=SMOKE, out=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with np.load(tmp_path / "sharded.npz") as data:
+        single = {k: data[f"single_{k}"] for k in KEYS}
+        assert single["env_return"].shape == (2, 2, 20)
+        for name in ("full", "resumed", "padded"):
+            try:
+                _same(single, {k: data[f"{name}_{k}"] for k in KEYS})
+            except AssertionError as err:
+                raise AssertionError(f"{name} run differs from the single-device run: {err}") from None
