@@ -3,7 +3,8 @@
 MJX's unrolled body-tree code makes XLA:CPU's fusion emitters (jax >= 0.7) recompute
 the same subexpressions many times: one vmapped ``mjx.kinematics`` call takes about
 1 s instead of about 1 ms. Turning the emitters off gives identical numbers. GPU
-backends ignore the flag, so it is always safe to add.
+backends ignore the flag, but jaxlib 0.11 removed it (and aborts on unknown flags),
+so it is added only for jaxlib <= 0.10.
 """
 
 from __future__ import annotations

@@ -13,8 +13,10 @@
     torso, pedestal                    conaffinity 1  (the authors' set)
     head, left arm, floor              conaffinity 2  (added by the "full" set)
     goal marker                        0 / 0: never collides.
-  All obstacle geoms are capsules, spheres or a plane: in MJX a box goes through the
-  convex (GJK) path, measured 2-4x slower per pair on the CPU (benchmarks/bench_env.py).
+  All obstacle geoms are capsules or a plane: in MJX a box goes through the convex
+  path. Measured on the 2-core CPU, kinematics + collision for 20 worlds took 535 us
+  per step with these capsules and 1427 us (2.7x) with boxes for the torso slabs and
+  the pedestal foot.
 -->
 <mujoco model="baxter_reach">
   <compiler angle="radian" eulerseq="XYZ" autolimits="true"/>
