@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import optax
 
 from apfjax import trajectory_queue as tq
+from apfjax.pytrees import select
 from apfjax.networks import Potential
 
 _SENTINEL = jnp.iinfo(jnp.int32).max
@@ -116,5 +117,5 @@ def update(state: APFState, net, queue: tq.Queue, rng, *, enabled, good_fraction
     params = optax.apply_updates(state.params, updates)
     do = jnp.logical_and(enabled, tq.has_signal(queue, min_trajectories))
     new = APFState(params, opt_state, state.updates + 1)
-    state = jax.tree.map(lambda a, b: jnp.where(do, a, b), new, state)
+    state = select(do, new, state)
     return state, jnp.where(do, loss, 0.0), do

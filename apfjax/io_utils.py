@@ -42,13 +42,17 @@ def write_text(path: str, text: str) -> None:
         fh.write(text)
 
 
-def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int) -> None:
-    """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and ``metrics.csv``
-    (one row per agent, seed and episode), both written atomically."""
+def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True) -> None:
+    """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
+    ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
+    The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
+    end and only the npz after every chunk."""
     arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(METRIC_DTYPES.get(k, np.float32)) for k in METRIC_NAMES}
     with atomic_path(os.path.join(out_dir, "metrics.npz")) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, agents=np.asarray(agents), **arrays)
+    if not csv_too:
+        return
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(["agent", "seed", "episode", *METRIC_NAMES])

@@ -73,10 +73,8 @@ def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
         leaves, treedef = jax.tree.flatten(state)
         shards = [_device_shards(x, mesh) for x in leaves]
         outs = [fn(jax.tree.unflatten(treedef, [s[d] for s in shards])) for d in range(n_devices(mesh))]
-        new_leaves = [
-            _assemble([jax.tree.leaves(o[0])[i] for o in outs], mesh)
-            for i in range(len(leaves))
-        ]
+        per_device = [jax.tree.leaves(state_d) for state_d, _ in outs]
+        new_leaves = [_assemble(list(pieces), mesh) for pieces in zip(*per_device)]
         metrics = jax.tree.map(lambda *m: np.concatenate([np.asarray(x) for x in m], axis=1), *[o[1] for o in outs])
         return jax.tree.unflatten(treedef, new_leaves), metrics
 

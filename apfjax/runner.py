@@ -145,7 +145,7 @@ def train_points(
         done += n
         chunks_run += 1
         checkpoint.save(mngr, done, state, metrics, {"episodes_done": done, "n_runs": n_runs})
-        _write_points(layout, out_dirs, metrics, done)
+        _write_points(layout, out_dirs, metrics, done, csv_too=False)
         if bar is not None:
             bar.update(n)
             bar.set_postfix_str(_progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
@@ -153,6 +153,7 @@ def train_points(
             break
     if bar is not None:
         bar.close()
+    _write_points(layout, out_dirs, metrics, done)
     wall = time.time() - t_start
     info = {
         "wall_s": wall,
@@ -178,9 +179,9 @@ def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
     return [{k: split[k][p] for k in split} for p in range(len(layout.points))]
 
 
-def _write_points(layout: Layout, out_dirs, metrics: dict, done: int) -> None:
+def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, csv_too: bool = True) -> None:
     for out, arrays in zip(out_dirs, _point_arrays(layout, metrics)):
-        io_utils.write_metrics(out, layout.agents, arrays, done)
+        io_utils.write_metrics(out, layout.agents, arrays, done, csv_too=csv_too)
 
 
 def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:

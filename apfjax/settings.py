@@ -49,3 +49,11 @@ def record_command(out_dir: str, argv) -> None:
         f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
     ]
     write_text(os.path.join(out_dir, "command.txt"), "\n".join(lines) + "\n")
+
+
+def device_label() -> str:
+    """'<platform>:<device kind>' of the first device, as the benchmarks report it."""
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', d)}"

@@ -63,8 +63,11 @@ def load_sweep(path: str) -> list[Point]:
         entry = dict(entry)
         label = entry.pop("name", None)
         for combo in itertools.product(*grid.values()):
-            over = {**entry, **dict(zip(grid.keys(), combo))}
-            name = "+".join(x for x in (label, _name(dict(zip(grid.keys(), combo))) if grid else None) if x) or _name(over)
+            grid_part = dict(zip(grid.keys(), combo))
+            over = {**entry, **grid_part}
+            # "<label>+<grid values>", or whichever of the two exists
+            parts = [x for x in (label, _name(grid_part) if grid else None) if x]
+            name = "+".join(parts) or _name(over)
             if name in names:
                 raise config.ConfigError(f"{path}: two points are both named {name!r}")
             names.add(name)
@@ -114,15 +117,17 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
 
 
 def _rows(point: Point, run_dir: str, stats: dict | None) -> list[dict]:
+    from apfjax.analysis.stats import last_window_mean
+
     metrics = io_utils.load_metrics(run_dir)
     window = point.cfg.report.last_window
     out = []
     for a, agent in enumerate(metrics["agents"]):
-        last = metrics["env_return"][a][:, -window:].mean(axis=1)
+        last = last_window_mean(metrics["env_return"][a], window)  # (seeds,)
         row = {
             "point": point.name, "agent": str(agent),
             "last_mean": float(last.mean()), "last_std": float(last.std()),
-            "success_last": float(metrics["success"][a][:, -window:].mean()),
+            "success_last": float(last_window_mean(metrics["success"][a].astype(np.float32), window).mean()),
         }
         if stats is not None:
             iqm = stats.get("iqm", {}).get(str(agent)) or {}

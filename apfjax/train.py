@@ -28,6 +28,7 @@ from apfjax import trajectory_queue as tq
 from apfjax.config import Config
 from apfjax.hparams import HyperParams
 from apfjax.networks import Potential
+from apfjax.pytrees import select
 
 
 class RunState(NamedTuple):
@@ -81,10 +82,6 @@ class Train(NamedTuple):
     init: Callable
     run_chunk: Callable
     env: Any
-
-
-def _where(cond, new, old):
-    return jax.tree.map(lambda a, b: jnp.where(cond, a, b), new, old)
 
 
 def make_env(cfg: Config):
@@ -181,7 +178,7 @@ def make_train(cfg: Config) -> Train:
                 env_state=env_state,
                 traj=jax.lax.dynamic_update_index_in_dim(c.traj, row, c.t + 1, axis=1),
                 active=on & (env_state.done == 0.0),
-                final=_where(on, env_state.metrics, c.final),
+                final=select(on, env_state.metrics, c.final),
                 env_return=c.env_return + jnp.where(on, reward, 0.0),
                 shaped_return=c.shaped_return + jnp.where(on, shaped, 0.0),
                 length=c.length + c.active.astype(jnp.int32),

@@ -34,12 +34,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import envs  # noqa: E402  (first: sets the XLA:CPU flag before JAX starts)
 import jax  # noqa: E402
 
+from apfjax import settings  # noqa: E402  (only for device_label)
+
 FLAG_NAME = "xla_cpu_use_fusion_emitters"
-
-
-def _device() -> str:
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
 
 
 def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> dict:
@@ -68,7 +65,7 @@ def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> di
         times.append(time.perf_counter() - t0)
     call_s = statistics.median(times)
     return {
-        "device": _device(),
+        "device": settings.device_label(),
         "mode": mode,
         "worlds": worlds,
         "steps": steps,

@@ -50,8 +50,7 @@ def bench(cfg: config.Config, episodes: int, n_devices: int) -> dict:
     seconds = time.perf_counter() - t0
     compile_s = first_s - seconds
     iters = int(np.asarray(m.length).max(axis=1).sum())
-    d = jax.devices()[0]
-    return {"device": f"{d.platform}:{getattr(d, 'device_kind', d)}", "n_devices": n_devices,
+    return {"device": settings.device_label(), "n_devices": n_devices,
             "runs": layout.n_runs, "episodes": episodes, "seconds": seconds,
             "run_episodes_per_s": layout.n_runs * episodes / seconds,
             "us_per_loop_step": seconds / iters * 1e6, "compile_s": compile_s}

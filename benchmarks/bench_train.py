@@ -36,11 +36,6 @@ from apfjax import agents, config, experiment, hparams, replay  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 
-def _device() -> str:
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
-
-
 def _compile_chunk(cfg: config.Config, episodes: int):
     layout = experiment.make_layout([cfg])
     program = make_train(cfg)
@@ -65,7 +60,7 @@ def check_reproducible(cfg: config.Config, episodes: int, precision: str) -> dic
     _, s_state, s_compiled, _ = _compile_chunk(small, episodes)
     c = np.asarray(s_compiled(s_state)[1].env_return)  # (E, A * half)
     full = a.reshape(episodes, len(layout.agents), cfg.train.seeds)[:, :, :half]
-    return {"kind": "reproducibility", "device": _device(), "precision": precision,
+    return {"kind": "reproducibility", "device": settings.device_label(), "precision": precision,
             "same_state_twice_identical": bool(np.array_equal(a, b)),
             "half_batch_identical": bool(np.array_equal(full.reshape(episodes, -1), c)),
             "half_batch_max_abs_diff": float(np.abs(full.reshape(episodes, -1) - c).max()),
@@ -90,7 +85,7 @@ def bench_chunk(cfg: config.Config, episodes: int, precision: str, repeats: int)
     horizon = cfg.env.max_steps + int(cfg.env.time_limit_quirk)
     full_iters = 2000 * horizon
     return {
-        "kind": "train_chunk", "device": _device(), "precision": precision, "runs": layout.n_runs,
+        "kind": "train_chunk", "device": settings.device_label(), "precision": precision, "runs": layout.n_runs,
         "episodes": episodes, "loop_iterations": iters[best], "seconds": times[best],
         "us_per_step": step_us, "compile_s": compile_s,
         "projected_full_protocol_s": step_us * 1e-6 * full_iters,
@@ -136,7 +131,7 @@ def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 20
         out = compiled(states, bufs, jax.random.PRNGKey(i))
         jax.block_until_ready(out)
         times.append(time.perf_counter() - t0)
-    return {"kind": "naive_ddpg_update", "device": _device(), "precision": precision, "runs": n_runs,
+    return {"kind": "naive_ddpg_update", "device": settings.device_label(), "precision": precision, "runs": n_runs,
             "us_per_step": min(times) / steps * 1e6, "compile_s": compile_s}
 
 

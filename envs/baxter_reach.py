@@ -149,7 +149,7 @@ class BaxterReach:
         if goal == "box" and observation == "paper":
             raise ValueError(
                 "goal='box' needs the goal in the observation: observation='paper' lacks it; "
-                f"allowed observation values for a random goal: ['authors_code']"
+                "allowed observation values for a random goal: ['authors_code']"
             )
         self.step_mode, self.goal, self.observation = step_mode, goal, observation
         self.collision, self.max_steps = collision, max_steps

@@ -15,6 +15,7 @@ import optax
 
 from apfjax.agents import Agent
 from apfjax.networks import Actor, Critic
+from apfjax.pytrees import select
 
 
 class DDPGState(NamedTuple):
@@ -88,7 +89,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
             actor_opt=actor_opt,
             critic_opt=critic_opt,
         )
-        new = jax.tree.map(lambda a, b: jnp.where(mask, a, b), new, state)
+        new = select(mask, new, state)
         return new, {"critic_loss": c_loss, "actor_loss": a_loss, "q": jnp.mean(q)}
 
     return Agent(init, act, update)
