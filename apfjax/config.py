@@ -82,6 +82,8 @@ class TrainConfig:
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
     matmul_precision: str = _f("highest", choices=("highest", "tensorfloat32", "default"), doc="highest = full fp32 everywhere")
+    episode_loop: str = _f("while", choices=("while", "scan"),
+                           doc="while: stop when every run is done; scan: always max steps, masked (same numbers)")
 
 
 @dataclass(frozen=True)

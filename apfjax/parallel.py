@@ -63,9 +63,11 @@ def put(tree, mesh: Mesh | None):
 def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
     """jit(run_chunk) for a fixed number of episodes, over ``mesh``'s devices if given.
 
-    Input: run-batched state (R, ...), sharded by ``put``. Output: (state sharded the
-    same way, metrics (n_episodes, R) on the host for a mesh, else on the device)."""
-    fn = jax.jit(functools.partial(run_chunk, n_episodes=n_episodes), donate_argnums=0)
+    Input: run-batched state (R, ...), sharded by ``put``. Output, dispatched
+    asynchronously: (state sharded the same way, metrics for ``fetch_metrics``).
+    The input is not donated, so the caller can checkpoint it while the next chunk
+    runs."""
+    fn = jax.jit(functools.partial(run_chunk, n_episodes=n_episodes))
     if mesh is None:
         return fn
 
@@ -75,10 +77,21 @@ def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
         outs = [fn(jax.tree.unflatten(treedef, [s[d] for s in shards])) for d in range(n_devices(mesh))]
         per_device = [jax.tree.leaves(state_d) for state_d, _ in outs]
         new_leaves = [_assemble(list(pieces), mesh) for pieces in zip(*per_device)]
-        metrics = jax.tree.map(lambda *m: np.concatenate([np.asarray(x) for x in m], axis=1), *[o[1] for o in outs])
-        return jax.tree.unflatten(treedef, new_leaves), metrics
+        return jax.tree.unflatten(treedef, new_leaves), _PerDevice(tuple(o[1] for o in outs))
 
     return call
+
+
+class _PerDevice(tuple):
+    """Metrics of a sharded chunk, one (n_episodes, R_d) pytree per device, not yet fetched."""
+
+
+def fetch_metrics(metrics):
+    """Wait for a chunk's metrics and return them on the host as numpy, (n_episodes, R)."""
+    if isinstance(metrics, _PerDevice):
+        parts = jax.device_get(list(metrics))
+        return jax.tree.map(lambda *m: np.concatenate(m, axis=1), *parts)
+    return jax.tree.map(np.asarray, jax.device_get(metrics))
 
 
 def _device_shards(x: jax.Array, mesh: Mesh) -> list:

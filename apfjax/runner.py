@@ -129,14 +129,19 @@ def train_points(
 
         bar = tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
     t_start, chunks_run, compile_s = time.time(), 0, None
-    while done < total:
+
+    def dispatch(state, done):
         n = min(chunk, total - done)
-        _, chunk_fn = _programs(cfg0, n, mesh)
-        t0 = time.time()
-        state, m = chunk_fn(state)
-        m = jax.device_get(m._asdict())
+        return _programs(cfg0, n, mesh)[1](state), n
+
+    # The next chunk is dispatched before the last one's checkpoint is written, so the
+    # device computes while the host saves; a kill then loses at most the chunk in flight.
+    pending = dispatch(state, done) if done < total else None
+    while pending is not None:
+        (state, m), n = pending
+        m = parallel.fetch_metrics(m)._asdict()
         if chunks_run == 0:
-            compile_s = time.time() - t0
+            compile_s = time.time() - t_start
         message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
         if message is not None:
             raise TrainingDiverged(message)
@@ -144,13 +149,13 @@ def train_points(
             metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
         done += n
         chunks_run += 1
+        stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
+        pending = None if stop else dispatch(state, done)
         checkpoint.save(mngr, done, state, metrics, {"episodes_done": done, "n_runs": n_runs})
         _write_points(layout, out_dirs, metrics, done, csv_too=False)
         if bar is not None:
             bar.update(n)
             bar.set_postfix_str(_progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
-        if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < total:
-            break
     if bar is not None:
         bar.close()
     _write_points(layout, out_dirs, metrics, done)

@@ -41,12 +41,12 @@ def bench(cfg: config.Config, episodes: int, n_devices: int) -> dict:
     state = parallel.put(jax.jit(program.init)(*parallel.pad_runs(experiment.run_inputs(layout), n_pad)), mesh)
     fn = parallel.jit_chunk(program.run_chunk, episodes, mesh)
     t0 = time.perf_counter()
-    state2, m = fn(state)  # compile + warm-up (donates ``state``)
-    jax.block_until_ready(m)
+    state2, m = fn(state)  # compile + warm-up
+    m = parallel.fetch_metrics(m)
     first_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     _, m = fn(state2)
-    jax.block_until_ready(m)
+    m = parallel.fetch_metrics(m)
     seconds = time.perf_counter() - t0
     compile_s = first_s - seconds
     iters = int(np.asarray(m.length).max(axis=1).sum())

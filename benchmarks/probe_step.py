@@ -1,0 +1,227 @@
+"""Where one RL step's time goes on a GPU: variants of the step and a kernel profile.
+
+    python benchmarks/probe_step.py [--config configs/paper.yaml] [--loops while scan]
+        [--naive] [--profile] [--json PATH]
+
+Rows (all on the config's 40 runs):
+- ``update:<variant>``: the vmapped DDPG update alone inside ``lax.scan`` (the brief's
+  naive probe), as shipped (``ours``), with the learn mask traced (``masked``), and
+  with a separate bias vector instead of the bias folded into the matmul (``dense``).
+- ``chunk:<loop>``: the full training chunk with ``train.episode_loop`` = loop.
+- ``--profile``: one chunk under jax.profiler; the GPU kernels per loop step, the time
+  the GPU was busy per step against the wall time per step, and the kernels that
+  take the most time. XLA_FLAGS decide command buffers, determinism and so on, so
+  run this once per flag set (``benchmarks/results/probe_*.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+import tempfile
+import time
+from collections import defaultdict
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import envs  # noqa: E402,F401
+from apfjax import settings  # noqa: E402
+
+settings.apply_before_jax()
+
+import flax.linen as nn  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from apfjax import agents, config, experiment, hparams, networks, replay  # noqa: E402
+from apfjax.train import make_train  # noqa: E402
+
+
+def _median_time(fn, *args, repeats=3):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def bench_update(cfg, variant: str, steps: int = 200) -> dict:
+    """The vmapped DDPG update alone, ``steps`` times in one scan."""
+    saved = networks.Affine
+    if variant == "dense":
+        networks.Affine = lambda features: nn.Dense(features)  # noqa: E731
+    try:
+        obs_size, act_size = (6 if cfg.env.observation == "paper" else 9), 3
+        agent = agents.make(cfg, obs_size, act_size)
+        n_runs = len(cfg.train.agents) * cfg.train.seeds
+        hp = hparams.stack([cfg] * n_runs)
+        cap = cfg.agent.buffer_size
+
+        def init(key, h):
+            k1, k2 = jax.random.split(key)
+            ks = jax.random.split(k2, 4)
+            rnd = lambda k, *s: jax.random.normal(k, (cap, *s))  # noqa: E731
+            data = replay.Transition(rnd(ks[0], obs_size), jnp.tanh(rnd(ks[1], act_size)), rnd(ks[2]), rnd(ks[2]),
+                                     rnd(ks[3], obs_size), jnp.zeros((cap,)))
+            buf = replay.init(cap, obs_size, act_size)
+            return agent.init(k1, h), buf._replace(rows=replay.pack(data), size=jnp.asarray(cap, jnp.int32))
+
+        def run(states, bufs, key):
+            def body(st, k):
+                ks = jax.random.split(k, n_runs)
+                batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size, obs_size))(bufs, ks)
+                if variant == "masked":  # traced, as in training: XLA cannot fold the select away
+                    st, info = jax.vmap(agent.update)(st, batch, hp, bufs.size >= cfg.agent.batch_size)
+                else:
+                    st, info = jax.vmap(agent.update)(st, batch, hp)
+                return st, info["critic_loss"]
+
+            with jax.default_matmul_precision(cfg.train.matmul_precision):
+                return jax.lax.scan(body, states, jax.random.split(key, steps))
+
+        states, bufs = jax.jit(jax.vmap(init))(jax.random.split(jax.random.PRNGKey(0), n_runs), hp)
+        t0 = time.perf_counter()
+        compiled = jax.jit(run).lower(states, bufs, jax.random.PRNGKey(1)).compile()
+        compile_s = time.perf_counter() - t0
+        sec = _median_time(compiled, states, bufs, jax.random.PRNGKey(2))
+    finally:
+        networks.Affine = saved
+    return {"what": f"update:{variant}", "runs": n_runs, "us_per_step": sec / steps * 1e6, "compile_s": compile_s}
+
+
+def _chunk(cfg, episodes):
+    layout = experiment.make_layout([cfg])
+    program = make_train(cfg)
+    state = jax.jit(program.init)(*experiment.run_inputs(layout))
+    t0 = time.perf_counter()
+    compiled = jax.jit(lambda s: program.run_chunk(s, episodes)).lower(state).compile()
+    return layout, state, compiled, time.perf_counter() - t0
+
+
+def bench_chunk(cfg, loop: str, episodes: int, profile: bool) -> dict:
+    cfg = cfg.replace(**{"train.episode_loop": loop})
+    layout, state, compiled, compile_s = _chunk(cfg, episodes)
+    jax.block_until_ready(compiled(state))  # warm-up
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _, m = jax.block_until_ready(compiled(state))
+        times.append(time.perf_counter() - t0)
+    sec = float(np.median(times))
+    lengths = np.asarray(m.length)
+    iters = int(lengths.max(axis=1).sum()) if loop == "while" else episodes * make_train(cfg).env.episode_limit
+    row = {"what": f"chunk:{loop}", "runs": layout.n_runs, "episodes": episodes, "loop_steps": iters,
+           "us_per_step": sec / iters * 1e6, "compile_s": compile_s, "precision": cfg.train.matmul_precision}
+    if profile:
+        row.update(profile_call(compiled, state, iters))
+    return row
+
+
+def bench_checkpoint(cfg, episodes: int) -> dict:
+    """Seconds to copy the whole train state to the host and to write it with orbax."""
+    from apfjax import checkpoint
+
+    _, state, compiled, _ = _chunk(cfg, episodes)
+    state, _ = jax.block_until_ready(compiled(state))
+    nbytes = sum(x.nbytes for x in jax.tree.leaves(state))
+    t0 = time.perf_counter()
+    host = jax.device_get(state)
+    t1 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as d:
+        mngr = checkpoint.manager(d)
+        checkpoint.save(mngr, 1, host, {"x": np.zeros((40, 2000), np.float32)}, {"episodes_done": 1})
+        t2 = time.perf_counter()
+        checkpoint.save(mngr, 2, state, {"x": np.zeros((40, 2000), np.float32)}, {"episodes_done": 2})
+        t3 = time.perf_counter()
+    return {"what": "checkpoint", "state_mb": nbytes / 2**20, "to_host_s": t1 - t0, "save_host_s": t2 - t1,
+            "save_device_s": t3 - t2, "us_per_step": float("nan"), "compile_s": float("nan")}
+
+
+def profile_call(fn, arg, iters: int) -> dict:
+    """GPU kernel statistics of one call of ``fn(arg)``, per loop step."""
+    from jax.profiler import ProfileData
+
+    with tempfile.TemporaryDirectory() as d:
+        jax.profiler.start_trace(d)
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(arg))
+        wall = time.perf_counter() - t0
+        jax.profiler.stop_trace()
+        paths = glob.glob(os.path.join(d, "**", "*.xplane.pb"), recursive=True)
+        data = ProfileData.from_file(paths[0])
+    per_name, lines, spans = defaultdict(lambda: [0, 0.0]), {}, []
+    gpu_lines = [ln for pl in data.planes if pl.name.startswith("/device:GPU") for ln in pl.lines]
+    kernel_lines = [ln for ln in gpu_lines if "Stream" in ln.name] or [
+        ln for ln in gpu_lines if ln.name not in ("XLA Modules", "XLA Ops", "Steps", "Launch Stats")]
+    for line in gpu_lines:
+        lines[line.name] = len(list(line.events))
+    for line in kernel_lines:
+        for e in line.events:
+            per_name[e.name][0] += 1
+            per_name[e.name][1] += e.duration_ns
+            spans.append((e.start_ns, e.start_ns + e.duration_ns))
+    spans.sort()
+    busy, end = 0.0, -1.0
+    for s, e in spans:  # union of kernel intervals over all streams
+        if s > end:
+            busy += e - s
+            end = e
+        elif e > end:
+            busy += e - end
+            end = e
+    top = sorted(per_name.items(), key=lambda kv: -kv[1][1])[:25]
+    return {
+        "profile_wall_us_per_step": wall / iters * 1e6,
+        "kernels_per_step": sum(v[0] for v in per_name.values()) / iters,
+        "gpu_busy_us_per_step": busy / 1e3 / iters,
+        "gpu_lines": lines,
+        "top_kernels": [{"name": k[:90], "per_step": v[0] / iters, "us_per_step": v[1] / 1e3 / iters} for k, v in top],
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="configs/paper.yaml")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--episodes", type=int, default=2)
+    p.add_argument("--loops", nargs="*", default=["while", "scan"])
+    p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense")
+    p.add_argument("--profile", action="store_true", help="profile each chunk")
+    p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the state")
+    p.add_argument("--label", default="")
+    p.add_argument("--json")
+    args = p.parse_args(argv)
+    cfg = config.load(args.config, config.parse_overrides(args.set))
+    rows = [bench_update(cfg, v) for v in args.naive]
+    for i, loop in enumerate(args.loops):
+        rows.append(bench_chunk(cfg, loop, args.episodes, args.profile))
+    if args.checkpoint:
+        rows.append(bench_checkpoint(cfg.replace(**{"train.episode_loop": args.loops[0]}), args.episodes))
+    flags = os.environ.get("XLA_FLAGS", "")
+    device = settings.device_label()
+    for r in rows:
+        r.update(device=device, xla_flags=flags, label=args.label)
+        print(json.dumps({k: v for k, v in r.items() if k not in ("top_kernels", "gpu_lines")}), flush=True)
+        if "top_kernels" in r:
+            print("  gpu lines:", r["gpu_lines"])
+            for k in r["top_kernels"]:
+                print(f"  {k['us_per_step']:8.1f} µs  {k['per_step']:6.2f}×  {k['name']}")
+    print(f"\n{device}  XLA_FLAGS={flags}  {args.label}")
+    print("| what | µs per step | compile s | kernels/step | GPU busy µs/step |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['what']} | {r['us_per_step']:.0f} | {r['compile_s']:.1f} | "
+              f"{r.get('kernels_per_step', float('nan')):.0f} | {r.get('gpu_busy_us_per_step', float('nan')):.0f} |")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
