@@ -50,11 +50,31 @@ def _median_time(fn, *args, repeats=3):
     return float(np.median(times))
 
 
+class AlignedAffine(nn.Module):
+    """Affine with the folded-bias input padded with zeros to a multiple of 8 columns
+    (K = 513 -> 520): aligned rows for the tensor-core GEMMs; the zero rows of W get
+    zero gradients and stay zero under Adam."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x):
+        k = x.shape[-1] + 1
+        pad = -k % 8
+        w = self.param("w", lambda key, shape: jnp.concatenate(
+            [networks._affine_init(key, (k, shape[1])), jnp.zeros((pad, shape[1]))]), (k + pad, self.features))
+        ones = jnp.ones(x.shape[:-1] + (1,), x.dtype)
+        zeros = jnp.zeros(x.shape[:-1] + (pad,), x.dtype)
+        return jnp.concatenate([x, ones, zeros], axis=-1) @ w
+
+
 def bench_update(cfg, variant: str, steps: int = 200) -> dict:
     """The vmapped DDPG update alone, ``steps`` times in one scan."""
     saved = networks.Affine
     if variant == "dense":
         networks.Affine = lambda features: nn.Dense(features)  # noqa: E731
+    elif variant == "aligned":
+        networks.Affine = AlignedAffine
     try:
         obs_size, act_size = (6 if cfg.env.observation == "paper" else 9), 3
         agent = agents.make(cfg, obs_size, act_size)
@@ -190,7 +210,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--loops", nargs="*", default=["while", "scan"])
-    p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense")
+    p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense aligned")
     p.add_argument("--profile", action="store_true", help="profile each chunk")
     p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the state")
     p.add_argument("--label", default="")
