@@ -81,9 +81,9 @@ class TrainConfig:
     seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
-    matmul_precision: str = _f("highest", choices=("highest", "tensorfloat32", "default"), doc="highest = full fp32 everywhere")
-    episode_loop: str = _f("while", choices=("while", "scan"),
-                           doc="while: stop when every run is done; scan: always max steps, masked (same numbers)")
+    matmul_precision: str = _f("tensorfloat32", choices=("highest", "tensorfloat32", "default"),
+                               doc="GPU matmuls: tf32 (TensorFlow's default, as in the authors' code) or highest = "
+                                   "full fp32; the CPU computes fp32 either way")
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,13 @@ def write_text(path: str, text: str) -> None:
         fh.write(text)
 
 
+def write_json(path: str, obj) -> None:
+    """``obj`` as indented JSON, atomically (benchmark results, run info)."""
+    import json
+
+    write_text(path, json.dumps(obj, indent=2))
+
+
 def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True) -> None:
     """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
     ``metrics.csv`` (one row per agent, seed and episode), both written atomically.

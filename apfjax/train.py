@@ -187,10 +187,7 @@ def make_train(cfg: Config) -> Train:
                 actor_loss=c.actor_loss + jnp.where(learn, info["actor_loss"], 0.0),
             )
 
-        if cfg.train.episode_loop == "while":
-            c = jax.lax.while_loop(live, step_all, carry)
-        else:  # a fixed trip count: no device-to-host test of the predicate per step
-            c = jax.lax.scan(lambda c, _: (step_all(c), None), carry, None, length=horizon)[0]
+        c = jax.lax.while_loop(live, step_all, carry)
         chex.assert_shape(c.traj, (n, horizon + 1, dim))
 
         def finish(run: RunState, traj, length, ret, key):

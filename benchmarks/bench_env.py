@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import envs  # noqa: E402  (first: sets the XLA:CPU flag before JAX starts)
 import jax  # noqa: E402
 
-from apfjax import settings  # noqa: E402  (only for device_label)
+from apfjax import io_utils, settings  # noqa: E402
 
 FLAG_NAME = "xla_cpu_use_fusion_emitters"
 
@@ -134,9 +134,7 @@ def main(argv=None) -> None:
 
     print(table(rows))
     if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump({"jax": jax.__version__, "backend": jax.default_backend(), "rows": rows}, f, indent=2)
+        io_utils.write_json(args.json, {"jax": jax.__version__, "backend": jax.default_backend(), "rows": rows})
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ settings.apply_before_jax()
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import config, experiment, parallel  # noqa: E402
+from apfjax import config, experiment, io_utils, parallel  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 
@@ -81,8 +81,7 @@ def main(argv=None) -> int:
         print(f"| {r['device']} | {r['n_devices']} | {r['runs']} | {r['run_episodes_per_s']:.1f} | "
               f"{r['us_per_loop_step']:.0f} | {r['compile_s']:.1f} |")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(rows, fh, indent=2)
+        io_utils.write_json(args.json, rows)
     return 0
 
 

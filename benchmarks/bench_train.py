@@ -32,7 +32,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import agents, config, experiment, hparams, replay  # noqa: E402
+from apfjax import agents, config, experiment, hparams, io_utils, replay  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--precisions", nargs="+", default=["highest"])
+    p.add_argument("--precisions", nargs="+", default=None, help="default: the config's train.matmul_precision")
     p.add_argument("--naive", action="store_true")
     p.add_argument("--no-train", action="store_true")
     p.add_argument("--check", action="store_true", help="bitwise reproducibility checks (first precision)")
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
     cfg = config.load(args.config, config.parse_overrides(args.set))
     n_runs = len(cfg.train.agents) * cfg.train.seeds
     rows = []
-    for precision in args.precisions:
+    for precision in args.precisions or [cfg.train.matmul_precision]:
         if args.naive:
             rows.append(bench_naive(cfg, n_runs, precision))
             print(json.dumps(rows[-1]), flush=True)
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
             rows.append(bench_chunk(cfg, args.episodes, precision, args.repeats))
             print(json.dumps(rows[-1]), flush=True)
     if args.check:
-        rows.append(check_reproducible(cfg, args.episodes, args.precisions[0]))
+        rows.append(check_reproducible(cfg, args.episodes, (args.precisions or [cfg.train.matmul_precision])[0]))
         print(json.dumps(rows[-1]), flush=True)
     flags = os.environ.get("XLA_FLAGS", "")
     print(f"\nXLA_FLAGS: {flags}\n")
@@ -173,8 +173,7 @@ def main(argv=None) -> int:
         proj = f"{r['projected_full_protocol_s']:.0f} s" if "projected_full_protocol_s" in r else "—"
         print(f"| {r['device']} | {r['kind']} | {r['precision']} | {r['runs']} | {r['us_per_step']:.0f} | {proj} | {r['compile_s']:.1f} |")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"xla_flags": flags, "rows": rows}, fh, indent=2)
+        io_utils.write_json(args.json, {"xla_flags": flags, "rows": rows})
     return 0
 
 

@@ -1,14 +1,15 @@
 """Where one RL step's time goes on a GPU: variants of the step and a kernel profile.
 
-    python benchmarks/probe_step.py [--config configs/paper.yaml] [--loops while scan]
-        [--naive] [--profile] [--json PATH]
+    python benchmarks/probe_step.py [--config configs/paper.yaml] [--set KEY=VALUE]
+        [--naive ours masked dense aligned] [--chunk] [--profile] [--checkpoint] [--json PATH]
 
 Rows (all on the config's 40 runs):
 - ``update:<variant>``: the vmapped DDPG update alone inside ``lax.scan`` (the brief's
-  naive probe), as shipped (``ours``), with the learn mask traced (``masked``), and
-  with a separate bias vector instead of the bias folded into the matmul (``dense``).
-- ``chunk:<loop>``: the full training chunk with ``train.episode_loop`` = loop.
-- ``--profile``: one chunk under jax.profiler; the GPU kernels per loop step, the time
+  naive probe), as shipped (``ours``), with the learn mask traced (``masked``), with
+  a plain Dense layer's separate bias (``dense``), and with the folded bias padded to
+  8 columns (``aligned``: K = 520 instead of 513).
+- ``chunk``: the full training chunk (µs per loop step).
+- ``--profile``: that chunk under jax.profiler; the GPU kernels per loop step, the time
   the GPU was busy per step against the wall time per step, and the kernels that
   take the most time. XLA_FLAGS decide command buffers, determinism and so on, so
   run this once per flag set (``benchmarks/results/probe_*.json``).
@@ -37,7 +38,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import agents, config, experiment, hparams, networks, replay  # noqa: E402
+from apfjax import agents, config, experiment, hparams, io_utils, networks, replay  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 
@@ -51,9 +52,9 @@ def _median_time(fn, *args, repeats=3):
 
 
 class AlignedAffine(nn.Module):
-    """Affine with the folded-bias input padded with zeros to a multiple of 8 columns
-    (K = 513 -> 520): aligned rows for the tensor-core GEMMs; the zero rows of W get
-    zero gradients and stay zero under Adam."""
+    """``networks.Affine`` with [x, 1] padded by zero columns to a multiple of 8
+    (K = 513 -> 520) and W by as many zero rows (they get zero gradients and stay zero):
+    aligned rows for the GPU's tensor-core GEMMs."""
 
     features: int
 
@@ -63,9 +64,8 @@ class AlignedAffine(nn.Module):
         pad = -k % 8
         w = self.param("w", lambda key, shape: jnp.concatenate(
             [networks._affine_init(key, (k, shape[1])), jnp.zeros((pad, shape[1]))]), (k + pad, self.features))
-        ones = jnp.ones(x.shape[:-1] + (1,), x.dtype)
-        zeros = jnp.zeros(x.shape[:-1] + (pad,), x.dtype)
-        return jnp.concatenate([x, ones, zeros], axis=-1) @ w
+        extra = [jnp.ones(x.shape[:-1] + (1,), x.dtype), jnp.zeros(x.shape[:-1] + (pad,), x.dtype)]
+        return jnp.concatenate([x] + extra, axis=-1) @ w
 
 
 def bench_update(cfg, variant: str, steps: int = 200) -> dict:
@@ -123,8 +123,7 @@ def _chunk(cfg, episodes):
     return layout, state, compiled, time.perf_counter() - t0
 
 
-def bench_chunk(cfg, loop: str, episodes: int, profile: bool) -> dict:
-    cfg = cfg.replace(**{"train.episode_loop": loop})
+def bench_chunk(cfg, episodes: int, profile: bool) -> dict:
     layout, state, compiled, compile_s = _chunk(cfg, episodes)
     jax.block_until_ready(compiled(state))  # warm-up
     times = []
@@ -134,8 +133,8 @@ def bench_chunk(cfg, loop: str, episodes: int, profile: bool) -> dict:
         times.append(time.perf_counter() - t0)
     sec = float(np.median(times))
     lengths = np.asarray(m.length)
-    iters = int(lengths.max(axis=1).sum()) if loop == "while" else episodes * make_train(cfg).env.episode_limit
-    row = {"what": f"chunk:{loop}", "runs": layout.n_runs, "episodes": episodes, "loop_steps": iters,
+    iters = int(lengths.max(axis=1).sum())
+    row = {"what": "chunk", "runs": layout.n_runs, "episodes": episodes, "loop_steps": iters,
            "us_per_step": sec / iters * 1e6, "compile_s": compile_s, "precision": cfg.train.matmul_precision}
     if profile:
         row.update(profile_call(compiled, state, iters))
@@ -209,7 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--config", default="configs/paper.yaml")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--episodes", type=int, default=2)
-    p.add_argument("--loops", nargs="*", default=["while", "scan"])
+    p.add_argument("--chunk", action="store_true", help="time a training chunk")
     p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense aligned")
     p.add_argument("--profile", action="store_true", help="profile each chunk")
     p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the state")
@@ -218,10 +217,10 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     cfg = config.load(args.config, config.parse_overrides(args.set))
     rows = [bench_update(cfg, v) for v in args.naive]
-    for i, loop in enumerate(args.loops):
-        rows.append(bench_chunk(cfg, loop, args.episodes, args.profile))
+    if args.chunk or args.profile:
+        rows.append(bench_chunk(cfg, args.episodes, args.profile))
     if args.checkpoint:
-        rows.append(bench_checkpoint(cfg.replace(**{"train.episode_loop": args.loops[0]}), args.episodes))
+        rows.append(bench_checkpoint(cfg, args.episodes))
     flags = os.environ.get("XLA_FLAGS", "")
     device = settings.device_label()
     for r in rows:
@@ -238,8 +237,7 @@ def main(argv=None) -> int:
         print(f"| {r['what']} | {r['us_per_step']:.0f} | {r['compile_s']:.1f} | "
               f"{r.get('kernels_per_step', float('nan')):.0f} | {r.get('gpu_busy_us_per_step', float('nan')):.0f} |")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(rows, fh, indent=2)
+        io_utils.write_json(args.json, rows)
     return 0
 
 

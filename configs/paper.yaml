@@ -42,7 +42,8 @@ train:
   seed: 0
   episodes: 2000
   chunk_episodes: 100
-  matmul_precision: highest
+  matmul_precision: tensorfloat32  # GPU only (the CPU computes fp32 either way); TensorFlow's
+                                   # default on Ampere+, so what the authors' code would use there
 report:
   smooth_window: 100
   last_window: 100
