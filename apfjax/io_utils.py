@@ -42,11 +42,11 @@ def write_text(path: str, text: str) -> None:
         fh.write(text)
 
 
-def write_json(path: str, obj) -> None:
-    """``obj`` as indented JSON, atomically (benchmark results, run info)."""
+def write_json(path: str, obj, **dumps_kwargs) -> None:
+    """``obj`` as indented JSON, atomically (run info, comparisons, benchmark results)."""
     import json
 
-    write_text(path, json.dumps(obj, indent=2))
+    write_text(path, json.dumps(obj, indent=2, **dumps_kwargs))
 
 
 def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True) -> None:

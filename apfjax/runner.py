@@ -8,7 +8,6 @@ interrupted run resumes (``resume=True``) to the numbers it would have reached.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import sys
@@ -172,7 +171,7 @@ def train_points(
         "resumed": bool(resume),
     }
     for out in out_dirs:
-        io_utils.write_text(os.path.join(out, "run_info.json"), json.dumps(info, indent=2))
+        io_utils.write_json(os.path.join(out, "run_info.json"), info)
     return [
         {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
         for p in range(len(points))

@@ -17,7 +17,6 @@ Points = points × grid. Points whose configs differ only in vmappable fields (s
 from __future__ import annotations
 
 import itertools
-import json
 import os
 from typing import NamedTuple
 
@@ -157,7 +156,7 @@ def write_comparison(out_dir: str, rows: list[dict]) -> None:
                   f"{100 * r['success_last']:.0f}% | {fmt(r.get('failures'))} |")
     md += ["", "![last-window return per point](fig_sweep.png)", ""]
     io_utils.write_text(os.path.join(out_dir, "comparison.md"), "\n".join(md))
-    io_utils.write_text(os.path.join(out_dir, "comparison.json"), json.dumps(rows, indent=2, default=str))
+    io_utils.write_json(os.path.join(out_dir, "comparison.json"), rows, default=str)
     _plot(out_dir, rows)
 
 

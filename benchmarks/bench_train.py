@@ -93,8 +93,9 @@ def bench_chunk(cfg: config.Config, episodes: int, precision: str, repeats: int)
     }
 
 
-def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 200) -> dict:
-    """The plain vmapped DDPG update of the brief's probe, timed the same way."""
+def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 200, masked: bool = False) -> dict:
+    """The plain vmapped DDPG update of the brief's probe, timed the same way. With
+    ``masked`` the learn mask is traced, as in training, so XLA cannot fold the select."""
     obs_size, act_size = (6 if cfg.env.observation == "paper" else 9), 3
     agent = agents.make(cfg, obs_size, act_size)
     hp = hparams.stack([cfg] * n_runs)
@@ -115,7 +116,10 @@ def bench_naive(cfg: config.Config, n_runs: int, precision: str, steps: int = 20
             st = carry
             ks = jax.random.split(k, n_runs)
             batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size, obs_size))(bufs, ks)
-            st, info = jax.vmap(agent.update)(st, batch, hp)
+            if masked:
+                st, info = jax.vmap(agent.update)(st, batch, hp, bufs.size >= cfg.agent.batch_size)
+            else:
+                st, info = jax.vmap(agent.update)(st, batch, hp)
             return st, info["critic_loss"]
         with jax.default_matmul_precision(precision):
             return jax.lax.scan(body, states, jax.random.split(key, steps))

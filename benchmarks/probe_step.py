@@ -5,7 +5,7 @@
 
 Rows (all on the config's 40 runs):
 - ``update:<variant>``: the vmapped DDPG update alone inside ``lax.scan`` (the brief's
-  naive probe), as shipped (``ours``), with the learn mask traced (``masked``), with
+  naive probe, ``bench_train.bench_naive``), as shipped (``ours``), with the learn mask traced (``masked``), with
   a plain Dense layer's separate bias (``dense``), and with the folded bias padded to
   8 columns (``aligned``: K = 520 instead of 513).
 - ``chunk``: the full training chunk (µs per loop step).
@@ -38,17 +38,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import agents, config, experiment, hparams, io_utils, networks, replay  # noqa: E402
-from apfjax.train import make_train  # noqa: E402
-
-
-def _median_time(fn, *args, repeats=3):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+from apfjax import config, io_utils, networks  # noqa: E402
+from bench_train import _compile_chunk, bench_naive  # noqa: E402  (same folder)
 
 
 class AlignedAffine(nn.Module):
@@ -68,94 +59,53 @@ class AlignedAffine(nn.Module):
         return jnp.concatenate([x] + extra, axis=-1) @ w
 
 
-def bench_update(cfg, variant: str, steps: int = 200) -> dict:
-    """The vmapped DDPG update alone, ``steps`` times in one scan."""
+def bench_update(cfg, variant: str) -> dict:
+    """The vmapped DDPG update alone (``bench_train.bench_naive``) with ``variant``'s layer."""
     saved = networks.Affine
     if variant == "dense":
         networks.Affine = lambda features: nn.Dense(features)  # noqa: E731
     elif variant == "aligned":
         networks.Affine = AlignedAffine
     try:
-        obs_size, act_size = (6 if cfg.env.observation == "paper" else 9), 3
-        agent = agents.make(cfg, obs_size, act_size)
         n_runs = len(cfg.train.agents) * cfg.train.seeds
-        hp = hparams.stack([cfg] * n_runs)
-        cap = cfg.agent.buffer_size
-
-        def init(key, h):
-            k1, k2 = jax.random.split(key)
-            ks = jax.random.split(k2, 4)
-            rnd = lambda k, *s: jax.random.normal(k, (cap, *s))  # noqa: E731
-            data = replay.Transition(rnd(ks[0], obs_size), jnp.tanh(rnd(ks[1], act_size)), rnd(ks[2]), rnd(ks[2]),
-                                     rnd(ks[3], obs_size), jnp.zeros((cap,)))
-            buf = replay.init(cap, obs_size, act_size)
-            return agent.init(k1, h), buf._replace(rows=replay.pack(data), size=jnp.asarray(cap, jnp.int32))
-
-        def run(states, bufs, key):
-            def body(st, k):
-                ks = jax.random.split(k, n_runs)
-                batch = jax.vmap(lambda b, kk: replay.sample(b, kk, cfg.agent.batch_size, obs_size))(bufs, ks)
-                if variant == "masked":  # traced, as in training: XLA cannot fold the select away
-                    st, info = jax.vmap(agent.update)(st, batch, hp, bufs.size >= cfg.agent.batch_size)
-                else:
-                    st, info = jax.vmap(agent.update)(st, batch, hp)
-                return st, info["critic_loss"]
-
-            with jax.default_matmul_precision(cfg.train.matmul_precision):
-                return jax.lax.scan(body, states, jax.random.split(key, steps))
-
-        states, bufs = jax.jit(jax.vmap(init))(jax.random.split(jax.random.PRNGKey(0), n_runs), hp)
-        t0 = time.perf_counter()
-        compiled = jax.jit(run).lower(states, bufs, jax.random.PRNGKey(1)).compile()
-        compile_s = time.perf_counter() - t0
-        sec = _median_time(compiled, states, bufs, jax.random.PRNGKey(2))
+        r = bench_naive(cfg, n_runs, cfg.train.matmul_precision, masked=variant == "masked")
     finally:
         networks.Affine = saved
-    return {"what": f"update:{variant}", "runs": n_runs, "us_per_step": sec / steps * 1e6, "compile_s": compile_s}
+    return {"what": f"update:{variant}", "runs": n_runs, "us_per_step": r["us_per_step"], "compile_s": r["compile_s"]}
 
 
-def _chunk(cfg, episodes):
-    layout = experiment.make_layout([cfg])
-    program = make_train(cfg)
-    state = jax.jit(program.init)(*experiment.run_inputs(layout))
-    t0 = time.perf_counter()
-    compiled = jax.jit(lambda s: program.run_chunk(s, episodes)).lower(state).compile()
-    return layout, state, compiled, time.perf_counter() - t0
-
-
-def bench_chunk(cfg, episodes: int, profile: bool) -> dict:
-    layout, state, compiled, compile_s = _chunk(cfg, episodes)
+def bench_chunk(cfg, episodes: int, profile: bool):
+    """(row, state after the chunk): µs per loop step of one training chunk (median of 3)."""
+    layout, state, compiled, compile_s = _compile_chunk(cfg, episodes)
     jax.block_until_ready(compiled(state))  # warm-up
     times = []
     for _ in range(3):
         t0 = time.perf_counter()
-        _, m = jax.block_until_ready(compiled(state))
+        after, m = jax.block_until_ready(compiled(state))
         times.append(time.perf_counter() - t0)
     sec = float(np.median(times))
-    lengths = np.asarray(m.length)
-    iters = int(lengths.max(axis=1).sum())
+    iters = int(np.asarray(m.length).max(axis=1).sum())
     row = {"what": "chunk", "runs": layout.n_runs, "episodes": episodes, "loop_steps": iters,
            "us_per_step": sec / iters * 1e6, "compile_s": compile_s, "precision": cfg.train.matmul_precision}
     if profile:
         row.update(profile_call(compiled, state, iters))
-    return row
+    return row, after
 
 
-def bench_checkpoint(cfg, episodes: int) -> dict:
+def bench_checkpoint(state) -> dict:
     """Seconds to copy the whole train state to the host and to write it with orbax."""
     from apfjax import checkpoint
 
-    _, state, compiled, _ = _chunk(cfg, episodes)
-    state, _ = jax.block_until_ready(compiled(state))
     nbytes = sum(x.nbytes for x in jax.tree.leaves(state))
+    metrics = {"x": np.zeros((jax.tree.leaves(state)[0].shape[0], 2000), np.float32)}
     t0 = time.perf_counter()
     host = jax.device_get(state)
     t1 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
         mngr = checkpoint.manager(d)
-        checkpoint.save(mngr, 1, host, {"x": np.zeros((40, 2000), np.float32)}, {"episodes_done": 1})
+        checkpoint.save(mngr, 1, host, metrics, {"episodes_done": 1})
         t2 = time.perf_counter()
-        checkpoint.save(mngr, 2, state, {"x": np.zeros((40, 2000), np.float32)}, {"episodes_done": 2})
+        checkpoint.save(mngr, 2, state, metrics, {"episodes_done": 2})
         t3 = time.perf_counter()
     return {"what": "checkpoint", "state_mb": nbytes / 2**20, "to_host_s": t1 - t0, "save_host_s": t2 - t1,
             "save_device_s": t3 - t2, "us_per_step": float("nan"), "compile_s": float("nan")}
@@ -210,17 +160,18 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--chunk", action="store_true", help="time a training chunk")
     p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense aligned")
-    p.add_argument("--profile", action="store_true", help="profile each chunk")
-    p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the state")
+    p.add_argument("--profile", action="store_true", help="profile the chunk")
+    p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the chunk's state")
     p.add_argument("--label", default="")
     p.add_argument("--json")
     args = p.parse_args(argv)
     cfg = config.load(args.config, config.parse_overrides(args.set))
     rows = [bench_update(cfg, v) for v in args.naive]
-    if args.chunk or args.profile:
-        rows.append(bench_chunk(cfg, args.episodes, args.profile))
-    if args.checkpoint:
-        rows.append(bench_checkpoint(cfg, args.episodes))
+    if args.chunk or args.profile or args.checkpoint:
+        row, state = bench_chunk(cfg, args.episodes, args.profile)
+        rows.append(row)
+        if args.checkpoint:
+            rows.append(bench_checkpoint(state))
     flags = os.environ.get("XLA_FLAGS", "")
     device = settings.device_label()
     for r in rows:
