@@ -2,12 +2,15 @@
 # One device call: the step probe (update variants, the training chunk with a kernel
 # profile, the cost of a checkpoint), then the full paper protocol, timed.
 # Files land in $OUT: probe.log, probe.json, run.log, run.tgz (the run directory
-# without its checkpoints). CONFIG picks another config (default configs/paper.yaml).
+# without its checkpoints). CONFIG picks another config (default configs/paper.yaml);
+# PROBE=0 skips the probe.
 set -u
 cfg=${CONFIG:-configs/paper.yaml}
 out=${OUT:-/tmp/gpu_session}; mkdir -p "$out"
-python3 benchmarks/probe_step.py --config "$cfg" --naive ours masked dense aligned --profile --checkpoint \
-  --json "$out/probe.json" 2>&1 | grep -v "^WARNING\|^I0000\|^W0000" | tee "$out/probe.log"
+if [ "${PROBE:-1}" != 0 ]; then
+  python3 benchmarks/probe_step.py --config "$cfg" --naive ours masked dense aligned --profile --checkpoint \
+    --json "$out/probe.json" 2>&1 | grep -v "^WARNING\|^I0000\|^W0000" | tee "$out/probe.log"
+fi
 run=/tmp/run_paper
 t0=$(date +%s.%N)
 # its own compile cache, so that the quoted time includes a cold compile

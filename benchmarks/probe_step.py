@@ -1,14 +1,19 @@
 """Where one RL step's time goes on a GPU: variants of the step and a kernel profile.
 
     python benchmarks/probe_step.py [--config configs/paper.yaml] [--set KEY=VALUE]
-        [--naive ours masked dense aligned] [--chunk] [--profile] [--checkpoint] [--json PATH]
+        [--naive ours masked dense aligned] [--chunk] [--unpatched] [--profile] [--checkpoint]
+        [--json PATH]
 
 Rows (all on the config's 40 runs):
 - ``update:<variant>``: the vmapped DDPG update alone inside ``lax.scan`` (the brief's
   naive probe, ``bench_train.bench_naive``), as shipped (``ours``), with the learn mask traced (``masked``), with
   a plain Dense layer's separate bias (``dense``), and with the folded bias padded to
   8 columns (``aligned``: K = 520 instead of 513).
-- ``chunk``: the full training chunk (µs per loop step).
+- ``chunk``: the full training chunk (µs per loop step), with a digest of its results
+  (final state and metrics): run it in two processes with APFJAX_CACHE_DIR= (no
+  compile cache) to see whether a fresh compile reproduces the numbers bitwise.
+  ``--unpatched`` adds ``chunk:mjx-unpatched``: the same with MJX's own quaternion
+  helper instead of ``envs/_mjx_patches.py`` (the before/after of that patch).
 - ``--profile``: that chunk under jax.profiler; the GPU kernels per loop step, the time
   the GPU was busy per step against the wall time per step, and the kernels that
   take the most time. XLA_FLAGS decide command buffers, determinism and so on, so
@@ -19,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import hashlib
 import json
 import os
 import sys
@@ -78,18 +84,29 @@ def bench_chunk(cfg, episodes: int, profile: bool):
     """(row, state after the chunk): µs per loop step of one training chunk (median of 3)."""
     layout, state, compiled, compile_s = _compile_chunk(cfg, episodes)
     jax.block_until_ready(compiled(state))  # warm-up
-    times = []
+    times, digests = [], []
     for _ in range(3):
         t0 = time.perf_counter()
         after, m = jax.block_until_ready(compiled(state))
         times.append(time.perf_counter() - t0)
+        digests.append(digest((after, m)))
     sec = float(np.median(times))
     iters = int(np.asarray(m.length).max(axis=1).sum())
     row = {"what": "chunk", "runs": layout.n_runs, "episodes": episodes, "loop_steps": iters,
-           "us_per_step": sec / iters * 1e6, "compile_s": compile_s, "precision": cfg.train.matmul_precision}
+           "us_per_step": sec / iters * 1e6, "compile_s": compile_s, "precision": cfg.train.matmul_precision,
+           "digest": digests[0], "repeats_identical": len(set(digests)) == 1}
     if profile:
         row.update(profile_call(compiled, state, iters))
     return row, after
+
+
+def digest(tree) -> str:
+    """sha256 of every leaf's bytes: equal digests mean bitwise equal results, so two
+    processes (fresh compiles) can be compared by their printed digests."""
+    h = hashlib.sha256()
+    for leaf in jax.tree.leaves(tree):
+        h.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
+    return h.hexdigest()[:16]
 
 
 def bench_checkpoint(state) -> dict:
@@ -162,6 +179,8 @@ def main(argv=None) -> int:
     p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense aligned")
     p.add_argument("--profile", action="store_true", help="profile the chunk")
     p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the chunk's state")
+    p.add_argument("--unpatched", action="store_true",
+                   help="also time the chunk with MJX's own axis_angle_to_quat (envs/_mjx_patches.py)")
     p.add_argument("--label", default="")
     p.add_argument("--json")
     args = p.parse_args(argv)
@@ -170,6 +189,15 @@ def main(argv=None) -> int:
     if args.chunk or args.profile or args.checkpoint:
         row, state = bench_chunk(cfg, args.episodes, args.profile)
         rows.append(row)
+        if args.unpatched:
+            from envs import _mjx_patches
+
+            _mjx_patches.uninstall()
+            try:
+                old, _ = bench_chunk(cfg, args.episodes, args.profile)
+            finally:
+                _mjx_patches.install()
+            rows.append({**old, "what": "chunk:mjx-unpatched"})
         if args.checkpoint:
             rows.append(bench_checkpoint(state))
     flags = os.environ.get("XLA_FLAGS", "")

@@ -57,7 +57,11 @@ def _backend_started() -> bool:
 
 
 def import_mjx():
-    """Import ``mujoco.mjx`` without its 'Failed to import warp' lines on stdout."""
+    """Import ``mujoco.mjx`` without its 'Failed to import warp' lines on stdout, and
+    install ``envs._mjx_patches`` (bitwise-equal, faster under GPU determinism)."""
     with contextlib.redirect_stdout(io.StringIO()):
         from mujoco import mjx  # noqa: PLC0415
+    from envs import _mjx_patches  # noqa: PLC0415
+
+    _mjx_patches.install()
     return mjx

@@ -282,7 +282,7 @@ class BaxterReach:
         return jnp.any(dist < 0) if dist.size else jnp.zeros((), bool)
 
     def _kinematic(self, data, target):
-        qpos = data.qpos.at[self._ctrl].set(target)
+        qpos = data.qpos.at[self._ctrl].set(target, indices_are_sorted=True, unique_indices=True)
         data = data.replace(qpos=qpos, qvel=jnp.zeros_like(data.qvel))
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, self._collided(data)
@@ -290,7 +290,8 @@ class BaxterReach:
     def _dynamic(self, data, target):
         dt = float(self.mj_model.opt.timestep)
         max_move = self.joint_speed_limit * dt
-        goal_ctrl = jnp.zeros(self.mj_model.nu, jnp.float32).at[self._ctrl].set(target)
+        goal_ctrl = jnp.zeros(self.mj_model.nu, jnp.float32).at[self._ctrl].set(
+            target, indices_are_sorted=True, unique_indices=True)
 
         def substep(carry, _):
             data, setpoint, collided = carry

@@ -735,3 +735,42 @@ def test_dynamic_tip_matches_final_joints(dyn):
         s = dyn.step(s, jnp.asarray([0.8, -0.6, 1.0], jnp.float32))
         q = np.asarray(s.data.qpos, np.float64)
         np.testing.assert_allclose(np.asarray(s.obs[:3]), urdf_fk(q)[0], atol=1e-3)
+
+
+# --------------------------------------------------------------------------------------
+# The MJX speed patch (envs/_mjx_patches.py)
+# --------------------------------------------------------------------------------------
+
+
+def test_mjx_patch_matches_mjx(kin):
+    """The patched quaternion is bitwise MJX's; whole kinematics agrees to float32
+    rounding (XLA fuses the program around it differently, so the last bit can move)."""
+    from envs import _mjx_patches
+
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(64, 3)).astype(np.float32)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = rng.uniform(-7, 7, size=64).astype(np.float32)
+    ours = jax.jit(jax.vmap(_mjx_patches.concat_axis_angle_to_quat))(axes, angles)
+    theirs = jax.jit(jax.vmap(_mjx_patches.original_axis_angle_to_quat()))(axes, angles)
+    np.testing.assert_array_equal(np.asarray(ours), np.asarray(theirs))
+
+    qs = jnp.asarray(rng.uniform(URDF_LOW, URDF_HIGH, size=(8, 7)), jnp.float32)
+    data0, model = kin.state0.data, kin.env.mjx_model
+
+    def kinematics(q):  # traced anew after each swap (a fresh lambda: no jit cache hit)
+        return br.mjx.kinematics(model, data0.replace(qpos=q))
+
+    from mujoco.mjx._src import math as mjx_math
+
+    assert jax.default_backend() != "cpu" or mjx_math.axis_angle_to_quat is _mjx_patches.axis_angle_to_quat
+    unpatched = jax.jit(jax.vmap(lambda q: kinematics(q)))(qs)  # on the CPU the patch defers to MJX
+    mjx_math.axis_angle_to_quat = _mjx_patches.concat_axis_angle_to_quat  # what a GPU runs
+    try:
+        patched = jax.jit(jax.vmap(lambda q: kinematics(q)))(qs)
+    finally:
+        _mjx_patches.install()
+    for name in ("xpos", "xquat", "xmat", "site_xpos", "geom_xpos", "geom_xmat"):
+        a, b = np.asarray(getattr(patched, name)), np.asarray(getattr(unpatched, name))
+        np.testing.assert_allclose(a, b, rtol=0, atol=5e-7, err_msg=name)
+        assert np.mean(a == b) > 0.9, name  # almost every value bitwise equal
