@@ -18,7 +18,7 @@ import jax
 import numpy as np
 import yaml
 
-from apfjax import checkpoint, config, io_utils, parallel
+from apfjax import checkpoint, config, io_utils, parallel, settings
 from apfjax.experiment import Layout, make_layout, run_inputs
 from apfjax.train import EpisodeMetrics, make_train
 
@@ -127,7 +127,7 @@ def train_points(
         from tqdm import tqdm
 
         bar = tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
-    t_start, chunks_run, compile_s = time.time(), 0, None
+    t_start, chunks_run, compile_s, start_done = time.time(), 0, None, done
 
     def dispatch(state, done):
         n = min(chunk, total - done)
@@ -159,13 +159,23 @@ def train_points(
         bar.close()
     _write_points(layout, out_dirs, metrics, done)
     wall = time.time() - t_start
+    # One loop step = every run's act, env step and update; an episode takes as many
+    # as its longest run, so this counts the work done, not just the env steps taken.
+    per_episode = metrics["length"][:n_runs].max(axis=0).astype(np.int64)
+    first_end = min(start_done + chunk, done)
+    later_steps = int(per_episode[first_end:done].sum())
     info = {
         "wall_s": wall,
         "first_chunk_s_incl_compile": compile_s,
+        "loop_steps": int(per_episode[start_done:done].sum()),
+        "us_per_loop_step_after_first_chunk": (
+            (wall - compile_s) / later_steps * 1e6 if later_steps and compile_s is not None else None),
         "episodes_done": done,
         "runs": n_runs,
         "devices": [str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1])],
         "backend": jax.default_backend(),
+        "device_kind": settings.device_label(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "jax": jax.__version__,
         "python": platform.python_version(),
         "resumed": bool(resume),
