@@ -11,7 +11,7 @@ n=0
 for mode in ${MODES:-1 autotuned autotuned 0}; do
   n=$((n + 1))
   APFJAX_GPU_DETERMINISTIC=$mode APFJAX_CACHE_DIR= python3 benchmarks/probe_step.py --config "$cfg" \
-    --naive ours dense --profile ${UNPATCHED:+--unpatched} --label "determinism=$mode" --json "$out/probe_${mode}_$n.json" 2>&1 \
+    --naive ours dense ${NAIVE:-} --profile ${BEFORE:+--before} --label "determinism=$mode" --json "$out/probe_${mode}_$n.json" 2>&1 \
     | grep -v "^WARNING\|^I0000\|^W0000\|Failed to import warp" | tee -a "$out/flags.log"
 done
 grep -h '"what": "chunk"' "$out/flags.log" | python3 -c "

@@ -8,7 +8,7 @@ set -u
 cfg=${CONFIG:-configs/paper.yaml}
 out=${OUT:-/tmp/gpu_session}; mkdir -p "$out"
 if [ "${PROBE:-1}" != 0 ]; then
-  python3 benchmarks/probe_step.py --config "$cfg" --naive ours masked dense aligned --profile --checkpoint \
+  python3 benchmarks/probe_step.py --config "$cfg" --naive ours masked dense unaligned --profile --checkpoint \
     --json "$out/probe.json" 2>&1 | grep -v "^WARNING\|^I0000\|^W0000" | tee "$out/probe.log"
 fi
 run=/tmp/run_paper

@@ -1,19 +1,20 @@
 """Where one RL step's time goes on a GPU: variants of the step and a kernel profile.
 
     python benchmarks/probe_step.py [--config configs/paper.yaml] [--set KEY=VALUE]
-        [--naive ours masked dense aligned] [--chunk] [--unpatched] [--profile] [--checkpoint]
+        [--naive ours masked dense unaligned] [--chunk] [--before] [--profile] [--checkpoint]
         [--json PATH]
 
 Rows (all on the config's 40 runs):
 - ``update:<variant>``: the vmapped DDPG update alone inside ``lax.scan`` (the brief's
-  naive probe, ``bench_train.bench_naive``), as shipped (``ours``), with the learn mask traced (``masked``), with
-  a plain Dense layer's separate bias (``dense``), and with the folded bias padded to
-  8 columns (``aligned``: K = 520 instead of 513).
+  naive probe, ``bench_train.bench_naive``): as shipped (``ours``: on a GPU the folded
+  bias matrix is multiplied with its zero pad rows, K = 520), with the learn mask traced
+  (``masked``), with a plain Dense layer's separate bias (``dense``), and with the CPU's
+  product [x, 1] @ W[:513] (``unaligned``, what the GPU ran before).
 - ``chunk``: the full training chunk (µs per loop step), with a digest of its results
   (final state and metrics): run it in two processes with APFJAX_CACHE_DIR= (no
   compile cache) to see whether a fresh compile reproduces the numbers bitwise.
-  ``--unpatched`` adds ``chunk:mjx-unpatched``: the same with MJX's own quaternion
-  helper instead of ``envs/_mjx_patches.py`` (the before/after of that patch).
+  ``--before`` adds ``chunk:before``: the same with MJX's own quaternion helper instead
+  of ``envs/_mjx_patches.py`` and the unaligned product (the step as it was before both).
 - ``--profile``: that chunk under jax.profiler; the GPU kernels per loop step, the time
   the GPU was busy per step against the wall time per step, and the kernels that
   take the most time. XLA_FLAGS decide command buffers, determinism and so on, so
@@ -48,35 +49,18 @@ from apfjax import config, io_utils, networks  # noqa: E402
 from bench_train import _compile_chunk, bench_naive  # noqa: E402  (same folder)
 
 
-class AlignedAffine(nn.Module):
-    """``networks.Affine`` with [x, 1] padded by zero columns to a multiple of 8
-    (K = 513 -> 520) and W by as many zero rows (they get zero gradients and stay zero):
-    aligned rows for the GPU's tensor-core GEMMs."""
-
-    features: int
-
-    @nn.compact
-    def __call__(self, x):
-        k = x.shape[-1] + 1
-        pad = -k % 8
-        w = self.param("w", lambda key, shape: jnp.concatenate(
-            [networks._affine_init(key, (k, shape[1])), jnp.zeros((pad, shape[1]))]), (k + pad, self.features))
-        extra = [jnp.ones(x.shape[:-1] + (1,), x.dtype), jnp.zeros(x.shape[:-1] + (pad,), x.dtype)]
-        return jnp.concatenate([x] + extra, axis=-1) @ w
-
-
 def bench_update(cfg, variant: str) -> dict:
     """The vmapped DDPG update alone (``bench_train.bench_naive``) with ``variant``'s layer."""
-    saved = networks.Affine
+    saved = networks.Affine, networks._padded_product
     if variant == "dense":
         networks.Affine = lambda features: nn.Dense(features)  # noqa: E731
-    elif variant == "aligned":
-        networks.Affine = AlignedAffine
+    elif variant == "unaligned":
+        networks._padded_product = lambda: False  # [x, 1] @ W[:in + 1], K = 513: the CPU's product
     try:
         n_runs = len(cfg.train.agents) * cfg.train.seeds
         r = bench_naive(cfg, n_runs, cfg.train.matmul_precision, masked=variant == "masked")
     finally:
-        networks.Affine = saved
+        networks.Affine, networks._padded_product = saved
     return {"what": f"update:{variant}", "runs": n_runs, "us_per_step": r["us_per_step"], "compile_s": r["compile_s"]}
 
 
@@ -176,11 +160,11 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--chunk", action="store_true", help="time a training chunk")
-    p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense aligned")
+    p.add_argument("--naive", nargs="*", default=[], help="update variants: ours masked dense unaligned")
     p.add_argument("--profile", action="store_true", help="profile the chunk")
     p.add_argument("--checkpoint", action="store_true", help="time a checkpoint of the chunk's state")
-    p.add_argument("--unpatched", action="store_true",
-                   help="also time the chunk with MJX's own axis_angle_to_quat (envs/_mjx_patches.py)")
+    p.add_argument("--before", action="store_true",
+                   help="also time the chunk without the MJX patch and with the unaligned product")
     p.add_argument("--label", default="")
     p.add_argument("--json")
     args = p.parse_args(argv)
@@ -189,15 +173,17 @@ def main(argv=None) -> int:
     if args.chunk or args.profile or args.checkpoint:
         row, state = bench_chunk(cfg, args.episodes, args.profile)
         rows.append(row)
-        if args.unpatched:
+        if args.before:
             from envs import _mjx_patches
 
             _mjx_patches.uninstall()
+            saved, networks._padded_product = networks._padded_product, lambda: False
             try:
                 old, _ = bench_chunk(cfg, args.episodes, args.profile)
             finally:
                 _mjx_patches.install()
-            rows.append({**old, "what": "chunk:mjx-unpatched"})
+                networks._padded_product = saved
+            rows.append({**old, "what": "chunk:before"})
         if args.checkpoint:
             rows.append(bench_checkpoint(state))
     flags = os.environ.get("XLA_FLAGS", "")

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import apf, config, hparams, replay
+from apfjax import apf, config, hparams, networks, replay
 from apfjax import trajectory_queue as tq
 from apfjax.agents import ddpg
 from apfjax.networks import Potential
@@ -168,23 +168,26 @@ def test_shaping_is_gamma_phi_next_minus_phi():
 
 
 def _mlp(p, x):
-    """numpy one-hidden-layer ReLU MLP on our layout (each layer's W = [kernel; bias]);
-    returns the output and the hidden pre-activation."""
+    """numpy one-hidden-layer ReLU MLP on our layout (each layer's W = [kernel; bias;
+    zero rows up to a multiple of 8]); returns the output and the hidden pre-activation."""
     w0, w1 = p["Affine_0"]["w"], p["Affine_1"]["w"]
-    pre = x @ w0[:-1] + w0[-1]
-    return np.maximum(pre, 0) @ w1[:-1] + w1[-1], pre
+    n0, n1 = x.shape[1], w0.shape[1]
+    pre = x @ w0[:n0] + w0[n0]
+    return np.maximum(pre, 0) @ w1[:n1] + w1[n1], pre
 
 
 def _mlp_backward(p, x, pre, dout):
-    """Gradients of sum(dout * out) w.r.t. params and input."""
+    """Gradients of sum(dout * out) w.r.t. params and input (zero on the pad rows)."""
     w0, w1 = p["Affine_0"]["w"], p["Affine_1"]["w"]
+    n0, n1 = x.shape[1], w0.shape[1]
     h = np.maximum(pre, 0)
-    dpre = (dout @ w1[:-1].T) * (pre > 0)
+    dpre = (dout @ w1[:n1].T) * (pre > 0)
+    pad = lambda g, w: np.vstack([g, np.zeros((w.shape[0] - g.shape[0], w.shape[1]))])  # noqa: E731
     grads = {
-        "Affine_0": {"w": np.vstack([x.T @ dpre, dpre.sum(0)])},
-        "Affine_1": {"w": np.vstack([h.T @ dout, dout.sum(0)])},
+        "Affine_0": {"w": pad(np.vstack([x.T @ dpre, dpre.sum(0)]), w0)},
+        "Affine_1": {"w": pad(np.vstack([h.T @ dout, dout.sum(0)]), w1)},
     }
-    return grads, dpre @ w0[:-1].T
+    return grads, dpre @ w0[:n0].T
 
 
 def _adam_first_step(p, g, lr, b1=0.9, b2=0.999, eps=1e-8):
@@ -251,6 +254,37 @@ def test_one_ddpg_update_matches_hand_computed_reference():
     jax.tree.map(close, P(new.actor), actor_new)
     jax.tree.map(close, P(new.target_critic), _tree(lambda t, p: (1 - tau) * t + tau * p, t_critic, critic_new))
     jax.tree.map(close, P(new.target_actor), _tree(lambda t, p: (1 - tau) * t + tau * p, t_actor, actor_new))
+    # the GEMM-alignment rows (networks.padded_rows) start and stay exactly zero
+    inputs = {"actor": (obs_size, 5), "critic": (obs_size + act_size, 4)}
+    # (the target critic's pad rows were made non-zero above, on purpose for the targets)
+    for name, params in [("actor", new.actor), ("critic", new.critic), ("actor", new.target_actor)]:
+        for n_in, layer in zip(inputs[name], params["params"]["MLP_0"].values()):
+            w = np.asarray(layer["w"])
+            assert w.shape[0] == networks.padded_rows(n_in) == 8
+            assert np.any(w[n_in]) and not np.any(w[n_in + 1:]), "bias row trained, pad rows exactly zero"
+
+
+def test_padded_product_equals_sliced_product(monkeypatch):
+    """What a GPU computes ([x, 1, 0...] @ W) against what the CPU computes
+    ([x, 1] @ W[:in + 1]), forward and gradient, on the same parameters."""
+    net = networks.MLP((12,), 3)
+    x = jax.random.normal(jax.random.PRNGKey(1), (5, 9))
+    params = net.init(jax.random.PRNGKey(0), x)
+    layers = params["params"]
+    for name, n_in in (("Affine_0", 9), ("Affine_1", 12)):  # a non-zero bias row, zero pad rows
+        w = layers[name]["w"]
+        assert w.shape[0] == networks.padded_rows(n_in) == 16
+        layers[name]["w"] = w.at[n_in].set(0.1).at[n_in + 1:].set(0.0)
+
+    def loss(p):
+        return jnp.sum(jnp.sin(net.apply(p, x)))
+
+    with jax.default_matmul_precision("highest"):
+        sliced = jax.value_and_grad(loss)(params)
+        monkeypatch.setattr(networks, "_padded_product", lambda: True)
+        padded = jax.value_and_grad(loss)(params)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6),
+                 sliced, padded)
 
 
 def test_exploration_modes():
