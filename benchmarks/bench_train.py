@@ -153,8 +153,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     cfg = config.load(args.config, config.parse_overrides(args.set))
     n_runs = len(cfg.train.agents) * cfg.train.seeds
+    precisions = args.precisions or [cfg.train.matmul_precision]
     rows = []
-    for precision in args.precisions or [cfg.train.matmul_precision]:
+    for precision in precisions:
         if args.naive:
             rows.append(bench_naive(cfg, n_runs, precision))
             print(json.dumps(rows[-1]), flush=True)
@@ -162,7 +163,7 @@ def main(argv=None) -> int:
             rows.append(bench_chunk(cfg, args.episodes, precision, args.repeats))
             print(json.dumps(rows[-1]), flush=True)
     if args.check:
-        rows.append(check_reproducible(cfg, args.episodes, (args.precisions or [cfg.train.matmul_precision])[0]))
+        rows.append(check_reproducible(cfg, args.episodes, precisions[0]))
         print(json.dumps(rows[-1]), flush=True)
     flags = os.environ.get("XLA_FLAGS", "")
     print(f"\nXLA_FLAGS: {flags}\n")

@@ -758,18 +758,19 @@ def test_mjx_patch_matches_mjx(kin):
     qs = jnp.asarray(rng.uniform(URDF_LOW, URDF_HIGH, size=(8, 7)), jnp.float32)
     data0, model = kin.state0.data, kin.env.mjx_model
 
-    def kinematics(q):  # traced anew after each swap (a fresh lambda: no jit cache hit)
-        return br.mjx.kinematics(model, data0.replace(qpos=q))
-
     from mujoco.mjx._src import math as mjx_math
 
-    assert jax.default_backend() != "cpu" or mjx_math.axis_angle_to_quat is _mjx_patches.axis_angle_to_quat
-    unpatched = jax.jit(jax.vmap(lambda q: kinematics(q)))(qs)  # on the CPU the patch defers to MJX
-    mjx_math.axis_angle_to_quat = _mjx_patches.concat_axis_angle_to_quat  # what a GPU runs
-    try:
-        patched = jax.jit(jax.vmap(lambda q: kinematics(q)))(qs)
-    finally:
-        _mjx_patches.install()
+    assert mjx_math.axis_angle_to_quat is _mjx_patches.axis_angle_to_quat  # installed by `import envs`
+
+    def kinematics_with(quat_fn):  # traced anew each time (a fresh lambda: no jit cache hit)
+        mjx_math.axis_angle_to_quat = quat_fn
+        try:
+            return jax.jit(jax.vmap(lambda q: br.mjx.kinematics(model, data0.replace(qpos=q))))(qs)
+        finally:
+            _mjx_patches.install()
+
+    unpatched = kinematics_with(_mjx_patches.original_axis_angle_to_quat())
+    patched = kinematics_with(_mjx_patches.concat_axis_angle_to_quat)  # what a GPU runs
     for name in ("xpos", "xquat", "xmat", "site_xpos", "geom_xpos", "geom_xmat"):
         a, b = np.asarray(getattr(patched, name)), np.asarray(getattr(unpatched, name))
         np.testing.assert_allclose(a, b, rtol=0, atol=5e-7, err_msg=name)
