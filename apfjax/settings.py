@@ -40,9 +40,37 @@ def apply_before_jax() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 
+SOURCE_PARTS = ("apfjax", "envs", "run.py", "pyproject.toml")
+
+
+def source_digest(root: str | None = None) -> str:
+    """sha256 (16 hex digits) over the paths and bytes of the code a run executes:
+    every file under apfjax/ and envs/ (but caches), run.py and pyproject.toml.
+
+    Unlike the git commit it names the tree that actually ran, also in a copy whose
+    git metadata is stale or missing; compare it with this function in a checkout."""
+    import hashlib
+
+    root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    files = []
+    for part in SOURCE_PARTS:
+        top = os.path.join(root, part)
+        if os.path.isfile(top):
+            files.append(part)
+        for folder, dirs, names in os.walk(top):
+            dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+            files += [os.path.relpath(os.path.join(folder, n), root) for n in names if not n.endswith(".pyc")]
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        with open(os.path.join(root, rel), "rb") as f:
+            h.update(rel.encode() + b"\0" + f.read() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def record_command(out_dir: str, argv) -> None:
-    """Write OUT/command.txt: the command line, the git commit and XLA_FLAGS, so the
-    run directory (with its config.yaml) says how to rerun it."""
+    """Write OUT/command.txt: the command line, the git commit, the source digest
+    (``source_digest``) and XLA_FLAGS, so the run directory (with its config.yaml)
+    says how to rerun it and with which code."""
     from apfjax.io_utils import write_text
 
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -58,6 +86,8 @@ def record_command(out_dir: str, argv) -> None:
         "# rerun: python run.py --config " + os.path.join(out_dir, "config.yaml") + " --out NEW_DIR",
         "command: " + " ".join([os.path.basename(sys.executable)] + list(argv)),
         f"commit: {commit}{' (with uncommitted changes)' if dirty else ''}",
+        f"source digest: {source_digest(here)}  (python -c 'from apfjax.settings import source_digest;"
+        " print(source_digest())' in a checkout gives the same for the same code)",
         f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
     ]
     write_text(os.path.join(out_dir, "command.txt"), "\n".join(lines) + "\n")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import config, io_utils, runner
+from apfjax import config, io_utils, runner, settings
 from apfjax.train import train as pure_train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -141,6 +141,25 @@ def test_resume_after_kill_9(smoke_run, tmp_path):
     done = subprocess.run([*cmd, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     _same(full, io_utils.load_metrics(out))
+    with open(os.path.join(out, "command.txt")) as f:
+        assert f"source digest: {settings.source_digest()}" in f.read()
+
+
+def test_source_digest_names_the_code_not_its_caches(tmp_path):
+    root = tmp_path / "tree"
+    for rel, text in {"apfjax/a.py": "x = 1\n", "envs/b.py": "y = 2\n", "run.py": "", "pyproject.toml": ""}.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text)
+    before = settings.source_digest(str(root))
+    (root / "apfjax" / "__pycache__").mkdir()
+    (root / "apfjax" / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0")
+    (root / "notes.txt").write_text("outside the code")
+    assert settings.source_digest(str(root)) == before
+    (root / "envs" / "b.py").write_text("y = 3\n")
+    assert settings.source_digest(str(root)) != before
+    (root / "envs" / "b.py").write_text("y = 2\n")
+    (root / "envs" / "c.py").write_text("")
+    assert settings.source_digest(str(root)) != before
 
 
 def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
