@@ -48,7 +48,7 @@ train:
   seed: 0
   episodes: 2000
   chunk_episodes: 100
-  matmul_precision: highest
+  matmul_precision: tensorfloat32
 report:
   smooth_window: 100
   last_window: 100
