@@ -235,6 +235,7 @@ def test_write_report_end_to_end(tmp_path):
     md = (tmp_path / "report.md").read_text()
     assert "2/3" in md and "0/3" in md and "-19.1" in md and "6/20" in md
     assert fa["criterion"] in md
+    assert "Welch's test takes the seeds as the samples" in md
     for k in ("returns", "last100", "success", "length"):
         assert f"(fig_{k}.png)" in md
 

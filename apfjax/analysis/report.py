@@ -317,7 +317,11 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
         paper_s = f"{paper}/{PAPER['seeds']}" if paper is not None else "—"
         md.append(f"| Failed seeds, {plots.agent_label(a)} | {fa[a]}/{n_seeds} | {paper_s} |")
 
-    md += ["", f"Failure criterion: {fa['criterion']}.", ""]
+    md += ["", f"Failure criterion: {fa['criterion']}.", "",
+           "Student's t is the paper's test: it takes the episodes of the two "
+           "seed-averaged curves as independent samples, so its p-value ignores how "
+           "much the seeds vary and comes out tiny for small, seed-driven differences. "
+           "Welch's test takes the seeds as the samples.", ""]
     if any(fa["seeds"][a] for a in agents):
         md += ["Failed seed indices: " + "; ".join(
             f"{plots.agent_label(a)}: {fa['seeds'][a] or 'none'}" for a in agents) + ".", ""]
