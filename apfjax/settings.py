@@ -40,6 +40,7 @@ def apply_before_jax() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the checkout
 SOURCE_PARTS = ("apfjax", "envs", "run.py", "pyproject.toml")
 
 
@@ -51,7 +52,7 @@ def source_digest(root: str | None = None) -> str:
     git metadata is stale or missing; compare it with this function in a checkout."""
     import hashlib
 
-    root = root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = root or ROOT
     files = []
     for part in SOURCE_PARTS:
         top = os.path.join(root, part)
@@ -73,11 +74,10 @@ def record_command(out_dir: str, argv) -> None:
     says how to rerun it and with which code."""
     from apfjax.io_utils import write_text
 
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
-        commit = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True,
+        commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "HEAD"], capture_output=True, text=True,
                                 timeout=5).stdout.strip() or "unknown"
-        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain"], capture_output=True, text=True,
+        dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain"], capture_output=True, text=True,
                                timeout=5).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit, dirty = "unknown", ""
@@ -86,7 +86,7 @@ def record_command(out_dir: str, argv) -> None:
         "# rerun: python run.py --config " + os.path.join(out_dir, "config.yaml") + " --out NEW_DIR",
         "command: " + " ".join([os.path.basename(sys.executable)] + list(argv)),
         f"commit: {commit}{' (with uncommitted changes)' if dirty else ''}",
-        f"source digest: {source_digest(here)}  (python -c 'from apfjax.settings import source_digest;"
+        f"source digest: {source_digest()}  (python -c 'from apfjax.settings import source_digest;"
         " print(source_digest())' in a checkout gives the same for the same code)",
         f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
     ]

@@ -14,9 +14,4 @@ for mode in ${MODES:-1 autotuned autotuned 0}; do
     --naive ours dense ${NAIVE:-} --profile ${BEFORE:+--before} --label "determinism=$mode" --json "$out/probe_${mode}_$n.json" 2>&1 \
     | grep -v "^WARNING\|^I0000\|^W0000\|Failed to import warp" | tee -a "$out/flags.log"
 done
-grep -h '"what": "chunk"' "$out/flags.log" | python3 -c "
-import json, sys
-for line in sys.stdin:
-    r = json.loads(line)
-    print(r['label'], 'chunk', round(r['us_per_step']), 'us/step', 'digest', r['digest'], 'repeats identical', r['repeats_identical'])
-" | tee -a "$out/flags.log"
+summary=$(grep -h "^summary:" "$out/flags.log"); echo "$summary" | tee -a "$out/flags.log"

@@ -3,18 +3,18 @@
 # profile, the cost of a checkpoint), then the full paper protocol, timed.
 # Files land in $OUT: probe.log, probe.json, run.log, run.tgz (the run directory
 # without its checkpoints). CONFIG picks another config (default configs/paper.yaml);
-# PROBE=0 skips the probe.
+# PROBE=0 skips the probe; SETS adds run.py arguments (e.g. "--set agent.actor_lr=0.001").
 set -u
 cfg=${CONFIG:-configs/paper.yaml}
 out=${OUT:-/tmp/gpu_session}; mkdir -p "$out"
 if [ "${PROBE:-1}" != 0 ]; then
-  python3 benchmarks/probe_step.py --config "$cfg" --naive ours masked dense unaligned --profile --checkpoint \
+  python3 benchmarks/probe_step.py --config "$cfg" ${SETS:-} --naive ours masked dense unaligned --profile --checkpoint \
     --json "$out/probe.json" 2>&1 | grep -v "^WARNING\|^I0000\|^W0000" | tee "$out/probe.log"
 fi
 run=/tmp/run_paper
 t0=$(date +%s.%N)
 # its own compile cache, so that the quoted time includes a cold compile
-APFJAX_CACHE_DIR=/tmp/jaxcache_run python3 run.py --config "$cfg" --out $run > "$out/run.log" 2>&1
+APFJAX_CACHE_DIR=/tmp/jaxcache_run python3 run.py --config "$cfg" ${SETS:-} --out $run > "$out/run.log" 2>&1
 echo "rc=$? run.py wall incl. startup, compile and report: $(python3 -c "print(round($(date +%s.%N) - $t0, 1))") s" | tee -a "$out/run.log"
 cat $run/run_info.json | tee -a "$out/run.log"
 tar czf "$out/run.tgz" --exclude=checkpoints -C /tmp run_paper

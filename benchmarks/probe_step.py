@@ -201,6 +201,11 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"| {r['what']} | {r['us_per_step']:.0f} | {r['compile_s']:.1f} | "
               f"{r.get('kernels_per_step', float('nan')):.0f} | {r.get('gpu_busy_us_per_step', float('nan')):.0f} |")
+    for r in rows:  # one greppable line per chunk, for the scripts that compare processes
+        if "digest" in r:
+            print(f"summary: {args.label} {r['what']} {r['us_per_step']:.0f} us/step, "
+                  f"{r.get('kernels_per_step', float('nan')):.0f} kernels, digest {r['digest']}, "
+                  f"repeats identical {r['repeats_identical']}")
     if args.json:
         io_utils.write_json(args.json, rows)
     return 0
