@@ -81,6 +81,9 @@ class TrainConfig:
     seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
+    compaction: tuple = _f((0.5, 0.25), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
+                                             "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
+                                             "that size (same numbers, fewer masked updates); [] = off")
     matmul_precision: str = _f("tensorfloat32", choices=("highest", "tensorfloat32", "default"),
                                doc="GPU matmuls: tf32 (TensorFlow's default, as in the authors' code) or highest = "
                                    "full fp32; the CPU computes fp32 either way")
@@ -157,7 +160,12 @@ def _check_type(key: str, value, type_str) -> None:
     if not isinstance(value, expected):
         raise ConfigError(f"{key}={value!r} must be of type {type_str}")
     if str(type_str) == "tuple":
-        if key == "train.agents":
+        if key == "train.compaction":
+            ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1 for v in value)
+            if not ok or any(b >= a for a, b in zip(value, value[1:])):
+                raise ConfigError(f"{key}={list(value)!r} must be a list of strictly decreasing fractions in (0, 1), "
+                                  "e.g. [0.5, 0.25], or [] for no compaction")
+        elif key == "train.agents":
             if not value or any(a not in AGENT_NAMES for a in value) or len(set(value)) != len(value):
                 raise ConfigError(f"{key}={list(value)!r}: each entry must be one of {list(AGENT_NAMES)}, no repeats")
         elif not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):

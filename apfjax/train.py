@@ -6,12 +6,17 @@ and one set of hyperparameters. All runs advance episode by episode together:
   episode = reset all worlds
             → lax.while_loop over steps while any run's episode is live
               (act, env step, shape, store, DDPG update: masked per run)
+              once few runs are live, it goes on with a gathered sub-batch of
+              them (``train.compaction``; see ``compaction.py``)
             → per run: trajectory into the queue, one APF update
   chunk   = lax.scan over episodes (one jitted call; the runner checkpoints between)
 
 Random keys are derived from (run key, episode, step) rather than carried, so a
 run's numbers do not depend on how long the other runs in its batch kept the loop
-alive: a run gives the same results alone, batched, or sharded over devices.
+alive. Without compaction a run gives bitwise the same results alone, batched, or
+sharded over devices on the CPU. Compaction steps a run at another row of another
+batch size, which XLA may round differently in the last bit, so with it the numbers
+are still reproducible but depend on the batch they ran in.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 import envs
-from apfjax import agents, apf, replay
+from apfjax import agents, apf, compaction, replay
 from apfjax import trajectory_queue as tq
 from apfjax.config import Config
 from apfjax.hparams import HyperParams
@@ -61,6 +66,7 @@ class EpisodeMetrics(NamedTuple):
 
 class _StepCarry(NamedTuple):
     t: jax.Array
+    k_steps: jax.Array  # (R, 2) per-run key of the episode's steps
     runs: RunState
     env_state: Any
     traj: jax.Array  # (R, T + 1, Z) potential states of the episode
@@ -72,6 +78,8 @@ class _StepCarry(NamedTuple):
     learn_steps: jax.Array
     critic_loss: jax.Array
     actor_loss: jax.Array
+
+
 
 
 class Train(NamedTuple):
@@ -156,7 +164,7 @@ def make_train(cfg: Config) -> Train:
         traj = jnp.zeros((n, horizon + 1, dim), jnp.int32).at[:, 0].set(z_of(env_state.obs))
         zeros = jnp.zeros((n,), jnp.float32)
         carry = _StepCarry(
-            jnp.zeros((), jnp.int32), runs, env_state, traj, jnp.ones((n,), bool), dict(env_state.metrics),
+            jnp.zeros((), jnp.int32), k_steps, runs, env_state, traj, jnp.ones((n,), bool), dict(env_state.metrics),
             zeros, zeros, jnp.zeros((n,), jnp.int32), jnp.zeros((n,), jnp.int32), zeros, zeros,
         )
 
@@ -164,7 +172,7 @@ def make_train(cfg: Config) -> Train:
             return (c.t < horizon) & jnp.any(c.active)
 
         def step_all(c: _StepCarry):
-            keys = jax.vmap(jax.random.fold_in, (0, None))(k_steps, c.t)
+            keys = jax.vmap(jax.random.fold_in, (0, None))(c.k_steps, c.t)
             runs, env_state, z_next, reward, shaped, learn, info = jax.vmap(step_run)(
                 c.runs, c.env_state, c.active, keys
             )
@@ -174,6 +182,7 @@ def make_train(cfg: Config) -> Train:
             row = jnp.where(on[:, None], z_next, c.traj[:, c.t + 1])
             return _StepCarry(
                 t=c.t + 1,
+                k_steps=c.k_steps,
                 runs=runs,
                 env_state=env_state,
                 traj=jax.lax.dynamic_update_index_in_dim(c.traj, row, c.t + 1, axis=1),
@@ -187,7 +196,11 @@ def make_train(cfg: Config) -> Train:
                 actor_loss=c.actor_loss + jnp.where(learn, info["actor_loss"], 0.0),
             )
 
-        c = jax.lax.while_loop(live, step_all, carry)
+        # The queue is not used by a step: keep it out of the loop (and its gathers).
+        queues = runs.queue
+        carry = carry._replace(runs=runs._replace(queue=None))
+        c = compaction.step_until_done(carry, step_all, live, compaction.sizes(n, cfg.train.compaction))
+        c = c._replace(runs=c.runs._replace(queue=queues))
         chex.assert_shape(c.traj, (n, horizon + 1, dim))
 
         def finish(run: RunState, traj, length, ret, key):

@@ -42,6 +42,7 @@ train:
   seed: 0
   episodes: 2000
   chunk_episodes: 100
+  compaction: [0.5, 0.25]     # once <= 50% (then 25%) of the runs are live, step only those
   matmul_precision: tensorfloat32  # GPU only (the CPU computes fp32 either way); TensorFlow's
                                    # default on Ampere+, so what the authors' code would use there
 report:
