@@ -20,6 +20,7 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def sizes(n_runs: int, fractions: tuple) -> tuple:
@@ -66,10 +67,12 @@ def step_until_done(carry, step: Callable, live: Callable, sub_sizes: tuple):
     carry: (R, ...) per run, see the module docstring. step, live: as for
     ``lax.while_loop``, and valid for any batch size. Returns the carry as the plain
     while loop would, up to the rounding of a run stepped in a smaller batch."""
-    fits = sub_sizes[0] if sub_sizes else 0
-    carry = jax.lax.while_loop(lambda c: live(c) & (jnp.sum(c.active) > fits), step, carry)
     if not sub_sizes:
-        return carry
+        # the bare condition: extra terms in it change how XLA:CPU fuses the body,
+        # and with that the last bit of a run's numbers
+        return jax.lax.while_loop(live, step, carry)
+    fits = sub_sizes[0]
+    carry = jax.lax.while_loop(lambda c: live(c) & (jnp.sum(c.active) > fits), step, carry)
 
     def compact(c):
         rows = live_rows(c.active, fits)
@@ -78,3 +81,17 @@ def step_until_done(carry, step: Callable, live: Callable, sub_sizes: tuple):
         return put_runs(c, rows, keep, sub)
 
     return jax.lax.cond(live(carry), compact, lambda c: c, carry)
+
+
+def rows_stepped(lengths: np.ndarray, sub_sizes: tuple) -> np.ndarray:
+    """Host-side account of the work: lengths (R, E) steps taken per run and episode
+    -> (E,) rows stepped per episode, i.e. the sum over the episode's loop steps of the
+    batch size in use (R, or the smallest of ``sub_sizes`` that holds the live runs)."""
+    lengths = np.asarray(lengths)
+    n, horizon = lengths.shape[0], int(lengths.max(initial=0))
+    t = np.arange(horizon)[:, None, None]
+    live = (lengths[None] > t).sum(axis=1)  # (T, E) live runs at the start of each step
+    batch = np.full(live.shape, n)
+    for size in sub_sizes:
+        batch = np.where(live <= size, np.minimum(batch, size), batch)
+    return np.where(live > 0, batch, 0).sum(axis=0)

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 import yaml
 
-from apfjax import checkpoint, config, io_utils, parallel, settings
+from apfjax import checkpoint, compaction, config, io_utils, parallel, settings
 from apfjax.experiment import Layout, make_layout, run_inputs
 from apfjax.train import EpisodeMetrics, make_train
 
@@ -164,10 +164,18 @@ def train_points(
     per_episode = metrics["length"][:n_runs].max(axis=0).astype(np.int64)
     first_end = min(start_done + chunk, done)
     later_steps = int(per_episode[first_end:done].sum())
+    lengths = metrics["length"][:, start_done:done].astype(np.int64)
+    shard = n_padded // parallel.n_devices(mesh)
+    sub_sizes = compaction.sizes(shard, cfg0.train.compaction)
+    rows = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum()) for d in range(0, n_padded, shard))
     info = {
         "wall_s": wall,
         "first_chunk_s_incl_compile": compile_s,
         "loop_steps": int(per_episode[start_done:done].sum()),
+        # RL steps the runs took, and run-steps computed (a masked run counts, one
+        # outside a compacted sub-batch does not): their ratio is the work that is not wasted
+        "run_steps_taken": int(lengths[:n_runs].sum()),
+        "run_steps_computed": rows,
         "us_per_loop_step_after_first_chunk": (
             (wall - compile_s) / later_steps * 1e6 if later_steps and compile_s is not None else None),
         "episodes_done": done,

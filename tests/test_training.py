@@ -59,8 +59,11 @@ def test_smoke_run_files_and_shapes(smoke_cfg, smoke_run):
 
 
 def test_smoke_metrics_obey_the_task_rules(smoke_cfg, smoke_run):
-    _, m = smoke_run
-    limit = smoke_cfg.env.max_steps
+    _check_task_rules(smoke_cfg, smoke_run[1])
+
+
+def _check_task_rules(cfg, m):
+    limit = cfg.env.max_steps
     ret, length = m["env_return"], m["length"].astype(int)
     success, collision, dist = m["success"].astype(bool), m["collision"].astype(bool), m["final_distance"]
     assert np.all((length >= 1) & (length <= limit))
@@ -102,6 +105,34 @@ def test_apf_updates_once_per_episode_when_the_queue_allows(smoke_cfg, smoke_run
         want = _expected_apf_updates(m["env_return"][1, s], smoke_cfg.apf.queue_capacity, smoke_cfg.apf.min_trajectories)
         np.testing.assert_array_equal(m["apf_updates"][1, s], want)
     assert m["apf_updates"][1, :, -1].min() > 0
+
+
+def _first_compacted_episode(length: np.ndarray, sub_size: int) -> int:
+    """The first episode in which the live runs came to fit in ``sub_size`` rows while
+    some were still live: its runs' lengths, sorted, drop below the longest one at
+    rank sub_size."""
+    per_episode = np.sort(length.reshape(-1, length.shape[-1]), axis=0)[::-1]
+    compacted = per_episode[sub_size] < per_episode[0]
+    return int(np.argmax(compacted)) if compacted.any() else -1
+
+
+def test_compaction_trains_by_the_same_rules(smoke_cfg, smoke_run, tmp_path):
+    """The smoke experiment with compaction (4 runs: sub-batches of 2, then 1). Its
+    numbers follow the task and queue rules, and they equal the uncompacted run's
+    bitwise up to the first episode that compacts. From there XLA:CPU may round a run
+    in the last bit differently at another row of a smaller batch, and the runs diverge
+    as RL runs do (``test_compaction.py`` checks the mechanism exactly)."""
+    _, plain = smoke_run
+    cfg = smoke_cfg.replace(**{"train.compaction": [0.5, 0.25]})
+    m = runner.train(cfg, str(tmp_path / "compact"), progress=False)
+    _check_task_rules(cfg, m)
+    for s in range(cfg.train.seeds):
+        want = _expected_apf_updates(m["env_return"][1, s], cfg.apf.queue_capacity, cfg.apf.min_trajectories)
+        np.testing.assert_array_equal(m["apf_updates"][1, s], want)
+    first = _first_compacted_episode(m["length"], 2)
+    assert 0 <= first < 5, first  # the test must exercise compaction
+    _same({k: v[..., : first] for k, v in plain.items()}, {k: v[..., : first] for k, v in m.items()})
+    assert _first_compacted_episode(plain["length"], 2) == first
 
 
 def test_same_seed_same_numbers_and_other_seed_differs(smoke_cfg, smoke_run, tmp_path):
