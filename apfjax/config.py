@@ -81,7 +81,7 @@ class TrainConfig:
     seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
-    compaction: tuple = _f((0.5, 0.25), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
+    compaction: tuple = _f((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
                                              "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
                                              "that size (same numbers, fewer masked updates); [] = off")
     matmul_precision: str = _f("tensorfloat32", choices=("highest", "tensorfloat32", "default"),

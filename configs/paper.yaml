@@ -42,7 +42,8 @@ train:
   seed: 0
   episodes: 2000
   chunk_episodes: 100
-  compaction: [0.5, 0.25]     # once <= 50% (then 25%) of the runs are live, step only those
+  compaction: []              # opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live, step
+                              # only those (not yet timed on a GPU; see the README)
   matmul_precision: tensorfloat32  # GPU only (the CPU computes fp32 either way); TensorFlow's
                                    # default on Ampere+, so what the authors' code would use there
 report:

@@ -20,7 +20,6 @@ train:
   seeds: 2
   episodes: 20
   chunk_episodes: 10
-  compaction: []   # off: keeps a run's numbers independent of its batch (the sharding tests check it)
 report:
   smooth_window: 5
   last_window: 5
