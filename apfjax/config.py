@@ -82,8 +82,9 @@ class TrainConfig:
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
     compaction: tuple = _f((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
-                                             "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
-                                             "that size (same numbers, fewer masked updates); [] = off")
+                                   "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
+                                   "that size (fewer masked updates; the same numbers up to last-bit rounding, "
+                                   "see compaction.py); [] = off")
     matmul_precision: str = _f("tensorfloat32", choices=("highest", "tensorfloat32", "default"),
                                doc="GPU matmuls: tf32 (TensorFlow's default, as in the authors' code) or highest = "
                                    "full fp32; the CPU computes fp32 either way")

@@ -80,8 +80,6 @@ class _StepCarry(NamedTuple):
     actor_loss: jax.Array
 
 
-
-
 class Train(NamedTuple):
     """init(keys (R, 2), hp (R,), apf_on (R,)) -> RunState with a leading (R,) axis.
     run_chunk(runs, n_episodes) -> (runs, EpisodeMetrics of shape (n_episodes, R)).

@@ -41,14 +41,11 @@ def _toy(lengths) -> Toy:
     return Toy(jnp.zeros((), jnp.int32), lengths > 0, lengths, zeros, zeros)
 
 
-def _model_computed(lengths, sub_sizes):
-    """Per run, the steps it is computed in a batch and kept: the batch shrinks to the
-    live runs plus finished padding rows (both in run order) whenever the live ones fit
-    in the next size, and what the padding rows compute there is never written back."""
-    return _model(lengths, sub_sizes)[0]
-
-
 def _model(lengths, sub_sizes):
+    """(per run, the steps it is computed in a batch and kept; rows stepped in all).
+    The batch shrinks to the live runs plus finished padding rows (both in run order)
+    whenever the live ones fit in the next size, and what the padding rows compute
+    there is never written back."""
     lengths = list(lengths)
     batch, levels, computed, padding = list(range(len(lengths))), list(sub_sizes), [0] * len(lengths), set()
     rows = 0
@@ -98,7 +95,7 @@ def test_step_until_done_equals_the_plain_loop_and_skips_finished_runs(seed, fra
     compact = jax.jit(lambda c: compaction.step_until_done(c, _toy_step, _toy_live, sub_sizes))(_toy(lengths))
     for name in ("t", "active", "remaining", "total"):
         np.testing.assert_array_equal(getattr(compact, name), getattr(plain, name), err_msg=name)
-    np.testing.assert_array_equal(compact.computed, _model_computed(lengths, sub_sizes))
+    np.testing.assert_array_equal(compact.computed, _model(lengths, sub_sizes)[0])
     assert compact.computed.sum() <= plain.computed.sum()
 
 
