@@ -1,0 +1,5 @@
+"""``python -m apfjax``: the command line (see ``apfjax/cli.py``)."""
+
+from apfjax.cli import main
+
+raise SystemExit(main())
