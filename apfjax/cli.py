@@ -1,97 +1,275 @@
 """apfjax command line.
 
   python run.py [train] [--config FILE] [--set key=value ...] [--out DIR] [--resume]
-  python run.py report OUT
-  python run.py sweep FILE [--out DIR] [--resume]
+  python run.py report RUN_DIR
+  python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
+  python run.py sweep FILE [--set key=value ...] [--points 0,3] [--out DIR] [--resume]
 
-Without --config, ``train`` runs the paper experiment (configs/paper.yaml).
+Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
+--resume and no --config, it continues the run in --out with its own config.yaml.
+A refused command (exit status 2, one line naming what is wrong) writes nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 import time
+from typing import Callable, NamedTuple
 
 import envs  # noqa: F401  (sets the XLA:CPU flag before JAX starts)
 from apfjax import settings
+from apfjax.errors import UserError
 
 HERE = settings.ROOT
+PAPER = os.path.join(HERE, "configs", "paper.yaml")
+SMOKE = os.path.join("configs", "smoke.yaml")
+CPU_WARN_RUN_STEPS = 10**6  # runs x episodes x max_steps above which a CPU run takes hours
 
 settings.apply_before_jax()
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (and exit status 2, as argparse has)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class Command(NamedTuple):
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace, list], int]
+
+
+COMMANDS: dict[str, Command] = {}
+
+
+def command(name: str, help: str, add_arguments: Callable):
+    """Register ``run(args, argv) -> exit status`` as subcommand ``name``."""
+    def register(run):
+        COMMANDS[name] = Command(help, add_arguments, run)
+        return run
+    return register
+
+
+def _say(message: str) -> None:
+    print(f"[apfjax] {message}", file=sys.stderr, flush=True)
+
+
+def _run_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field (numbers such as 1e-3 are numbers)")
     p.add_argument("--out", help="output directory")
-    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out: the same config, but for report.* and a larger train.episodes")
     p.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _check_devices(n: int | None) -> int:
+    import jax
+
+    available = len(jax.devices())
+    if n is not None and not 1 <= n <= available:
+        raise UserError(f"--devices {n} is not allowed; allowed: 1..{available} ({jax.default_backend()})")
+    return available if n is None else n
+
+
+def _stamp() -> str:
+    return time.strftime("%Y%m%d-%H%M%S")
+
+
+# ---------------------------------------------------------------------------- train
+def _train_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", default=None, help="config file (default: configs/paper.yaml, or with --resume "
+                                                  "the run's own config.yaml)")
+    p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    _run_flags(p)
+
+
+def _cpu_warning(cfg) -> None:
+    import jax
+
+    runs = len(cfg.train.agents) * cfg.train.seeds
+    if jax.default_backend() == "cpu" and runs * cfg.train.episodes * cfg.env.max_steps > CPU_WARN_RUN_STEPS:
+        _say(f"warning: no GPU found; this protocol ({runs} runs x {cfg.train.episodes} episodes) takes hours on "
+             f"the CPU (for a quick check: python run.py --config {SMOKE}); continuing")
+
+
+def _devices_note(out: str, n_devices: int) -> None:
+    from apfjax import runner
+
+    before = runner.previous_devices(out)
+    if before is not None and before != n_devices:
+        _say(f"note: this run used {before} device(s) so far and continues on {n_devices}; on a GPU that can "
+             "change its numbers (on the CPU they stay bitwise equal)")
+
+
+@command("train", "train DDPG and APF-DDPG (the default command)", _train_arguments)
+def cmd_train(args, argv) -> int:
+    from apfjax import config, runner
+
+    overrides = config.parse_overrides(args.set)
+    if args.resume and not args.out:
+        raise UserError("--resume needs --out DIR (the run directory to continue)")
+    if args.resume and args.config is None:
+        runner.check_writable(args.out)
+        if not os.path.exists(os.path.join(args.out, "config.yaml")):
+            raise UserError(f"--resume: {args.out} holds no run (no config.yaml); allowed: a run directory "
+                            "with checkpoints")
+        cfg = runner.read_run_config(args.out).replace(**overrides)
+    else:
+        cfg = config.load(args.config or PAPER, overrides)
+    n_devices = _check_devices(args.devices)
+    out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
+    plan = runner.prepare(cfg, out, args.resume)
+    if args.resume:
+        _devices_note(out, n_devices)
+    if plan.finished:
+        runner.finish_without_training(plan, argv)
+        _say(f"{out}: all {plan.start} episodes are done; nothing to train")
+    else:
+        _cpu_warning(cfg)
+        t0 = time.time()
+        try:
+            runner.run_plans([plan], argv=argv, progress=not args.quiet, n_devices=args.devices)
+        except runner.Interrupted as stop:
+            if stop.episodes_saved is None and not args.resume:
+                _say(f"interrupted before the first checkpoint; nothing was written. Start again with: {_cmd(argv)}")
+            else:
+                done = stop.episodes_saved if stop.episodes_saved is not None else plan.start
+                _say(f"interrupted; {out} holds a checkpoint at episode {done}. "
+                     f"Resume with: python run.py --out {out} --resume")
+            return 130
+        _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
+    if not args.no_report:
+        _report_one(out, cfg)
+    _summary(out)
+    return 0
+
+
+def _cmd(argv) -> str:
+    return " ".join(["python", *map(str, argv)])
+
+
+def _summary(out: str) -> None:
+    """The run's total time over all its segments, and where its files are."""
+    import json
+
+    try:
+        with open(os.path.join(out, "run_info.json")) as fh:
+            info = json.load(fh)
+        total = (f"{info['episodes_done']} episodes in {info['wall_s']:.1f} s over {info['segments_count']} "
+                 f"segment(s), compile included ({info['compile_s']:.1f} s)")
+    except (OSError, ValueError, KeyError):
+        total = "no run info"
+    print(f"done: {total}; results in {out}/ (report.md, stats.json, metrics.npz, metrics.csv, figures, "
+          "run_info.json, command.txt)")
+
+
+def _report_one(out: str, cfg=None) -> dict:
+    from apfjax import pooling
+
+    pooling.read_metrics(out)
+    from apfjax.analysis.report import write_report
+
+    try:
+        stats = write_report(out)
+    except ValueError as err:  # the data can't be analysed (shapes, NaN): say so in one line
+        raise UserError(f"report {out}: {str(err).splitlines()[0]}") from None
+    _print_stats(stats)
+    print(f"report written to {os.path.join(out, 'report.md')}")
+    return stats
+
+
+def _print_stats(stats: dict) -> None:
+    tt, fails = stats.get("ttest") or {}, stats.get("failures") or {}
+    print(f"t-test ({tt.get('on')}): t={tt.get('t')}, p={tt.get('p')}" if tt else "t-test: unavailable")
+    print("failures: " + ", ".join(f"{a}={fails.get(a)}" for a in stats.get("agents", []) if a in fails))
+    print(f"criterion: {fails.get('criterion')}")
+
+
+# ---------------------------------------------------------------------------- report
+def _report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", help="pool the run directories (one config, other seeds) into this new directory")
+
+
+@command("report", "figures, stats.json and report.md for a run directory, or several pooled", _report_arguments)
+def cmd_report(args, argv) -> int:
+    if len(args.run_dirs) == 1 and not args.out:
+        _report_one(args.run_dirs[0])
+        return 0
+    if not args.out:
+        raise UserError("report with several run directories pools them: it needs --out POOLED")
+    from apfjax import pooling
+
+    stats = pooling.pool(args.run_dirs, args.out, argv)
+    _print_stats(stats)
+    print(f"pooled {len(args.run_dirs)} run directories ({stats.get('seeds')} seeds) into {args.out}/ "
+          "(report.md, stats.json, metrics.npz, config.yaml)")
+    return 0
+
+
+# ---------------------------------------------------------------------------- sweep
+def _sweep_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file")
+    p.add_argument("--points", default=None, help="run only these points (comma-separated numbers, e.g. 0,3)")
+    _run_flags(p)
+
+
+@command("sweep", "run a sweep file (all its points, or --points)", _sweep_arguments)
+def cmd_sweep(args, argv) -> int:
+    from apfjax import config, runner
+    from apfjax.sweep import run_sweep
+
+    overrides = config.parse_overrides(args.set)
+    if args.resume and not args.out:
+        raise UserError("--resume needs --out DIR (the sweep directory to continue)")
+    _check_devices(args.devices)
+    name = os.path.splitext(os.path.basename(args.file))[0]
+    out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
+    try:
+        rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
+                         overrides=overrides, points=args.points, argv=argv)
+    except runner.Interrupted:
+        _say(f"interrupted; points keep their last checkpoints. Resume with: python run.py sweep {out}/sweep.yaml "
+             f"--out {out} --resume")
+        return 130
+    points = len({r["point"] for r in rows})
+    print(f"done: {points} point(s) with results; comparison in {os.path.join(out, 'comparison.md')}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- main
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="apfjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command")
-    t = sub.add_parser("train", help="train DDPG and APF-DDPG (the default command)")
-    t.add_argument("--config", default=os.path.join(HERE, "configs", "paper.yaml"))
-    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
-    t.add_argument("--no-report", action="store_true", help="skip the report at the end")
-    _common(t)
-    r = sub.add_parser("report", help="figures, stats.json and report.md for a run directory")
-    r.add_argument("run_dir")
-    s = sub.add_parser("sweep", help="run a sweep file")
-    s.add_argument("file")
-    _common(s)
+    p = _Parser(prog="apfjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    for name, cmd in COMMANDS.items():
+        cmd.add_arguments(sub.add_parser(name, help=cmd.help))
     return p
 
 
+_WRITE_ERRORS = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENOTDIR, errno.EEXIST)
+
+
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] not in ("train", "report", "sweep", "-h", "--help"):
-        argv = ["train", *argv]
-    args = _parser().parse_args(argv)
-    if args.command == "report":
-        from apfjax.analysis.report import write_report
-
-        stats = write_report(args.run_dir)
-        print(f"report written to {os.path.join(args.run_dir, 'report.md')}")
-        print(f"t-test: {stats.get('ttest')}\nfailures: {stats.get('failures', {}).get('criterion')}")
-        return 0
-
-    from apfjax import config
-
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    if args.command == "sweep":
-        from apfjax.sweep import run_sweep
-
-        if args.resume and not args.out:
-            raise SystemExit("--resume needs --out DIR (the sweep directory to continue)")
-        name = os.path.splitext(os.path.basename(args.file))[0]
-        out = args.out or os.path.join("runs", f"sweep-{name}-{stamp}")
-        rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices)
-        print(f"{len(rows)} rows; comparison in {os.path.join(out, 'comparison.md')}")
-        return 0
-
-    from apfjax import runner
-
+    given = list(sys.argv[1:] if argv is None else argv)
+    args_list = given
+    if not given or given[0] not in (*COMMANDS, "-h", "--help"):
+        args_list = ["train", *given]
+    args = _parser().parse_args(args_list)
+    record = [sys.argv[0] if sys.argv and sys.argv[0] else "run.py", *given]
     try:
-        cfg = config.load(args.config, config.parse_overrides(args.set))
-    except config.ConfigError as err:
-        raise SystemExit(f"config error: {err}") from None
-    if args.resume and not args.out:
-        raise SystemExit("--resume needs --out DIR (the run directory to continue)")
-    out = args.out or os.path.join("runs", f"{cfg.preset}-{stamp}")
-    settings.record_command(out, sys.argv)
-    runner.train(cfg, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices)
-    if not args.no_report:
-        from apfjax.analysis.report import write_report
-
-        stats = write_report(out)
-        fails = stats.get("failures", {})
-        print(f"\nrun directory: {out}")
-        print(f"t-test ({stats['ttest'].get('on')}): t={stats['ttest'].get('t')}, p={stats['ttest'].get('p')}"
-              if stats.get("ttest") else "t-test: unavailable")
-        print("failures: " + ", ".join(f"{a}={fails.get(a)}" for a in cfg.train.agents))
-        print(f"criterion: {fails.get('criterion')}")
-    return 0
-
+        return COMMANDS[args.command].run(args, record)
+    except UserError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        if err.errno not in _WRITE_ERRORS:
+            raise
+        print(f"error: {err.filename or ''}: {err.strerror}; allowed: a path you can write to", file=sys.stderr)
+        return 2

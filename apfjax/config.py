@@ -14,15 +14,56 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import typing
 from dataclasses import dataclass, field
 from typing import Any
 
 import yaml
 
+from apfjax.errors import UserError
 
-class ConfigError(ValueError):
+
+class ConfigError(UserError):
     """A config key or value is not allowed."""
+
+
+class Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that also reads ``1e-3``, ``1E-3`` and ``5e+2`` as floats.
+
+    YAML 1.1 (PyYAML) needs a dot and a signed exponent for a float, so it reads
+    ``1e-3`` as the string '1e-3'; YAML 1.2 and Python read it as a number."""
+
+
+Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"""),
+    list("-+0123456789."),
+)
+
+
+def yaml_load(text):
+    """Parse YAML text (or a stream) with ``Loader``."""
+    return yaml.load(text, Loader=Loader)
+
+
+def read_yaml_file(path: str, what: str = "config file"):
+    """The YAML document in ``path``; a missing file, a directory or malformed YAML
+    raises ``ConfigError`` in one line (naming the file and, for YAML, the line)."""
+    if not os.path.exists(path):
+        raise ConfigError(f"{what} not found: {path}")
+    if os.path.isdir(path):
+        raise ConfigError(f"{what} {path} is a directory; allowed: a YAML file")
+    try:
+        with open(path) as fh:
+            return yaml_load(fh)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError(f"{what} {path}: malformed YAML{where}: {problem}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{what} {path} can't be read: {err}") from None
 
 
 def _f(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open=False, doc=""):
@@ -78,7 +119,7 @@ class APFConfig:
 class TrainConfig:
     agents: tuple = _f(("ddpg", "apf_ddpg"))
     seeds: int = _f(20, low=1)
-    seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
+    seed: int = _f(0, vmap=True, low=0, doc="first seed id: seed i has id seed+i and key fold_in(PRNGKey(0), id)")
     episodes: int = _f(2000, low=1)
     chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
     compaction: tuple = _f((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
@@ -234,6 +275,8 @@ def from_dict(raw: dict) -> Config:
                 value = tuple(value)
             if hints[key] is float and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
+            if hints[key] is int and isinstance(value, float) and value.is_integer():
+                value = int(value)  # 5e+2 for a count
             kwargs[key] = value
         sections[name] = cls(**kwargs)
     return Config(preset=preset, **sections)
@@ -244,10 +287,7 @@ def _read_yaml(path: str, seen: tuple = ()) -> dict:
     path = os.path.abspath(path)
     if path in seen:
         raise ConfigError(f"config 'extends' loops back to {path}")
-    if not os.path.exists(path):
-        raise ConfigError(f"config file not found: {path}")
-    with open(path) as fh:
-        raw = yaml.safe_load(fh) or {}
+    raw = read_yaml_file(path) or {}
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: a config must be a mapping")
     parent = raw.pop("extends", None)
@@ -271,7 +311,10 @@ def parse_overrides(pairs: list[str]) -> dict:
         if "=" not in pair:
             raise ConfigError(f"--set expects key=value, got {pair!r}")
         key, text = pair.split("=", 1)
-        out[key.strip()] = yaml.safe_load(text)
+        try:
+            out[key.strip()] = yaml_load(text)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {pair!r}: the value is not valid YAML") from None
     return out
 
 
@@ -301,6 +344,41 @@ def load(path: str | None = None, overrides: dict | None = None) -> Config:
 
 def dump(cfg: Config) -> str:
     return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+# -------------------------------------------------------------------- comparison
+REPORT_ONLY = tuple(f"report.{f.name}" for f in dataclasses.fields(ReportConfig))
+
+
+def differences(old: Config, new: Config) -> list[tuple[str, Any, Any]]:
+    """(dotted key, old value, new value) for every field that differs, in field order."""
+    a, b = _flat(old), _flat(new)
+    return [(k, a[k], b[k]) for k in a if a[k] != b[k]]
+
+
+def _flat(cfg: Config) -> dict:
+    out = {"preset": cfg.preset}
+    for name in SECTIONS:
+        for f in dataclasses.fields(SECTIONS[name]):
+            out[f"{name}.{f.name}"] = getattr(getattr(cfg, name), f.name)
+    return out
+
+
+def resume_conflicts(old: Config, new: Config) -> list[str]:
+    """What forbids continuing a run of ``old`` with config ``new``, one entry per field
+    (``key: old -> new``). Allowed: report-only fields, and a larger train.episodes
+    (it extends the run). Everything else would mix two configs in one run."""
+    out = []
+    for key, a, b in differences(old, new):
+        if key in REPORT_ONLY or (key == "train.episodes" and b > a):
+            continue
+        note = " (train.episodes may only grow)" if key == "train.episodes" else ""
+        out.append(f"{key}: {_show(a)} -> {_show(b)}{note}")
+    return out
+
+
+def _show(v) -> str:
+    return repr(list(v) if isinstance(v, tuple) else v)
 
 
 def vmappable_fields() -> list[str]:

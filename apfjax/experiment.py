@@ -2,8 +2,11 @@
 
 A *point* is one config (a sweep has several that share a static part). Each run
 gets its hyperparameters from its point, APF on or off from its agent name, and its
-key from (point's ``train.seed``, seed index) only: both agents of a seed share the
-key (common random numbers: same initial networks, same goals).
+key from its *seed id* only: seed index i of a point has id ``train.seed + i``, so a
+run with ``train.seed=s, seeds=n`` holds seeds s..s+n-1, the same seeds as any
+other run whose range covers them (runs of disjoint ranges pool into one with more
+seeds). Both agents of a seed share the key (common random numbers: same initial
+networks, same goals).
 """
 
 from __future__ import annotations
@@ -58,14 +61,14 @@ def make_layout(points: Sequence[Config]) -> Layout:
 def run_inputs(layout: Layout, base_key: jax.Array | None = None):
     """(keys (R, 2) uint32, HyperParams (R,), apf_on (R,) bool) for ``Train.init``.
 
-    A run's key is fold_in(base, seed index), with base = PRNGKey(point's train.seed)
-    unless ``base_key`` is given (it may be traced)."""
+    A run's key is fold_in(base, seed id), seed id = point's train.seed + seed index,
+    with base = PRNGKey(0) unless ``base_key`` is given (it may be traced)."""
     keys, configs, apf_on = [], [], []
     for run in range(layout.n_runs):
         p, agent, seed = layout.index(run)
         cfg = layout.points[p]
-        base = jax.random.PRNGKey(cfg.train.seed) if base_key is None else base_key
-        keys.append(jax.random.fold_in(base, seed))
+        base = jax.random.PRNGKey(0) if base_key is None else base_key
+        keys.append(jax.random.fold_in(base, cfg.train.seed + seed))
         configs.append(cfg)
         apf_on.append(agent.startswith("apf_"))
     return jnp.stack(keys), hparams.stack(configs), jnp.asarray(apf_on)

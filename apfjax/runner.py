@@ -1,30 +1,51 @@
 """Host loop: chunks of jitted episodes, progress, checkpoints, metrics and resume.
 
-``train_points`` runs one or more configs that differ only in vmappable fields as a
-single batch of runs (points × agents × seeds). After every chunk it checks for
-NaN, checkpoints the whole state with orbax and rewrites each point's metrics, so an
-interrupted run resumes (``resume=True``) to the numbers it would have reached.
+A run directory holds one config's runs (agents × seeds): ``config.yaml``,
+``command.txt``, ``checkpoints/``, ``metrics.npz`` (+ ``metrics.csv`` at the end) and
+``run_info.json``. ``prepare`` checks a directory for a new run or a resume and
+reads its newest readable checkpoint, writing nothing; ``run_plans`` then trains one
+or more prepared directories whose configs differ only in vmappable fields as a
+single batch of runs (points × agents × seeds). After every chunk it checks for NaN
+and writes, per directory, a checkpoint, the metrics and the run info; the first of
+these writes is also the first write of the command, so a command stopped before it
+leaves the disk as it was.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
-import platform
+import shutil
+import signal
 import sys
+import threading
 import time
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import jax
 import numpy as np
-import yaml
 
-from apfjax import checkpoint, compaction, config, io_utils, parallel, settings
+from apfjax import checkpoint, compaction, config, io_utils, parallel, provenance
+from apfjax.errors import UserError
 from apfjax.experiment import Layout, make_layout, run_inputs
 from apfjax.train import EpisodeMetrics, make_train
 
 
 class TrainingDiverged(RuntimeError):
     """A loss or return became NaN/inf."""
+
+
+class Interrupted(Exception):
+    """Ctrl-C: training stopped after finishing any checkpoint save under way.
+    ``episodes_saved``: episodes in the newest checkpoint (None if this command saved none)."""
+
+    def __init__(self, episodes_saved: int | None):
+        super().__init__(episodes_saved)
+        self.episodes_saved = episodes_saved
+
+
+def _say(message: str) -> None:
+    print(f"[apfjax] {message}", file=sys.stderr, flush=True)
 
 
 _COMPILED: dict = {}
@@ -40,17 +61,198 @@ def _programs(cfg: config.Config, n_episodes: int, mesh):
     return _COMPILED[key]
 
 
-def _check_out_dir(out_dir: str, cfg: config.Config, resume: bool) -> None:
-    path = os.path.join(out_dir, "config.yaml")
-    if resume and os.path.exists(path):
-        with open(path) as fh:
-            existing = config.from_dict(yaml.safe_load(fh))
-        if existing != cfg:
-            raise config.ConfigError(
-                f"--resume: {path} holds a different config; resume with the same config or use another --out"
-            )
-    os.makedirs(out_dir, exist_ok=True)
-    io_utils.write_text(path, config.dump(cfg))
+# ------------------------------------------------------------------------ checks
+@dataclasses.dataclass
+class Plan:
+    """A run directory checked and ready to train: nothing written yet.
+
+    ``start``: episodes done (0 for a new run); ``state``/``metrics``: the restored
+    checkpoint's arrays, (runs, ...) and (runs, start); ``segments``: run info of the
+    earlier segments; ``stale``: checkpoints newer than ``start`` (unreadable ones),
+    replaced by this segment; ``old_config``: config.yaml as it was (None if new)."""
+
+    cfg: config.Config
+    out: str
+    start: int = 0
+    state: Any = None
+    metrics: dict | None = None
+    segments: list = dataclasses.field(default_factory=list)
+    stale: list = dataclasses.field(default_factory=list)
+    old_config: config.Config | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.start >= self.cfg.train.episodes
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.cfg.train.agents) * self.cfg.train.seeds
+
+
+def read_run_config(run_dir: str) -> config.Config:
+    """The config in ``run_dir/config.yaml`` (a pooled directory's ``pooled_from`` aside)."""
+    raw = config.read_yaml_file(os.path.join(run_dir, "config.yaml"), "run config")
+    if isinstance(raw, dict):
+        raw = {k: v for k, v in raw.items() if k != "pooled_from"}
+    return config.from_dict(raw)
+
+
+def check_writable(path: str) -> None:
+    """Refuse a path that exists as a file, or whose nearest existing folder can't be written."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise UserError(f"--out {path} is a file; allowed: a directory")
+    probe = os.path.abspath(path)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise UserError(f"--out {path}: {probe} is a file; allowed: a path under a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UserError(f"--out {path}: {probe} is not writable; allowed: a directory you can write to")
+
+
+def describe_dir(out: str) -> str:
+    """'DIR holds ...' for refusals: its config and checkpoints."""
+    steps = checkpoint.steps(os.path.join(out, "checkpoints"))
+    ck = f"checkpoints up to episode {steps[-1]}" if steps else "no checkpoint"
+    has_cfg = os.path.exists(os.path.join(out, "config.yaml"))
+    return f"{out} holds a run ({'config.yaml, ' if has_cfg else ''}{ck})" if has_cfg or steps else f"{out} is not empty"
+
+
+def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say) -> Plan:
+    """Check ``out`` for a new run (``resume=False``: missing or empty) or for resuming
+    (the same config but for report fields and a larger ``train.episodes``; at least
+    one checkpoint), and read the newest readable checkpoint. Writes nothing; raises
+    ``UserError`` naming what is wrong."""
+    check_writable(out)
+    if not resume:
+        if os.path.isdir(out) and os.listdir(out):
+            raise UserError(f"{describe_dir(out)}; pass --resume to continue it, or choose another --out")
+        return Plan(cfg, out)
+    if not os.path.isdir(out):
+        raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
+    if not os.path.exists(os.path.join(out, "config.yaml")):
+        raise UserError(f"--resume: {out} holds no run (no config.yaml); allowed: a run directory with checkpoints")
+    old = read_run_config(out)
+    conflicts = config.resume_conflicts(old, cfg)
+    if conflicts:
+        raise UserError(f"--resume: the requested config differs from {out}/config.yaml in "
+                        + "; ".join(conflicts)
+                        + " (allowed to differ: report.* and a larger train.episodes)")
+    ckpt_dir = os.path.join(out, "checkpoints")
+    steps = checkpoint.steps(ckpt_dir)
+    if not steps:
+        raise UserError(f"--resume: {out} has no checkpoint to resume from; delete it or choose another --out "
+                        "to start again")
+    plan = Plan(cfg, out, old_config=old, segments=_segments(out))
+    if steps[-1] >= cfg.train.episodes:  # finished: nothing to read or train
+        plan.start = steps[-1]
+        return plan
+    n = plan.n_runs
+    state_like = _state_like(cfg, n)
+    metrics_like = lambda step: {k: jax.ShapeDtypeStruct((n, step), np.float32) for k in EpisodeMetrics._fields}
+    step, state, metrics, progress = checkpoint.restore_newest(ckpt_dir, state_like, metrics_like, say)
+    plan.start, plan.state, plan.metrics = step, state, metrics
+    plan.segments = list(progress.get("segments", []))
+    plan.stale = [s for s in steps if s > step]
+    return plan
+
+
+def _segments(out: str) -> list:
+    import json
+
+    try:
+        with open(os.path.join(out, "run_info.json")) as fh:
+            return list(json.load(fh).get("segments", []))
+    except (OSError, ValueError):
+        return []
+
+
+def _state_like(cfg: config.Config, n_runs: int):
+    """ShapeDtypeStructs of the train state of ``n_runs`` runs of ``cfg`` (traces init only)."""
+    layout = make_layout([cfg.replace(**{"train.seeds": n_runs // len(cfg.train.agents)})])
+    init_fn, _ = _programs(cfg, cfg.train.chunk_episodes, None)
+    return jax.eval_shape(init_fn, *run_inputs(layout))
+
+
+def previous_devices(out: str) -> int | None:
+    """How many devices the run in ``out`` used in its latest segment (None if unknown)."""
+    segments = _segments(out)
+    return len(segments[-1].get("devices", [])) or None if segments else None
+
+
+# ------------------------------------------------------------------------ Ctrl-C
+class _SigintGuard:
+    """While active, Ctrl-C raises ``Interrupted`` at once, except during a save: then
+    the save (checkpoint, metrics, run info) completes first."""
+
+    def __init__(self):
+        self.saving = False
+        self.requested = False
+        self.saved: int | None = None
+
+    def __enter__(self):
+        self.active = threading.current_thread() is threading.main_thread()
+        if self.active:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self.active:
+            signal.signal(signal.SIGINT, self.previous)
+
+    def _handler(self, signum, frame):
+        if self.saving:
+            self.requested = True
+        else:
+            raise Interrupted(self.saved)
+
+
+# ------------------------------------------------------------------------ progress
+class _Bar:
+    """tqdm bar: says 'compiling' during the first chunk; ETA from later chunks only;
+    the per-agent figures name the episodes they average."""
+
+    def __init__(self, total: int, done: int, enabled: bool):
+        self.bar = None
+        self.done_first = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, unit="ep", file=sys.stderr, dynamic_ncols=True, mininterval=0,
+                            desc="compiling + first chunk",
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} ep [{elapsed}{postfix}]")
+
+    def chunk(self, n: int, done: int, text: str) -> None:
+        if self.bar is None:
+            return
+        now = time.time()
+        if self.done_first is None:
+            self.done_first, self.t_first, eta = done, now, "ETA after the next chunk"
+        else:
+            rate = (done - self.done_first) / max(now - self.t_first, 1e-9)
+            eta = f"ETA {_hms((self.bar.total - done) / rate)} ({rate:.2f} ep/s)"
+        self.bar.set_description_str("training", refresh=False)
+        self.bar.set_postfix_str(f"{eta} | last {n} ep: {text}", refresh=False)
+        self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _hms(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def _progress_text(layout: Layout, chunk: dict) -> str:
+    """Per agent: mean env return and success rate over the chunk's episodes."""
+    parts = []
+    for name in layout.agents:
+        runs = [r for r in range(layout.n_runs) if layout.index(r)[1] == name]
+        ret, succ = chunk["env_return"][:, runs].mean(), chunk["success"][:, runs].mean()
+        parts.append(f"{name} R={ret:.1f} success={100 * succ:.0f}%")
+    return " | ".join(parts)
 
 
 def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str | None:
@@ -63,137 +265,159 @@ def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str |
     return f"NaN/inf in training: agent {agent}, seed {seed}, episode {episode0 + int(e)}{where}"
 
 
-def _progress_text(layout: Layout, chunk: dict) -> str:
-    """Per agent: mean env return and success rate over the chunk's episodes."""
-    parts = []
-    for name in layout.agents:
-        runs = [r for r in range(layout.n_runs) if layout.index(r)[1] == name]
-        ret, succ = chunk["env_return"][:, runs].mean(), chunk["success"][:, runs].mean()
-        parts.append(f"{name} R={ret:.1f} succ={100 * succ:.0f}%")
-    return " | ".join(parts)
-
-
-def train_points(
-    points: Sequence[config.Config],
-    out_dirs: Sequence[str],
-    ckpt_dir: str,
+# ------------------------------------------------------------------------ training
+def run_plans(
+    plans: Sequence[Plan],
     *,
-    resume: bool = False,
+    argv: Sequence[str] | None = None,
     progress: bool = True,
     n_devices: int | None = None,
     stop_after_chunks: int | None = None,
 ) -> list[dict]:
-    """Train every run of ``points`` in one batch; write each point's run directory.
+    """Train prepared directories (same static config and progress) as one batch.
 
-    Returns, per point, its metrics dict with arrays (agents, seeds, episodes).
-    ``stop_after_chunks`` ends early (as an interruption would), for tests.
-    """
-    layout = make_layout(points)
-    if len(out_dirs) != len(points):
-        raise ValueError("one output directory per point")
-    cfg0 = points[0]
+    Returns, per directory, its metrics dict with arrays (agents, seeds, episodes
+    done). ``argv`` goes into each ``command.txt``; ``stop_after_chunks`` ends early
+    (as an interruption would), for tests."""
+    plans = list(plans)
+    layout = make_layout([p.cfg for p in plans])
+    start = plans[0].start
+    if any(p.start != start for p in plans):
+        raise ValueError("directories trained in one batch must have done the same episodes")
+    cfg0 = plans[0].cfg
     total, chunk = cfg0.train.episodes, cfg0.train.chunk_episodes
-    for cfg, out in zip(points, out_dirs):
-        _check_out_dir(out, cfg, resume)
+    per_point = plans[0].n_runs
+    argv = list(sys.argv if argv is None else argv)
 
     mesh = parallel.make_mesh(n_devices)
     n_runs = layout.n_runs
     n_padded = parallel.padded_size(n_runs, mesh)
     if n_padded != n_runs and progress:
-        print(
-            f"[apfjax] {n_runs} runs over {parallel.n_devices(mesh)} devices: padding to {n_padded} "
-            "with copies of the last run (their results are dropped)",
-            file=sys.stderr,
-        )
-
-    init_fn, _ = _programs(cfg0, chunk, mesh)
-    keys, hp, apf_on = parallel.pad_runs(run_inputs(layout), n_padded)
-    state = parallel.put(init_fn(keys, hp, apf_on), mesh)
+        _say(f"{n_runs} runs over {parallel.n_devices(mesh)} devices: padding to {n_padded} "
+             "with copies of the last run (their results are dropped)")
     metrics = {k: np.zeros((n_padded, total), np.float32) for k in EpisodeMetrics._fields}
-    done = 0
+    if start >= total:
+        return [_point_result(layout, metrics, p, start) for p in range(len(plans))]
 
-    mngr = checkpoint.manager(ckpt_dir)
-    if not resume and mngr.latest_step() is not None:
-        raise FileExistsError(f"{ckpt_dir} already holds checkpoints; pass --resume or use another --out")
-    if resume:
-        restored = checkpoint.restore_latest(mngr, state, metrics)
-        if restored is not None:
-            state, metrics, info = restored
-            metrics = {k: np.asarray(v) for k, v in metrics.items()}
-            done = int(info["episodes_done"])
+    t_start, clock0 = time.time(), provenance.CompileClock.seconds()
+    init_fn, _ = _programs(cfg0, chunk, mesh)
+    inputs = run_inputs(layout)
+    rows = []
+    if any(p.state is None for p in plans):
+        fresh = jax.device_get(init_fn(*inputs))
+    for i, p in enumerate(plans):
+        if p.state is None:
+            rows.append(jax.tree.map(lambda x: x[i * per_point:(i + 1) * per_point], fresh))
+        else:
+            rows.append(p.state)
+            for k in metrics:
+                metrics[k][i * per_point:(i + 1) * per_point, :start] = p.metrics[k]
+    state = jax.tree.map(lambda *xs: np.concatenate(xs), *rows)
+    state = parallel.put(jax.tree.map(jax.numpy.asarray, parallel.pad_runs(state, n_padded)), mesh)
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=total, initial=done, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
-    t_start, chunks_run, compile_s, start_done = time.time(), 0, None, done
+    env = provenance.environment(mesh.devices.flat if mesh is not None else jax.devices()[:1])
+    segment = {"episodes": [start, start], **env}
+    managers: list = []
+    done, chunks_run, first_chunk_s = start, 0, None
 
     def dispatch(state, done):
         n = min(chunk, total - done)
         return _programs(cfg0, n, mesh)[1](state), n
 
-    # The next chunk is dispatched before the last one's checkpoint is written, so the
-    # device computes while the host saves; a kill then loses at most the chunk in flight.
-    pending = dispatch(state, done) if done < total else None
-    while pending is not None:
-        (state, m), n = pending
-        m = parallel.fetch_metrics(m)._asdict()
-        if chunks_run == 0:
-            compile_s = time.time() - t_start
-        message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
-        if message is not None:
-            raise TrainingDiverged(message)
-        for k, v in m.items():
-            metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
-        done += n
-        chunks_run += 1
-        stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
-        pending = None if stop else dispatch(state, done)
-        checkpoint.save(mngr, done, state, metrics, {"episodes_done": done, "n_runs": n_runs})
-        _write_points(layout, out_dirs, metrics, done, csv_too=False)
-        if bar is not None:
-            bar.update(n)
-            bar.set_postfix_str(_progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
-    if bar is not None:
+    bar = _Bar(total, done, progress)
+    try:
+        with _SigintGuard() as guard:
+            # The next chunk is dispatched before the last one's checkpoint is written, so the
+            # device computes while the host saves; a kill then loses at most the chunk in flight.
+            pending = dispatch(state, done)
+            while pending is not None:
+                (state, m), n = pending
+                m = parallel.fetch_metrics(m)._asdict()
+                if chunks_run == 0:
+                    first_chunk_s = time.time() - t_start
+                message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
+                if message is not None:
+                    raise TrainingDiverged(message)
+                for k, v in m.items():
+                    metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
+                done += n
+                chunks_run += 1
+                stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
+                pending = None if stop else dispatch(state, done)
+                segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
+                                                wall=time.time() - t_start, first_chunk_s=first_chunk_s,
+                                                compile_s=provenance.CompileClock.seconds() - clock0))
+                guard.saving = True
+                host = jax.device_get(state)
+                if not managers:
+                    managers = [_first_write(p, argv) for p in plans]
+                for i, (p, mngr) in enumerate(zip(plans, managers)):
+                    _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment)
+                guard.saving, guard.saved = False, done
+                if guard.requested:
+                    raise Interrupted(done)
+                bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
+    finally:
         bar.close()
-    _write_points(layout, out_dirs, metrics, done)
-    wall = time.time() - t_start
+    _write_points(layout, [p.out for p in plans], metrics, done)  # with metrics.csv
+    return [_point_result(layout, metrics, p, done) for p in range(len(plans))]
+
+
+def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, first_chunk_s, compile_s) -> dict:
+    n_runs = layout.n_runs
+    n_padded = metrics["length"].shape[0]
     # One loop step = every run's act, env step and update; an episode takes as many
     # as its longest run, so this counts the work done, not just the env steps taken.
     per_episode = metrics["length"][:n_runs].max(axis=0).astype(np.int64)
-    first_end = min(start_done + chunk, done)
-    later_steps = int(per_episode[first_end:done].sum())
-    lengths = metrics["length"][:, start_done:done].astype(np.int64)
+    later_steps = int(per_episode[min(start + chunk, done):done].sum())
+    lengths = metrics["length"][:, start:done].astype(np.int64)
     shard = n_padded // parallel.n_devices(mesh)
     sub_sizes = compaction.sizes(shard, cfg0.train.compaction)
-    rows = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum()) for d in range(0, n_padded, shard))
-    info = {
+    computed = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum())
+                   for d in range(0, n_padded, shard))
+    return {
+        "episodes": [start, done],
         "wall_s": wall,
-        "first_chunk_s_incl_compile": compile_s,
-        "loop_steps": int(per_episode[start_done:done].sum()),
+        "compile_s": compile_s,
+        "first_chunk_s_incl_compile": first_chunk_s,
+        "loop_steps": int(per_episode[start:done].sum()),
         # RL steps the runs took, and run-steps computed (a masked run counts, one
         # outside a compacted sub-batch does not): their ratio is the work that is not wasted
         "run_steps_taken": int(lengths[:n_runs].sum()),
-        "run_steps_computed": rows,
-        "us_per_loop_step_after_first_chunk": (
-            (wall - compile_s) / later_steps * 1e6 if later_steps and compile_s is not None else None),
-        "episodes_done": done,
-        "runs": n_runs,
-        "devices": [str(d) for d in (mesh.devices.flat if mesh is not None else jax.devices()[:1])],
-        "backend": jax.default_backend(),
-        "device_kind": settings.device_label(),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-        "jax": jax.__version__,
-        "python": platform.python_version(),
-        "resumed": bool(resume),
+        "run_steps_computed": computed,
+        "us_per_loop_step_after_first_chunk": (wall - first_chunk_s) / later_steps * 1e6 if later_steps else None,
     }
-    for out in out_dirs:
-        io_utils.write_json(os.path.join(out, "run_info.json"), info)
-    return [
-        {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
-        for p in range(len(points))
-    ]
+
+
+def _first_write(plan: Plan, argv) -> Any:
+    """This command's first writes to a directory: config.yaml, command.txt, and the
+    checkpoints newer than the restored one (unreadable) out of the way."""
+    os.makedirs(plan.out, exist_ok=True)
+    io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+    provenance.record_command(plan.out, argv)
+    ckpt_dir = os.path.join(plan.out, "checkpoints")
+    for step in plan.stale:
+        shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
+    return checkpoint.manager(ckpt_dir)
+
+
+def _save_point(plan: Plan, mngr, i: int, per_point: int, host, metrics: dict, layout: Layout, done: int,
+                segment: dict) -> None:
+    sl = slice(i * per_point, (i + 1) * per_point)
+    segments = plan.segments + [dict(segment)]
+    progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
+    checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
+                    progress)
+    arrays = {k: _point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
+    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False)
+    provenance.write_run_info(plan.out, segments, per_point, done)
+
+
+def finish_without_training(plan: Plan, argv) -> None:
+    """A resume with nothing to train: keep the run's files, take new report settings."""
+    if plan.old_config != plan.cfg:
+        io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+    provenance.record_command(plan.out, argv)
 
 
 def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
@@ -201,11 +425,28 @@ def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
     return [{k: split[k][p] for k in split} for p in range(len(layout.points))]
 
 
+def _point_result(layout: Layout, metrics: dict, p: int, done: int) -> dict:
+    return {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
+
+
 def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, csv_too: bool = True) -> None:
     for out, arrays in zip(out_dirs, _point_arrays(layout, metrics)):
         io_utils.write_metrics(out, layout.agents, arrays, done, csv_too=csv_too)
 
 
+def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, resume: bool = False,
+                 argv=None, **kwargs) -> list[dict]:
+    """Check every directory (``prepare``), then train them as one batch (``run_plans``)."""
+    if len(out_dirs) != len(points):
+        raise ValueError("one output directory per point")
+    plans = [prepare(cfg, out, resume) for cfg, out in zip(points, out_dirs)]
+    if all(p.finished for p in plans):
+        for p in plans:
+            finish_without_training(p, sys.argv if argv is None else argv)
+        return [io_utils.load_metrics(p.out) for p in plans]
+    return run_plans(plans, argv=argv, **kwargs)
+
+
 def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:
     """Train one config (agents × seeds) into ``out_dir``; see ``train_points``."""
-    return train_points([cfg], [out_dir], os.path.join(out_dir, "checkpoints"), **kwargs)[0]
+    return train_points([cfg], [out_dir], **kwargs)[0]

@@ -13,8 +13,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 GPU_DETERMINISM = {
     "1": "--xla_gpu_deterministic_ops=true",
@@ -41,61 +39,10 @@ def apply_before_jax() -> None:
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the checkout
-SOURCE_PARTS = ("apfjax", "envs", "run.py", "pyproject.toml")
-
-
-def source_digest(root: str | None = None) -> str:
-    """sha256 (16 hex digits) over the paths and bytes of the code a run executes:
-    every file under apfjax/ and envs/ (but caches), run.py and pyproject.toml.
-
-    Unlike the git commit it names the tree that actually ran, also in a copy whose
-    git metadata is stale or missing; compare it with this function in a checkout."""
-    import hashlib
-
-    root = root or ROOT
-    files = []
-    for part in SOURCE_PARTS:
-        top = os.path.join(root, part)
-        if os.path.isfile(top):
-            files.append(part)
-        for folder, dirs, names in os.walk(top):
-            dirs[:] = sorted(d for d in dirs if d != "__pycache__")
-            files += [os.path.relpath(os.path.join(folder, n), root) for n in names if not n.endswith(".pyc")]
-    h = hashlib.sha256()
-    for rel in sorted(files):
-        with open(os.path.join(root, rel), "rb") as f:
-            h.update(rel.encode() + b"\0" + f.read() + b"\0")
-    return h.hexdigest()[:16]
-
-
-def record_command(out_dir: str, argv) -> None:
-    """Write OUT/command.txt: the command line, the git commit, the source digest
-    (``source_digest``) and XLA_FLAGS, so the run directory (with its config.yaml)
-    says how to rerun it and with which code."""
-    from apfjax.io_utils import write_text
-
-    try:
-        commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=5).stdout.strip() or "unknown"
-        dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain"], capture_output=True, text=True,
-                               timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit, dirty = "unknown", ""
-    os.makedirs(out_dir, exist_ok=True)
-    lines = [
-        "# rerun: python run.py --config " + os.path.join(out_dir, "config.yaml") + " --out NEW_DIR",
-        "command: " + " ".join([os.path.basename(sys.executable)] + list(argv)),
-        f"commit: {commit}{' (with uncommitted changes)' if dirty else ''}",
-        f"source digest: {source_digest()}  (python -c 'from apfjax.settings import source_digest;"
-        " print(source_digest())' in a checkout gives the same for the same code)",
-        f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
-    ]
-    write_text(os.path.join(out_dir, "command.txt"), "\n".join(lines) + "\n")
 
 
 def device_label() -> str:
-    """'<platform>:<device kind>' of the first device, as the benchmarks report it."""
-    import jax
+    """``provenance.device_label``, kept under this name for the benchmarks."""
+    from apfjax.provenance import device_label
 
-    d = jax.devices()[0]
-    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
+    return device_label()

@@ -247,7 +247,7 @@ def train(cfg: Config, rng: jax.Array):
     """The whole experiment of ``cfg`` (agents × seeds, all episodes), in one call.
 
     Pure: ``jax.jit(train, static_argnums=0)(cfg, jax.random.PRNGKey(0))``. Seed i of
-    every agent uses key fold_in(rng, i). Returns (RunState (R,), EpisodeMetrics
+    every agent uses key fold_in(rng, train.seed + i) (the runner's rng is PRNGKey(0)). Returns (RunState (R,), EpisodeMetrics
     (episodes, R)) with runs ordered agent-major, as in ``experiment.Layout``.
     No checkpoints: for those (and progress, files, resume) use ``runner.train``.
     """

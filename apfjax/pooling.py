@@ -1,0 +1,113 @@
+"""Pool run directories of one config that differ only in their seeds into one.
+
+``pool([A, B], OUT)`` writes OUT/metrics.npz with the parts' seeds concatenated in
+the order given (arrays (agents, seeds_A + seeds_B, episodes)), OUT/config.yaml
+(the parts' config with ``train.seeds`` summed, and ``pooled_from`` naming each part
+and its seed ids), OUT/command.txt, and then the report of OUT. A run with
+``train.seed=s, seeds=n`` holds seed ids s..s+n-1 (see ``experiment``), so parts
+with disjoint ranges pool into exactly the run of their union.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from apfjax import config, io_utils, provenance
+from apfjax.errors import UserError
+
+SEED_FIELDS = ("train.seed", "train.seeds")  # the fields pooled parts may differ in
+
+
+def read_metrics(run_dir: str) -> dict:
+    """``run_dir/metrics.npz`` with its arrays checked; a missing or unreadable file
+    raises ``UserError`` in one line."""
+    path = os.path.join(run_dir, "metrics.npz")
+    if not os.path.isdir(run_dir):
+        raise UserError(f"{run_dir} is not a directory; allowed: a run directory (with metrics.npz)")
+    if not os.path.exists(path):
+        raise UserError(f"{path} not found; allowed: a run directory that has finished at least one chunk")
+    try:
+        metrics = io_utils.load_metrics(run_dir)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise UserError(f"{path} can't be read ({type(err).__name__}: {str(err).splitlines()[0][:120]}); "
+                        "allowed: a metrics.npz written by apfjax") from None
+    missing = [k for k in ("agents", *io_utils.METRIC_NAMES) if k not in metrics]
+    if missing:
+        raise UserError(f"{path} lacks the array {missing[0]!r}; allowed: a metrics.npz written by apfjax")
+    shape = metrics["env_return"].shape
+    if len(shape) != 3 or shape[0] != len(metrics["agents"]):
+        raise UserError(f"{path}: env_return has shape {shape}; allowed: (agents, seeds, episodes)")
+    return metrics
+
+
+def _ids(cfg: config.Config) -> range:
+    return range(cfg.train.seed, cfg.train.seed + cfg.train.seeds)
+
+
+def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict]]:
+    """Each part's (config, metrics), refusing parts that can't be pooled: another
+    config (naming the field), unfinished, or overlapping seed ids."""
+    from apfjax.runner import read_run_config
+
+    if len(set(map(os.path.abspath, run_dirs))) != len(run_dirs):
+        raise UserError("report: a run directory is given twice; allowed: distinct run directories")
+    cfgs, parts = [], []
+    for d in run_dirs:
+        metrics = read_metrics(d)
+        if not os.path.exists(os.path.join(d, "config.yaml")):
+            raise UserError(f"{d} has no config.yaml; allowed: run directories written by apfjax")
+        cfg = read_run_config(d)
+        episodes = metrics["env_return"].shape[-1]
+        if episodes != cfg.train.episodes or metrics["env_return"].shape[1] != cfg.train.seeds:
+            raise UserError(f"{d} holds {episodes} of its {cfg.train.episodes} episodes; allowed: finished runs")
+        cfgs.append(cfg)
+        parts.append(metrics)
+    for d, cfg in zip(run_dirs[1:], cfgs[1:]):
+        diff = [f"{k}: {config._show(a)} -> {config._show(b)}" for k, a, b in config.differences(cfgs[0], cfg)
+                if k not in SEED_FIELDS]
+        if diff:
+            raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)
+                            + f" (allowed to differ: {', '.join(SEED_FIELDS)})")
+    for i in range(len(cfgs)):
+        for j in range(i):
+            a, b = _ids(cfgs[j]), _ids(cfgs[i])
+            if max(a.start, b.start) < min(a.stop, b.stop):
+                raise UserError(f"{run_dirs[i]} (seed ids {b.start}..{b.stop - 1}) overlaps {run_dirs[j]} "
+                                f"(seed ids {a.start}..{a.stop - 1}); allowed: disjoint seed ranges "
+                                "(train.seed .. train.seed + train.seeds - 1)")
+    return cfgs, parts
+
+
+def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -> dict:
+    """Pool ``run_dirs`` into ``out`` (a new or empty directory) and write its report.
+    Every check runs before anything is written. Returns the report's statistics."""
+    import sys
+
+    from apfjax.runner import check_writable
+
+    run_dirs = list(run_dirs)
+    check_writable(out)
+    if os.path.isdir(out) and os.listdir(out):
+        raise UserError(f"--out {out} is not empty; allowed: a new or empty directory for the pooled report")
+    cfgs, parts = check_parts(run_dirs)
+    agents = parts[0]["agents"]
+    pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in io_utils.METRIC_NAMES}
+    cfg = cfgs[0].replace(**{"train.seeds": sum(c.train.seeds for c in cfgs)})
+    raw = {"pooled_from": [{"dir": os.path.abspath(d), "train.seed": c.train.seed, "train.seeds": c.train.seeds}
+                           for d, c in zip(run_dirs, cfgs)], **config.to_dict(cfg)}
+    head = (f"# {len(run_dirs)} run directories pooled, seeds concatenated in this order (pooled_from); "
+            "train.seeds is their total\n")
+
+    os.makedirs(out, exist_ok=True)
+    io_utils.write_metrics(out, [str(a) for a in agents], pooled, cfg.train.episodes)
+    io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
+    provenance.record_command(out, list(sys.argv if argv is None else argv),
+                              rerun="python run.py report " + " ".join(run_dirs) + " --out NEW_DIR")
+    from apfjax.analysis.report import write_report
+
+    return write_report(out)

@@ -1,0 +1,163 @@
+"""Where a run's numbers came from: the code (source digest, git commit), the command
+lines that wrote the directory (``command.txt``), the device, and the run's timings
+over all its segments (``run_info.json``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import subprocess
+import sys
+import time
+
+from apfjax.io_utils import write_json, write_text
+from apfjax.settings import ROOT
+
+SOURCE_PARTS = ("apfjax", "envs", "run.py", "pyproject.toml")
+COMPILE_EVENTS = "/jax/core/compile/"  # jax.monitoring events: tracing, lowering, XLA compile
+
+
+def source_digest(root: str | None = None) -> str:
+    """sha256 (16 hex digits) over the paths and bytes of the code a run executes:
+    every file under apfjax/ and envs/ (but caches), run.py and pyproject.toml.
+
+    Unlike the git commit it names the tree that actually ran, also in a copy whose
+    git metadata is stale or missing; compare it with this function in a checkout."""
+    root = root or ROOT
+    files = []
+    for part in SOURCE_PARTS:
+        top = os.path.join(root, part)
+        if os.path.isfile(top):
+            files.append(part)
+        for folder, dirs, names in os.walk(top):
+            dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+            files += [os.path.relpath(os.path.join(folder, n), root) for n in names if not n.endswith(".pyc")]
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        with open(os.path.join(root, rel), "rb") as f:
+            h.update(rel.encode() + b"\0" + f.read() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def git_commit() -> str:
+    """HEAD of the checkout, with a note when the tree has uncommitted changes."""
+    try:
+        commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=5).stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain"], capture_output=True, text=True,
+                               timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = "unknown", ""
+    return commit + (" (with uncommitted changes)" if dirty else "")
+
+
+def device_label() -> str:
+    """'<platform>:<device kind>' of the first device, as the benchmarks report it."""
+    import jax
+
+    d = jax.devices()[0]
+    return f"{d.platform}:{getattr(d, 'device_kind', d)}"
+
+
+def command_line(argv) -> str:
+    """The command as typed: ``python run.py ...`` (argv[0] as given, relative if it was)."""
+    return " ".join([os.path.basename(sys.executable), *map(str, argv)])
+
+
+RERUN_RUN = "python run.py --config DIR/config.yaml --out NEW_DIR"
+RERUN_SWEEP = "python run.py sweep DIR/sweep.yaml --out NEW_DIR"
+
+
+def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None) -> str:
+    """Text of ``command.txt``: how to rerun from this directory's own files, then one
+    block per command that wrote to it (the command line, commit, source digest,
+    device, XLA_FLAGS). ``previous`` (the file so far) keeps the earlier blocks."""
+    block = [
+        f"command: {command_line(argv)}",
+        f"started: {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}",
+        f"commit: {git_commit()}",
+        f"source digest: {source_digest()}  (python -c 'from apfjax.provenance import source_digest;"
+        " print(source_digest())' in a checkout gives the same for the same code)",
+        f"device: {device_label()}",
+        f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
+    ]
+    if previous:
+        return previous.rstrip("\n") + "\n\n" + "\n".join(block) + "\n"
+    head = [f"# rerun: {rerun}   (DIR = the directory holding this file)",
+            "# below: each command that wrote to this directory, oldest first"]
+    return "\n".join(head + [""] + block) + "\n"
+
+
+def record_command(out_dir: str, argv, rerun: str = RERUN_RUN) -> None:
+    """Write ``out_dir/command.txt``, appending a block if it exists (a resume)."""
+    path = os.path.join(out_dir, "command.txt")
+    previous = None
+    if os.path.exists(path):
+        with open(path) as fh:
+            previous = fh.read()
+    write_text(path, command_text(argv, rerun, previous))
+
+
+class CompileClock:
+    """Seconds JAX has spent tracing, lowering and compiling (or loading compiled code
+    from the persistent cache) since this process started, from ``jax.monitoring``."""
+
+    _total = 0.0
+    _installed = False
+
+    @classmethod
+    def seconds(cls) -> float:
+        if not cls._installed:
+            import jax
+
+            jax.monitoring.register_event_duration_secs_listener(cls._listen)
+            cls._installed = True
+        return cls._total
+
+    @classmethod
+    def _listen(cls, event: str, duration: float, **_) -> None:
+        if event.startswith(COMPILE_EVENTS):
+            cls._total += duration
+
+
+SUMMED = ("wall_s", "compile_s", "loop_steps", "run_steps_taken", "run_steps_computed")
+
+
+def environment(devices) -> dict:
+    """What ran a segment: devices, backend, versions, code."""
+    import jax
+
+    return {
+        "devices": [str(d) for d in devices],
+        "backend": jax.default_backend(),
+        "device_kind": device_label(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "jax": jax.__version__,
+        "python": platform.python_version(),
+        "source_digest": source_digest(),
+    }
+
+
+def run_info(segments: list[dict], runs: int, episodes_done: int) -> dict:
+    """``run_info.json``: totals over every segment (a fresh start or a resume), the
+    latest segment's environment, and the segments themselves (oldest first)."""
+    last = segments[-1]
+    info = {k: sum(s.get(k) or 0 for s in segments) for k in SUMMED}
+    info.update({
+        "episodes_done": episodes_done,
+        "runs": runs,
+        "segments_count": len(segments),
+        "resumed": len(segments) > 1,
+        "first_chunk_s_incl_compile": last.get("first_chunk_s_incl_compile"),
+        "us_per_loop_step_after_first_chunk": last.get("us_per_loop_step_after_first_chunk"),
+    })
+    info.update({k: last[k] for k in ("devices", "backend", "device_kind", "xla_flags", "jax", "python")
+                 if k in last})
+    info["segments"] = segments
+    return info
+
+
+def write_run_info(out_dir: str, segments: list[dict], runs: int, episodes_done: int) -> None:
+    write_json(os.path.join(out_dir, "run_info.json"), run_info(segments, runs, episodes_done))
