@@ -4,12 +4,17 @@ and the progress (episodes done, the run's timing segments), as host arrays.
 Orbax writes each step into a temporary folder and renames it when complete, so a
 run killed mid-save (even ``kill -9``) resumes from the last complete checkpoint. A
 complete checkpoint that can't be read (a damaged disk, a truncated copy) is skipped
-for the newest one that can. Host (numpy) arrays make a checkpoint independent of
+for the newest one that can: each step folder gets ``sha256.json`` (its files' sizes
+and digests) once orbax has finished it, and a step whose files no longer match is
+not handed to orbax at all (a failed tensorstore read leaves callbacks that print
+tracebacks long after the error). Host (numpy) arrays make a checkpoint independent of
 the devices that wrote it, so a run may resume on another number of devices.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from typing import Callable
 
@@ -25,14 +30,6 @@ def manager(directory: str, keep: int = 2, create: bool = True) -> ocp.Checkpoin
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
-def steps(directory: str) -> list[int]:
-    """Steps (= episodes done) of the complete checkpoints in ``directory``, oldest first;
-    [] if there is none. Reads only the folder names."""
-    if not os.path.isdir(directory):
-        return []
-    return sorted(manager(directory, create=False).all_steps())
-
-
 def save(mngr: ocp.CheckpointManager, step: int, state, metrics: dict, progress: dict) -> None:
     """Write checkpoint ``step`` (= episodes done) and wait until it is on disk."""
     mngr.save(
@@ -44,6 +41,49 @@ def save(mngr: ocp.CheckpointManager, step: int, state, metrics: dict, progress:
         ),
     )
     mngr.wait_until_finished()
+    folder = _step_dir(mngr, step)
+    from apfjax.io_utils import write_text
+
+    write_text(os.path.join(folder, DIGESTS), json.dumps(_digests(folder)))
+
+
+DIGESTS = "sha256.json"
+
+
+def _step_dir(mngr: ocp.CheckpointManager, step: int) -> str:
+    return os.path.join(str(mngr.directory), str(step))
+
+
+def _digests(folder: str) -> dict:
+    out = {}
+    for root, _, names in os.walk(folder):
+        for name in names:
+            path = os.path.join(root, name)
+            rel = os.path.relpath(path, folder)
+            if rel == DIGESTS:
+                continue
+            with open(path, "rb") as fh:
+                out[rel] = [os.path.getsize(path), hashlib.file_digest(fh, "sha256").hexdigest()]
+    return out
+
+
+def damage(folder: str) -> str | None:
+    """What no longer matches ``sha256.json`` in a step folder (None: intact or unrecorded)."""
+    try:
+        with open(os.path.join(folder, DIGESTS)) as fh:
+            recorded = json.load(fh)
+    except (OSError, ValueError):
+        return None  # saved, but killed before its digests were written: let orbax try
+    for rel, (size, digest) in sorted(recorded.items()):
+        path = os.path.join(folder, rel)
+        if not os.path.exists(path):
+            return f"{rel} is missing"
+        if os.path.getsize(path) != size:
+            return f"{rel} has {os.path.getsize(path)} bytes, {size} when saved"
+        with open(path, "rb") as fh:
+            if hashlib.file_digest(fh, "sha256").hexdigest() != digest:
+                return f"{rel} differs from its sha256 when saved"
+    return None
 
 
 def _abstract(tree):
@@ -74,11 +114,15 @@ def restore_newest(directory: str, state_like, metrics_like: Callable[[int], dic
     mngr = manager(directory, create=False)
     found = sorted(mngr.all_steps(), reverse=True)
     for i, step in enumerate(found):
+        later = f"resuming from checkpoint {found[i + 1]} instead" if i + 1 < len(found) else "no older one"
+        problem = damage(_step_dir(mngr, step))
+        if problem is not None:
+            say(f"checkpoint {step} in {directory} can't be read ({problem}); {later}")
+            continue
         try:
             return (step, *restore(mngr, step, state_like, metrics_like(step)))
         except Exception as err:  # noqa: BLE001 - any failure to read means: try the previous one
             first = (str(err).strip().splitlines() or [""])[0][:160]
-            later = f"resuming from checkpoint {found[i + 1]} instead" if i + 1 < len(found) else "no older one"
             say(f"checkpoint {step} in {directory} can't be read ({type(err).__name__}: {first}); {later}")
     raise UserError(f"no readable checkpoint in {directory} (steps found: {sorted(found)}); "
                     "allowed: a run directory with at least one complete checkpoint")

@@ -21,14 +21,21 @@ from typing import Callable, NamedTuple
 
 import envs  # noqa: F401  (sets the XLA:CPU flag before JAX starts)
 from apfjax import settings
-from apfjax.errors import UserError
+from apfjax.errors import Interrupted, UserError
 
 HERE = settings.ROOT
 PAPER = os.path.join(HERE, "configs", "paper.yaml")
 SMOKE = os.path.join("configs", "smoke.yaml")
 CPU_WARN_RUN_STEPS = 10**6  # runs x episodes x max_steps above which a CPU run takes hours
 
-settings.apply_before_jax()
+
+def _start_jax():
+    """Apply the XLA flags and compile cache, then import JAX: only once the checks that
+    need no JAX have passed, so a refused command answers at once."""
+    settings.apply_before_jax()
+    import jax
+
+    return jax
 
 
 class _Parser(argparse.ArgumentParser):
@@ -70,8 +77,9 @@ def _run_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _check_devices(n: int | None) -> int:
-    import jax
-
+    if n is not None and n < 1:
+        raise UserError(f"--devices {n} is not allowed; allowed: 1 or more, up to the devices present")
+    jax = _start_jax()
     available = len(jax.devices())
     if n is not None and not 1 <= n <= available:
         raise UserError(f"--devices {n} is not allowed; allowed: 1..{available} ({jax.default_backend()})")
@@ -100,9 +108,9 @@ def _cpu_warning(cfg) -> None:
 
 
 def _devices_note(out: str, n_devices: int) -> None:
-    from apfjax import runner
+    from apfjax import rundir
 
-    before = runner.previous_devices(out)
+    before = rundir.previous_devices(out)
     if before is not None and before != n_devices:
         _say(f"note: this run used {before} device(s) so far and continues on {n_devices}; on a GPU that can "
              "change its numbers (on the CPU they stay bitwise equal)")
@@ -110,21 +118,26 @@ def _devices_note(out: str, n_devices: int) -> None:
 
 @command("train", "train DDPG and APF-DDPG (the default command)", _train_arguments)
 def cmd_train(args, argv) -> int:
-    from apfjax import config, runner
+    from apfjax import config, rundir
 
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the run directory to continue)")
     if args.resume and args.config is None:
-        runner.check_writable(args.out)
+        rundir.check_writable(args.out)
+        if not os.path.isdir(args.out):
+            raise UserError(f"--resume: {args.out} does not exist; allowed: a run directory with checkpoints")
         if not os.path.exists(os.path.join(args.out, "config.yaml")):
             raise UserError(f"--resume: {args.out} holds no run (no config.yaml); allowed: a run directory "
                             "with checkpoints")
-        cfg = runner.read_run_config(args.out).replace(**overrides)
+        cfg = rundir.read_run_config(args.out).replace(**overrides)
     else:
         cfg = config.load(args.config or PAPER, overrides)
-    n_devices = _check_devices(args.devices)
     out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
+    rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
+    n_devices = _check_devices(args.devices)
+    from apfjax import runner
+
     plan = runner.prepare(cfg, out, args.resume)
     if args.resume:
         _devices_note(out, n_devices)
@@ -136,7 +149,7 @@ def cmd_train(args, argv) -> int:
         t0 = time.time()
         try:
             runner.run_plans([plan], argv=argv, progress=not args.quiet, n_devices=args.devices)
-        except runner.Interrupted as stop:
+        except Interrupted as stop:
             if stop.episodes_saved is None and not args.resume:
                 _say(f"interrupted before the first checkpoint; nothing was written. Start again with: {_cmd(argv)}")
             else:
@@ -166,8 +179,9 @@ def _summary(out: str) -> None:
                  f"segment(s), compile included ({info['compile_s']:.1f} s)")
     except (OSError, ValueError, KeyError):
         total = "no run info"
-    print(f"done: {total}; results in {out}/ (report.md, stats.json, metrics.npz, metrics.csv, figures, "
-          "run_info.json, command.txt)")
+    names = [n for n in ("report.md", "stats.json", "metrics.npz", "metrics.csv", "run_info.json", "command.txt")
+             if os.path.exists(os.path.join(out, n))]
+    print(f"done: {total}; results in {out}/ ({', '.join(names)})")
 
 
 def _report_one(out: str, cfg=None) -> dict:
@@ -223,19 +237,20 @@ def _sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 @command("sweep", "run a sweep file (all its points, or --points)", _sweep_arguments)
 def cmd_sweep(args, argv) -> int:
-    from apfjax import config, runner
+    from apfjax import config
     from apfjax.sweep import run_sweep
 
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the sweep directory to continue)")
-    _check_devices(args.devices)
+    if args.devices is not None and args.devices < 1:
+        _check_devices(args.devices)
     name = os.path.splitext(os.path.basename(args.file))[0]
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
                          overrides=overrides, points=args.points, argv=argv)
-    except runner.Interrupted:
+    except Interrupted:
         _say(f"interrupted; points keep their last checkpoints. Resume with: python run.py sweep {out}/sweep.yaml "
              f"--out {out} --resume")
         return 130
@@ -268,6 +283,9 @@ def main(argv=None) -> int:
     except UserError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # outside training (which handles Ctrl-C itself): nothing was written
+        print("[apfjax] interrupted before training started; nothing was written", file=sys.stderr)
+        return 130
     except OSError as err:
         if err.errno not in _WRITE_ERRORS:
             raise

@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from apfjax import config, io_utils, provenance
+from apfjax import config, io_utils, provenance, rundir
 from apfjax.errors import UserError
 
 SEED_FIELDS = ("train.seed", "train.seeds")  # the fields pooled parts may differ in
@@ -52,8 +52,6 @@ def _ids(cfg: config.Config) -> range:
 def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict]]:
     """Each part's (config, metrics), refusing parts that can't be pooled: another
     config (naming the field), unfinished, or overlapping seed ids."""
-    from apfjax.runner import read_run_config
-
     if len(set(map(os.path.abspath, run_dirs))) != len(run_dirs):
         raise UserError("report: a run directory is given twice; allowed: distinct run directories")
     cfgs, parts = [], []
@@ -61,7 +59,7 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
         metrics = read_metrics(d)
         if not os.path.exists(os.path.join(d, "config.yaml")):
             raise UserError(f"{d} has no config.yaml; allowed: run directories written by apfjax")
-        cfg = read_run_config(d)
+        cfg = rundir.read_run_config(d)
         episodes = metrics["env_return"].shape[-1]
         if episodes != cfg.train.episodes or metrics["env_return"].shape[1] != cfg.train.seeds:
             raise UserError(f"{d} holds {episodes} of its {cfg.train.episodes} episodes; allowed: finished runs")
@@ -88,10 +86,8 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -
     Every check runs before anything is written. Returns the report's statistics."""
     import sys
 
-    from apfjax.runner import check_writable
-
     run_dirs = list(run_dirs)
-    check_writable(out)
+    rundir.check_writable(out)
     if os.path.isdir(out) and os.listdir(out):
         raise UserError(f"--out {out} is not empty; allowed: a new or empty directory for the pooled report")
     cfgs, parts = check_parts(run_dirs)

@@ -55,6 +55,9 @@ def git_commit() -> str:
 
 def device_label() -> str:
     """'<platform>:<device kind>' of the first device, as the benchmarks report it."""
+    from apfjax import settings
+
+    settings.apply_before_jax()  # if JAX starts here, it starts with the project's flags
     import jax
 
     d = jax.devices()[0]

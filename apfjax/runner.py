@@ -22,26 +22,21 @@ import threading
 import time
 from typing import Any, Callable, Sequence
 
-import jax
-import numpy as np
+from apfjax import settings
 
-from apfjax import checkpoint, compaction, config, io_utils, parallel, provenance
-from apfjax.errors import UserError
-from apfjax.experiment import Layout, make_layout, run_inputs
-from apfjax.train import EpisodeMetrics, make_train
+settings.apply_before_jax()  # before JAX starts a backend (the CLI imports this module late)
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from apfjax import checkpoint, compaction, config, io_utils, parallel, provenance, rundir  # noqa: E402
+from apfjax.errors import Interrupted  # noqa: E402
+from apfjax.experiment import Layout, make_layout, run_inputs  # noqa: E402
+from apfjax.train import EpisodeMetrics, make_train  # noqa: E402
 
 
 class TrainingDiverged(RuntimeError):
     """A loss or return became NaN/inf."""
-
-
-class Interrupted(Exception):
-    """Ctrl-C: training stopped after finishing any checkpoint save under way.
-    ``episodes_saved``: episodes in the newest checkpoint (None if this command saved none)."""
-
-    def __init__(self, episodes_saved: int | None):
-        super().__init__(episodes_saved)
-        self.episodes_saved = episodes_saved
 
 
 def _say(message: str) -> None:
@@ -89,61 +84,17 @@ class Plan:
         return len(self.cfg.train.agents) * self.cfg.train.seeds
 
 
-def read_run_config(run_dir: str) -> config.Config:
-    """The config in ``run_dir/config.yaml`` (a pooled directory's ``pooled_from`` aside)."""
-    raw = config.read_yaml_file(os.path.join(run_dir, "config.yaml"), "run config")
-    if isinstance(raw, dict):
-        raw = {k: v for k, v in raw.items() if k != "pooled_from"}
-    return config.from_dict(raw)
-
-
-def check_writable(path: str) -> None:
-    """Refuse a path that exists as a file, or whose nearest existing folder can't be written."""
-    if os.path.exists(path) and not os.path.isdir(path):
-        raise UserError(f"--out {path} is a file; allowed: a directory")
-    probe = os.path.abspath(path)
-    while not os.path.exists(probe):
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe):
-        raise UserError(f"--out {path}: {probe} is a file; allowed: a path under a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise UserError(f"--out {path}: {probe} is not writable; allowed: a directory you can write to")
-
-
-def describe_dir(out: str) -> str:
-    """'DIR holds ...' for refusals: its config and checkpoints."""
-    steps = checkpoint.steps(os.path.join(out, "checkpoints"))
-    ck = f"checkpoints up to episode {steps[-1]}" if steps else "no checkpoint"
-    has_cfg = os.path.exists(os.path.join(out, "config.yaml"))
-    return f"{out} holds a run ({'config.yaml, ' if has_cfg else ''}{ck})" if has_cfg or steps else f"{out} is not empty"
-
-
 def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say) -> Plan:
     """Check ``out`` for a new run (``resume=False``: missing or empty) or for resuming
     (the same config but for report fields and a larger ``train.episodes``; at least
     one checkpoint), and read the newest readable checkpoint. Writes nothing; raises
     ``UserError`` naming what is wrong."""
-    check_writable(out)
     if not resume:
-        if os.path.isdir(out) and os.listdir(out):
-            raise UserError(f"{describe_dir(out)}; pass --resume to continue it, or choose another --out")
+        rundir.check_new(out)
         return Plan(cfg, out)
-    if not os.path.isdir(out):
-        raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
-    if not os.path.exists(os.path.join(out, "config.yaml")):
-        raise UserError(f"--resume: {out} holds no run (no config.yaml); allowed: a run directory with checkpoints")
-    old = read_run_config(out)
-    conflicts = config.resume_conflicts(old, cfg)
-    if conflicts:
-        raise UserError(f"--resume: the requested config differs from {out}/config.yaml in "
-                        + "; ".join(conflicts)
-                        + " (allowed to differ: report.* and a larger train.episodes)")
+    old, steps = rundir.check_resume(cfg, out)
     ckpt_dir = os.path.join(out, "checkpoints")
-    steps = checkpoint.steps(ckpt_dir)
-    if not steps:
-        raise UserError(f"--resume: {out} has no checkpoint to resume from; delete it or choose another --out "
-                        "to start again")
-    plan = Plan(cfg, out, old_config=old, segments=_segments(out))
+    plan = Plan(cfg, out, old_config=old, segments=rundir.segments(out))
     if steps[-1] >= cfg.train.episodes:  # finished: nothing to read or train
         plan.start = steps[-1]
         return plan
@@ -157,27 +108,11 @@ def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], Non
     return plan
 
 
-def _segments(out: str) -> list:
-    import json
-
-    try:
-        with open(os.path.join(out, "run_info.json")) as fh:
-            return list(json.load(fh).get("segments", []))
-    except (OSError, ValueError):
-        return []
-
-
 def _state_like(cfg: config.Config, n_runs: int):
     """ShapeDtypeStructs of the train state of ``n_runs`` runs of ``cfg`` (traces init only)."""
     layout = make_layout([cfg.replace(**{"train.seeds": n_runs // len(cfg.train.agents)})])
     init_fn, _ = _programs(cfg, cfg.train.chunk_episodes, None)
     return jax.eval_shape(init_fn, *run_inputs(layout))
-
-
-def previous_devices(out: str) -> int | None:
-    """How many devices the run in ``out`` used in its latest segment (None if unknown)."""
-    segments = _segments(out)
-    return len(segments[-1].get("devices", [])) or None if segments else None
 
 
 # ------------------------------------------------------------------------ Ctrl-C
@@ -284,9 +219,7 @@ def run_plans(
     start = plans[0].start
     if any(p.start != start for p in plans):
         raise ValueError("directories trained in one batch must have done the same episodes")
-    cfg0 = plans[0].cfg
-    total, chunk = cfg0.train.episodes, cfg0.train.chunk_episodes
-    per_point = plans[0].n_runs
+    total = plans[0].cfg.train.episodes
     argv = list(sys.argv if argv is None else argv)
 
     mesh = parallel.make_mesh(n_devices)
@@ -299,6 +232,14 @@ def run_plans(
     if start >= total:
         return [_point_result(layout, metrics, p, start) for p in range(len(plans))]
 
+    with _SigintGuard() as guard:  # Ctrl-C from here on: see _SigintGuard
+        return _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks)
+
+
+def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks):
+    cfg0 = plans[0].cfg
+    start, total, chunk = plans[0].start, cfg0.train.episodes, cfg0.train.chunk_episodes
+    per_point, n_runs, n_padded = plans[0].n_runs, layout.n_runs, metrics["length"].shape[0]
     t_start, clock0 = time.time(), provenance.CompileClock.seconds()
     init_fn, _ = _programs(cfg0, chunk, mesh)
     inputs = run_inputs(layout)
@@ -326,37 +267,36 @@ def run_plans(
 
     bar = _Bar(total, done, progress)
     try:
-        with _SigintGuard() as guard:
-            # The next chunk is dispatched before the last one's checkpoint is written, so the
-            # device computes while the host saves; a kill then loses at most the chunk in flight.
-            pending = dispatch(state, done)
-            while pending is not None:
-                (state, m), n = pending
-                m = parallel.fetch_metrics(m)._asdict()
-                if chunks_run == 0:
-                    first_chunk_s = time.time() - t_start
-                message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
-                if message is not None:
-                    raise TrainingDiverged(message)
-                for k, v in m.items():
-                    metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
-                done += n
-                chunks_run += 1
-                stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
-                pending = None if stop else dispatch(state, done)
-                segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
-                                                wall=time.time() - t_start, first_chunk_s=first_chunk_s,
-                                                compile_s=provenance.CompileClock.seconds() - clock0))
-                guard.saving = True
-                host = jax.device_get(state)
-                if not managers:
-                    managers = [_first_write(p, argv) for p in plans]
-                for i, (p, mngr) in enumerate(zip(plans, managers)):
-                    _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment)
-                guard.saving, guard.saved = False, done
-                if guard.requested:
-                    raise Interrupted(done)
-                bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
+        # The next chunk is dispatched before the last one's checkpoint is written, so the
+        # device computes while the host saves; a kill then loses at most the chunk in flight.
+        pending = dispatch(state, done)
+        while pending is not None:
+            (state, m), n = pending
+            m = parallel.fetch_metrics(m)._asdict()
+            if chunks_run == 0:
+                first_chunk_s = time.time() - t_start
+            message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
+            if message is not None:
+                raise TrainingDiverged(message)
+            for k, v in m.items():
+                metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
+            done += n
+            chunks_run += 1
+            stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
+            pending = None if stop else dispatch(state, done)
+            segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
+                                            wall=time.time() - t_start, first_chunk_s=first_chunk_s,
+                                            compile_s=provenance.CompileClock.seconds() - clock0))
+            guard.saving = True
+            host = jax.device_get(state)
+            if not managers:
+                managers = [_first_write(p, argv) for p in plans]
+            for i, (p, mngr) in enumerate(zip(plans, managers)):
+                _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment)
+            guard.saving, guard.saved = False, done
+            if guard.requested:
+                raise Interrupted(done)
+            bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
     finally:
         bar.close()
     _write_points(layout, [p.out for p in plans], metrics, done)  # with metrics.csv

@@ -29,7 +29,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from apfjax import config, io_utils, provenance
+from apfjax import config, io_utils, provenance, rundir
 from apfjax.errors import UserError
 
 SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description")
@@ -202,14 +202,12 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     anything is written; a refusal raises ``UserError`` and changes nothing."""
     import sys
 
-    from apfjax import runner
-
     argv = list(sys.argv if argv is None else argv)
     all_points = load_sweep(path, overrides)
     copy = self_contained(path, overrides)
     picked = parse_points(points, len(all_points)) if isinstance(points, (str, type(None))) else list(points)
     picked = list(range(len(all_points))) if picked is None else picked
-    runner.check_writable(out_dir)
+    rundir.check_writable(out_dir)
     has_files = os.path.isdir(out_dir) and bool(os.listdir(out_dir))
     if os.path.exists(os.path.join(out_dir, "sweep.yaml")):
         _check_against_stored(out_dir, all_points, resume)
@@ -218,14 +216,22 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     elif has_files:
         raise UserError(f"{out_dir} is not empty and holds no sweep; allowed: a new or empty directory")
     dirs = [os.path.join(out_dir, _safe(p.name)) for p in all_points]
-    plans = {}
-    for i in picked:
-        has_ckpt = bool(runner.checkpoint.steps(os.path.join(dirs[i], "checkpoints")))
-        if has_ckpt and not resume:
+    resumed = {}
+    for i in picked:  # the file-level checks of every point first: they need no JAX
+        resumed[i] = bool(rundir.checkpoint_steps(dirs[i]))
+        if resumed[i] and not resume:
             raise UserError(f"sweep point {i} ({all_points[i].name}) already has results in {dirs[i]}; "
                             "pass --resume to continue it, or leave it out of --points")
         try:
-            plans[i] = runner.prepare(all_points[i].cfg, dirs[i], resume and has_ckpt)
+            rundir.check_resume(all_points[i].cfg, dirs[i]) if resumed[i] else rundir.check_new(dirs[i])
+        except UserError as err:
+            raise UserError(f"sweep point {i} ({all_points[i].name}): {err}") from None
+    from apfjax import runner
+
+    plans = {}
+    for i in picked:  # then read each resumed point's newest readable checkpoint
+        try:
+            plans[i] = runner.prepare(all_points[i].cfg, dirs[i], resumed[i])
         except UserError as err:
             raise UserError(f"sweep point {i} ({all_points[i].name}): {err}") from None
 

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import config, io_utils, runner, settings
+from apfjax import config, io_utils, provenance, runner
+from apfjax.errors import UserError
 from apfjax.train import train as pure_train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -148,12 +149,12 @@ def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
     out = str(tmp_path / "resumed")
     part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
     assert part["env_return"].shape[-1] == 10
-    with pytest.raises(FileExistsError):
+    with pytest.raises(UserError, match="pass --resume"):
         runner.train(smoke_cfg, out, progress=False)
     resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
     _same(full, resumed)
     _same(full, io_utils.load_metrics(out))
-    with pytest.raises(config.ConfigError, match="different config"):
+    with pytest.raises(UserError, match=r"differs from .* in agent\.actor_lr: 0\.01 -> 0\.5"):
         runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
 
 
@@ -173,7 +174,7 @@ def test_resume_after_kill_9(smoke_run, tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     _same(full, io_utils.load_metrics(out))
     with open(os.path.join(out, "command.txt")) as f:
-        assert f"source digest: {settings.source_digest()}" in f.read()
+        assert f"source digest: {provenance.source_digest()}" in f.read()
 
 
 def test_source_digest_names_the_code_not_its_caches(tmp_path):
@@ -181,16 +182,16 @@ def test_source_digest_names_the_code_not_its_caches(tmp_path):
     for rel, text in {"apfjax/a.py": "x = 1\n", "envs/b.py": "y = 2\n", "run.py": "", "pyproject.toml": ""}.items():
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_text(text)
-    before = settings.source_digest(str(root))
+    before = provenance.source_digest(str(root))
     (root / "apfjax" / "__pycache__").mkdir()
     (root / "apfjax" / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0")
     (root / "notes.txt").write_text("outside the code")
-    assert settings.source_digest(str(root)) == before
+    assert provenance.source_digest(str(root)) == before
     (root / "envs" / "b.py").write_text("y = 3\n")
-    assert settings.source_digest(str(root)) != before
+    assert provenance.source_digest(str(root)) != before
     (root / "envs" / "b.py").write_text("y = 2\n")
     (root / "envs" / "c.py").write_text("")
-    assert settings.source_digest(str(root)) != before
+    assert provenance.source_digest(str(root)) != before
 
 
 def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
@@ -243,8 +244,8 @@ def test_pure_train_function_is_jittable_and_deterministic(smoke_cfg, smoke_run)
     _, full = smoke_run
     cfg = smoke_cfg
     fn = jax.jit(pure_train, static_argnums=0)
-    first = jax.device_get(fn(cfg, jax.random.PRNGKey(cfg.train.seed))[1])
-    second = jax.device_get(fn(cfg, jax.random.PRNGKey(cfg.train.seed))[1])
+    first = jax.device_get(fn(cfg, jax.random.PRNGKey(0))[1])
+    second = jax.device_get(fn(cfg, jax.random.PRNGKey(0))[1])
     for a, b in zip(first, second):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     ret = np.asarray(first.env_return).T.reshape(2, cfg.train.seeds, cfg.train.episodes)

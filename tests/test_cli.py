@@ -1,0 +1,433 @@
+"""The command line as a user meets it, each case in a subprocess: refusals write
+nothing (the directory's bytes are hashed before and after) and say one line with
+exit status 2; --resume continues only the same run (extending a finished one gives
+the longer run's numbers, bitwise); damaged checkpoints, Ctrl-C, progress, run info,
+sweeps with --set and --points, and pooling of run directories.
+
+Runs are tiny (1 seed, 6 episodes in chunks of 2) and share the persistent compile
+cache set up in conftest.py, so each program compiles once per test session.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+import yaml
+
+from apfjax import io_utils
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUN = os.path.join(ROOT, "run.py")
+SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
+TINY = ["--set", "train.seeds=1", "--set", "train.chunk_episodes=2", "--set", "agent.actor_lr=1E-3"]
+KEYS = io_utils.METRIC_NAMES
+
+
+def cli(*args, env=None, timeout=900) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, RUN, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def ok(proc: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    return proc
+
+
+def tree(path) -> dict:
+    """Every file and folder under ``path`` -> sha256 of its bytes (None for folders)."""
+    out = {}
+    if not os.path.exists(path):
+        return out
+    for folder, dirs, files in os.walk(path):
+        for d in dirs:
+            out[os.path.relpath(os.path.join(folder, d), path) + "/"] = None
+        for f in files:
+            with open(os.path.join(folder, f), "rb") as fh:
+                out[os.path.relpath(os.path.join(folder, f), path)] = hashlib.sha256(fh.read()).hexdigest()
+    return out
+
+
+def assert_refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    err = proc.stderr.strip()
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def metrics(run_dir) -> dict:
+    return io_utils.load_metrics(str(run_dir))
+
+
+def same(a: dict, b: dict) -> None:
+    for k in KEYS:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def run_info(run_dir) -> dict:
+    with open(os.path.join(run_dir, "run_info.json")) as fh:
+        return json.load(fh)
+
+
+# ------------------------------------------------------------------------ shared runs
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def base(root):
+    """The reference: 6 episodes, uninterrupted, with the progress bar (stderr) shown."""
+    out = root / "base"
+    proc = ok(cli("--config", SMOKE, *TINY, "--set", "train.episodes=6", "--out", out, "--no-report"))
+    return out, proc
+
+
+@pytest.fixture(scope="module")
+def interrupted(root):
+    """A 4-episode run stopped by Ctrl-C that arrives while its first checkpoint is being
+    written (the save is patched to send SIGINT to its own process first)."""
+    out = root / "interrupted"
+    driver = (
+        "import os, signal, sys\n"
+        "from apfjax import checkpoint\n"
+        "real = checkpoint.save\n"
+        "def save(*a, **k):\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    return real(*a, **k)\n"
+        "checkpoint.save = save\n"
+        "from apfjax.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    args = ["--config", SMOKE, *TINY, "--set", "train.episodes=4", "--out", str(out), "--quiet", "--no-report"]
+    proc = subprocess.run([sys.executable, "-c", driver, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=900)
+    return out, proc
+
+
+# ------------------------------------------------------------------------ a run
+def test_progress_names_compile_eta_and_window_and_the_end_says_time_and_place(base):
+    out, proc = base
+    err = proc.stderr
+    assert "compiling" in err
+    assert "ETA after the next chunk" in err  # no ETA from the chunk that compiled
+    assert "ETA 0:00" in err and "ep/s" in err  # then one from the later chunks
+    assert "last 2 ep: ddpg R=" in err and "success=" in err  # the window of the figures
+    last = proc.stdout.strip().splitlines()[-1]
+    info = run_info(out)
+    assert last.startswith(f"done: 6 episodes in {info['wall_s']:.1f} s") and f"results in {out}/" in last
+
+
+def test_numbers_parse_as_numbers(base, tmp_path):
+    out, _ = base
+    with open(out / "config.yaml") as fh:
+        assert yaml.safe_load(fh)["agent"]["actor_lr"] == 0.001  # --set agent.actor_lr=1E-3
+    path = tmp_path / "exp.yaml"
+    path.write_text(f"extends: {SMOKE}\nagent:\n  actor_lr: 1e-3\n  critic_lr: 5e+2\ntrain:\n  episodes: 2e+1\n")
+    from apfjax import config
+
+    cfg = config.load(str(path), config.parse_overrides(["apf.lr=1E-3", "agent.tau=-0e-0"]))
+    assert (cfg.agent.actor_lr, cfg.agent.critic_lr, cfg.apf.lr, cfg.train.episodes) == (1e-3, 500.0, 1e-3, 20)
+    assert isinstance(cfg.train.episodes, int) and cfg.agent.tau == 0.0
+
+
+def test_command_txt_reruns_from_the_directory_and_names_the_code(base):
+    out, _ = base
+    from apfjax import provenance
+
+    text = (out / "command.txt").read_text()
+    assert text.splitlines()[0].startswith("# rerun: python run.py --config DIR/config.yaml --out NEW_DIR")
+    assert str(out) not in text.splitlines()[0]
+    assert f"source digest: {provenance.source_digest()}" in text and "command: " in text
+
+
+def test_run_info_of_one_segment(base):
+    out, _ = base
+    info = run_info(out)
+    m = metrics(out)
+    assert info["segments_count"] == 1 and info["episodes_done"] == 6 and info["runs"] == 2
+    assert info["loop_steps"] == int(m["length"].reshape(-1, 6).max(axis=0).sum())
+    assert info["run_steps_taken"] == int(m["length"].sum())
+    assert 0 < info["compile_s"] <= info["wall_s"] and info["segments"][0]["episodes"] == [0, 6]
+
+
+# ------------------------------------------------------------------------ resume
+def test_ctrl_c_finishes_the_save_under_way_then_says_how_to_resume(interrupted):
+    out, proc = interrupted
+    err = proc.stderr.strip()
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert f"Resume with: python run.py --out {out} --resume" in err
+    assert os.path.isdir(out / "checkpoints" / "2")  # the save under way completed
+    assert metrics(out)["env_return"].shape == (2, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def extended(base, interrupted, root):
+    """The interrupted run resumed to its 4 episodes (kept as ``four``), then
+    extended to 6 episodes."""
+    out, _ = interrupted
+    resumed = ok(cli("--out", out, "--resume", "--quiet", "--no-report"))
+    shutil.copytree(out, root / "four")
+    proc = ok(cli("--out", out, "--resume", "--set", "train.episodes=6", "--quiet", "--no-report"))
+    return out, root / "four", resumed, proc
+
+
+def test_resume_after_ctrl_c_gives_the_uninterrupted_numbers(base, extended):
+    _, four, resumed, _ = extended
+    same(metrics(four), {k: v[..., :4] for k, v in metrics(base[0]).items()})
+    assert "done: 4 episodes" in resumed.stdout and "2 segment(s)" in resumed.stdout
+
+
+def test_extending_a_finished_run_equals_the_longer_run_and_run_info_adds_up(base, extended):
+    out, four, _, proc = extended
+    same(metrics(out), metrics(base[0]))
+    info = run_info(out)
+    segs = info["segments"]
+    assert [s["episodes"] for s in segs] == [[0, 2], [2, 4], [4, 6]]
+    assert segs[:2] == run_info(four)["segments"]
+    for k in ("wall_s", "compile_s", "loop_steps", "run_steps_taken"):
+        assert info[k] == pytest.approx(sum(s[k] for s in segs)), k
+    assert info["loop_steps"] == run_info(base[0])["loop_steps"]
+    assert yaml.safe_load((out / "config.yaml").read_text())["train"]["episodes"] == 6
+    assert (out / "command.txt").read_text().count("command: ") == 3
+    assert "done: 6 episodes" in proc.stdout and "3 segment(s)" in proc.stdout
+
+
+def test_unreadable_latest_checkpoint_falls_back_and_gives_the_same_numbers(base, extended, root):
+    out = root / "damaged"
+    shutil.copytree(extended[0], out)  # checkpoints 4 and 6
+    files = glob.glob(str(out / "checkpoints" / "6" / "**" / "d" / "*"), recursive=True)
+    assert files
+    for f in files:
+        with open(f, "r+b") as fh:
+            fh.truncate(os.path.getsize(f) // 2)
+    # a finished run has nothing to read; extended, it must read a checkpoint
+    proc = ok(cli("--out", out, "--resume", "--set", "train.episodes=8", "--quiet", "--no-report"))
+    lines = [ln for ln in proc.stderr.splitlines() if "can't be read" in ln]
+    assert len(lines) == 1 and "checkpoint 6" in lines[0] and "resuming from checkpoint 4" in lines[0], proc.stderr
+    same({k: v[..., :6] for k, v in metrics(out).items()}, metrics(base[0]))
+    assert sorted(os.listdir(out / "checkpoints")) == ["6", "8"]
+
+
+def test_resume_of_a_finished_run_changes_only_report_fields_and_notes_devices(base, root):
+    out = root / "finished"
+    shutil.copytree(base[0], out)
+    before = tree(out)
+    env = dict(os.environ, XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"))
+    proc = ok(cli("--out", out, "--resume", "--devices", "2", "--set", "report.last_window=3", "--no-report", env=env))
+    assert "used 1 device(s) so far and continues on 2; on a GPU that can change its numbers" in proc.stderr
+    assert "nothing to train" in proc.stderr
+    after = tree(out)
+    changed = {k for k in before.keys() | after.keys() if before.get(k) != after.get(k)}
+    assert changed == {"config.yaml", "command.txt"}, changed
+    assert yaml.safe_load((out / "config.yaml").read_text())["report"]["last_window"] == 3
+
+
+# ------------------------------------------------------------------------ refusals
+def _refusal_cases(root, base_dir):
+    """name -> (argv, expected substrings, directories that must not change)."""
+    empty = root / "empty"
+    empty.mkdir(exist_ok=True)
+    no_ckpt = root / "no_ckpt"
+    no_ckpt.mkdir(exist_ok=True)
+    shutil.copy(base_dir / "config.yaml", no_ckpt / "config.yaml")
+    bad_yaml = root / "bad.yaml"
+    bad_yaml.write_text("train:\n  seeds: [1, 2\n")
+    corrupt = root / "corrupt"
+    corrupt.mkdir(exist_ok=True)
+    (corrupt / "metrics.npz").write_bytes(b"PK\x03\x04 not a zip")
+    a_file = root / "a_file"
+    a_file.write_text("x")
+    read_only = root / "read_only"
+    read_only.mkdir(exist_ok=True)
+    os.chmod(read_only, 0o555)
+    sweep = root / "sweep_bad.yaml"
+    sweep.write_text(f"base: {SMOKE}\ngrid:\n  apf.gamma_f: [1.0, 0.5]\n")
+    sweep_unknown = root / "sweep_unknown.yaml"
+    sweep_unknown.write_text(f"base: {SMOKE}\npoints: [{{agent.gamma: 0.9}}]\ngird: {{}}\n")
+    sweep_value = root / "sweep_value.yaml"
+    sweep_value.write_text(f"base: {SMOKE}\npoints: [{{name: hot, agent.gamma: 1.5}}, {{}}]\n")
+    new = root / "never_written"
+    cfg = ["--config", SMOKE, *TINY, "--set", "train.episodes=6"]
+    return {
+        "out_exists_without_resume": (
+            [*cfg, "--set", "agent.actor_lr=0.5", "--out", base_dir], ["holds a run", "pass --resume"], [base_dir]),
+        "resume_with_another_config": (
+            ["--out", base_dir, "--resume", "--set", "agent.actor_lr=0.5", "--set", "agent.gamma=0.9"],
+            ["agent.actor_lr: 0.001 -> 0.5", "agent.gamma: 0.99 -> 0.9", "allowed to differ"], [base_dir]),
+        "resume_with_fewer_episodes": (
+            ["--out", base_dir, "--resume", "--set", "train.episodes=4"], ["train.episodes: 6 -> 4"], [base_dir]),
+        "resume_with_the_original_file": (
+            ["--config", SMOKE, "--out", base_dir, "--resume"], ["train.seeds: 1 -> 2", "train.chunk_episodes"],
+            [base_dir]),
+        "resume_without_a_run": (["--out", empty, "--resume"], ["no config.yaml"], [empty]),
+        "resume_without_checkpoints": ([*cfg, "--out", no_ckpt, "--resume"], ["no checkpoint"], [no_ckpt]),
+        "resume_a_missing_directory": (["--out", new, "--resume"], ["does not exist"], [new]),
+        "resume_without_out": ([*cfg, "--resume"], ["--resume needs --out"], []),
+        "devices_0": ([*cfg, "--devices", "0", "--out", new], ["--devices 0 is not allowed"], [new]),
+        "devices_too_many": ([*cfg, "--devices", "5", "--out", new], ["--devices 5 is not allowed; allowed: 1..1"],
+                             [new]),
+        "malformed_yaml": (["--config", bad_yaml, "--out", new], ["malformed YAML at line 3"], [new]),
+        "config_is_a_directory": (["--config", root, "--out", new], ["is a directory"], [new]),
+        "config_missing": (["--config", root / "nope.yaml", "--out", new], ["not found"], [new]),
+        "bad_value": ([*cfg, "--set", "env.collision=none", "--out", new], ["env.collision='none'", "'full'"], [new]),
+        "unknown_key": ([*cfg, "--set", "agent.actr_lr=1", "--out", new], ["agent.actr_lr", "actor_lr"], [new]),
+        "set_without_equals": ([*cfg, "--set", "agent.actor_lr", "--out", new], ["--set expects key=value"], [new]),
+        "unknown_flag": ([*cfg, "--frobnicate"], ["unrecognized arguments: --frobnicate"], []),
+        "out_is_a_file": ([*cfg, "--out", a_file], ["is a file"], [a_file]),
+        "out_is_read_only": ([*cfg, "--out", read_only / "run"], ["not writable"], [read_only]),
+        "report_without_metrics": (["report", empty], ["metrics.npz not found"], [empty]),
+        "report_corrupt_metrics": (["report", corrupt], ["can't be read", "BadZipFile"], [corrupt]),
+        "pool_without_out": (["report", base_dir, corrupt], ["needs --out"], [base_dir, corrupt]),
+        "sweep_missing_file": (["sweep", root / "nope.yaml", "--out", new], ["sweep file not found"], [new]),
+        "sweep_malformed": (["sweep", bad_yaml, "--out", new], ["malformed YAML"], [new]),
+        "sweep_unknown_key": (["sweep", sweep_unknown, "--out", new], ["unknown key 'gird'"], [new]),
+        "sweep_bad_point_value": (["sweep", sweep_value, "--out", new], ["point 0 (hot)", "agent.gamma=1.5"], [new]),
+        "sweep_set_of_a_varied_key": (["sweep", sweep, "--set", "apf.gamma_f=0.9", "--out", new],
+                                      ["--set apf.gamma_f", "varies"], [new]),
+        "sweep_bad_points": (["sweep", sweep, "--points", "0,7", "--out", new], ["--points 0,7", "0..1"], [new]),
+        "sweep_resume_nothing": (["sweep", sweep, "--out", empty, "--resume"], ["no sweep.yaml"], [empty]),
+    }
+
+
+@pytest.fixture(scope="module")
+def refusals(root, base):
+    """Every refusal, run concurrently (they only start Python and read), with the
+    hashes of the directories each may touch before and after."""
+    cases = _refusal_cases(root, base[0])
+    if os.geteuid() == 0:  # root may write into a read-only directory: that case would train
+        del cases["out_is_read_only"]
+    before = {name: [tree(d) for d in dirs] for name, (_, _, dirs) in cases.items()}
+    with ThreadPoolExecutor(4) as pool:
+        procs = dict(zip(cases, pool.map(lambda c: cli(*c[0], timeout=300), cases.values())))
+    after = {name: [tree(d) for d in dirs] for name, (_, _, dirs) in cases.items()}
+    os.chmod(root / "read_only", 0o755)
+    return cases, procs, before, after
+
+
+@pytest.mark.parametrize("name", [
+    "out_exists_without_resume", "resume_with_another_config", "resume_with_fewer_episodes",
+    "resume_with_the_original_file", "resume_without_a_run", "resume_without_checkpoints",
+    "resume_a_missing_directory", "resume_without_out", "devices_0", "devices_too_many", "malformed_yaml", "config_is_a_directory",
+    "config_missing", "bad_value", "unknown_key", "set_without_equals", "unknown_flag", "out_is_a_file",
+    "out_is_read_only", "report_without_metrics", "report_corrupt_metrics", "pool_without_out",
+    "sweep_missing_file", "sweep_malformed", "sweep_unknown_key", "sweep_bad_point_value",
+    "sweep_set_of_a_varied_key", "sweep_bad_points", "sweep_resume_nothing"])
+def test_refusal_is_one_line_and_writes_nothing(refusals, name):
+    cases, procs, before, after = refusals
+    if name not in cases:
+        pytest.skip("root may write into a read-only directory")
+    assert_refused(procs[name], *cases[name][1])
+    assert after[name] == before[name], name
+
+
+def test_ctrl_c_before_the_first_checkpoint_writes_nothing(root):
+    out = root / "stopped_early"
+    cmd = [sys.executable, RUN, "--config", SMOKE, *TINY, "--set", "train.episodes=4", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    seen = ""
+    while "compiling" not in seen and time.time() < deadline:
+        seen += proc.stderr.read(1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and "nothing was written" in err
+    assert not out.exists()
+
+
+def test_no_gpu_warns_in_one_line_then_continues(root):
+    out = root / "paper_on_cpu"
+    proc = subprocess.Popen([sys.executable, RUN, "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()
+        assert "no GPU" in line and "takes hours" in line and "configs/smoke.yaml" in line, line
+        time.sleep(1.0)
+        assert proc.poll() is None  # it goes on training the full protocol
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+# ------------------------------------------------------------------------ sweeps
+def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
+    sweep = root / "gamma.yaml"
+    sweep.write_text(f"base: {SMOKE}\nseed: 0\ngrid:\n  apf.gamma_f: [1.0, 0.5]\n")
+    out = root / "sweep"
+    sets = [*TINY, "--set", "train.episodes=6"]
+    ok(cli("sweep", sweep, *sets, "--points", "0", "--out", out, "--quiet"))
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["gamma_f=1.0"]
+    same(metrics(out / "gamma_f=1.0"), metrics(base[0]))  # --set reached the point: it is the base run
+    for d in (out, out / "gamma_f=1.0"):
+        assert (d / "command.txt").read_text().count("command: ") == 1
+    assert [r["point"] for r in json.loads((out / "comparison.json").read_text())] == ["gamma_f=1.0"] * 2
+
+    # the directory's own sweep.yaml, run in place, adds the other point
+    ok(cli("sweep", out / "sweep.yaml", "--points", "1", "--out", out, "--quiet"))
+    half = metrics(out / "gamma_f=0.5")
+    np.testing.assert_array_equal(half["env_return"][0], metrics(base[0])["env_return"][0])  # DDPG ignores γ_F
+    rows = json.loads((out / "comparison.json").read_text())
+    assert [(r["point"], r["agent"]) for r in rows] == [
+        ("gamma_f=1.0", "ddpg"), ("gamma_f=1.0", "apf_ddpg"), ("gamma_f=0.5", "ddpg"), ("gamma_f=0.5", "apf_ddpg")]
+    assert (out / "command.txt").read_text().count("command: ") == 2
+
+    before = tree(out)
+    other = root / "gamma2.yaml"
+    other.write_text(f"base: {SMOKE}\nseed: 0\ngrid:\n  apf.gamma_f: [1.0, 0.9]\n")
+    assert_refused(cli("sweep", sweep, *sets, "--points", "0", "--out", out), "already has results", "--resume")
+    assert_refused(cli("sweep", other, *sets, "--out", out, "--resume"), "another sweep")
+    assert_refused(cli("sweep", sweep, *sets, "--set", "agent.tau=0.5", "--out", out, "--resume"),
+                   "point 0 (gamma_f=1.0)", "agent.tau: 0.005 -> 0.5")
+    assert tree(out) == before
+    ok(cli("sweep", out / "sweep.yaml", "--out", out, "--resume", "--quiet"))  # all done: checks pass, no training
+    assert {k: v for k, v in tree(out).items() if "/checkpoints" in k or k.endswith("metrics.npz")} == {
+        k: v for k, v in before.items() if "/checkpoints" in k or k.endswith("metrics.npz")}
+
+
+# ------------------------------------------------------------------------ pooling
+def test_pooling_two_runs_equals_one_run_of_their_seeds(base, root):
+    """Two 2-seed runs (seed ids 0-1 and 2-3) pooled give the 4-seed run's numbers and
+    statistics. XLA:CPU may round an 8-run batch differently in the last bit from a
+    4-run one, so the 4-seed run is spread over 2 (host) devices: every run computes
+    in a batch of 4, as in the parts."""
+    exp = root / "ten.yaml"
+    exp.write_text(f"extends: {SMOKE}\ntrain:\n  episodes: 1e+1\n")  # a number, also in a YAML file
+    common = ["--config", exp, "--quiet", "--no-report"]
+    env = dict(os.environ, XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"))
+    a, b, four = root / "seeds0-1", root / "seeds2-3", root / "seeds0-3"
+    ok(cli(*common, "--devices", "1", "--out", a, env=env))
+    ok(cli(*common, "--devices", "1", "--set", "train.seed=2", "--out", b, env=env))
+    ok(cli(*common, "--devices", "2", "--set", "train.seeds=4", "--out", four, env=env))
+    pooled = root / "pooled"
+    ok(cli("report", a, b, "--out", pooled))
+    ok(cli("report", four))
+    got = metrics(pooled)
+    for k in KEYS:
+        np.testing.assert_array_equal(got[k], np.concatenate([metrics(a)[k], metrics(b)[k]], axis=1), err_msg=k)
+    same(got, metrics(four))
+    assert json.loads((pooled / "stats.json").read_text()) == json.loads((four / "stats.json").read_text())
+    cfg = yaml.safe_load((pooled / "config.yaml").read_text())
+    assert [(p["dir"], p["train.seed"], p["train.seeds"]) for p in cfg.pop("pooled_from")] == [
+        (str(a), 0, 2), (str(b), 2, 2)]
+    assert cfg == yaml.safe_load((four / "config.yaml").read_text())
+    for f in ("report.md", "fig_returns.png"):
+        assert (pooled / f).exists()
+
+    dest = root / "pool_refused"
+    assert_refused(cli("report", a, four, "--out", dest), "overlaps", "disjoint seed ranges")
+    assert_refused(cli("report", a, base[0], "--out", dest), "differ in", "agent.actor_lr: 0.01 -> 0.001")
+    assert not dest.exists()
