@@ -67,3 +67,29 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     assert float(table[1]["last_mean"]) == pytest.approx(float(last), rel=1e-6)
     assert (tmp_path / "a" / "fig_sweep.png").stat().st_size > 0
     assert "| gamma_f=0.5 | apf_ddpg |" in (tmp_path / "a" / "comparison.md").read_text()
+
+
+def test_the_copy_a_sweep_directory_keeps_expands_to_the_same_points(tmp_path):
+    """sweep.yaml in a sweep directory has its base inline and --set merged: it gives
+    the same points from anywhere, for every shipped sweep and with overrides."""
+    over = {"train.seeds": 1, "train.episodes": 4, "train.chunk_episodes": 2}
+    for name in sorted(os.listdir(os.path.join(ROOT, "configs", "sweeps"))):
+        path = os.path.join(ROOT, "configs", "sweeps", name)
+        copy = tmp_path / "elsewhere" / name
+        copy.parent.mkdir(exist_ok=True)
+        copy.write_text(yaml.safe_dump(sweep.self_contained(path, over), sort_keys=False))
+        want = [(p.name, p.cfg) for p in sweep.load_sweep(path, over)]
+        assert [(p.name, p.cfg) for p in sweep.load_sweep(str(copy))] == want, name
+        assert all(cfg.train.seeds == 1 and cfg.train.episodes == 4 for _, cfg in want)
+
+
+def test_set_applies_to_every_point_but_not_to_a_varied_key(tmp_path):
+    path = _write_sweep(tmp_path)
+    points = sweep.load_sweep(path, {"agent.actor_lr": 1e-3, "train.seed": 3})
+    assert [(p.cfg.agent.actor_lr, p.cfg.train.seed) for p in points] == [(1e-3, 3), (1e-3, 3)]
+    with pytest.raises(sweep.config.ConfigError, match=r"--set apf\.gamma_f: the sweep .* varies this key"):
+        sweep.load_sweep(path, {"apf.gamma_f": 0.9})
+    assert sweep.parse_points("1,0,1", 2) == [0, 1] and sweep.parse_points(None, 2) is None
+    for bad in ("2", "a", "", "-1"):
+        with pytest.raises(sweep.UserError, match="--points"):
+            sweep.parse_points(bad, 2)
