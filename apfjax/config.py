@@ -98,7 +98,10 @@ class ReportConfig:
     ttest_on: str = _f("raw", choices=("raw", "smoothed"))
     bootstrap_samples: int = _f(2000, low=1)
     ci: float = _f(0.95, low=0.0, high=1.0, low_open=True)
-    seed: int = _f(0, low=0)
+    seed: int = _f(0, low=0, doc="seeds numpy's generator for every bootstrap of the report")
+    auc_episodes: int = _f(500, low=1, doc="the early area under the learning curve averages episodes 0..auc_episodes-1")
+    alpha: float = _f(0.05, low=0.0, high=1.0, low_open=True, doc="two-sided significance level of the power calculations")
+    power: float = _f(0.8, low=0.0, high=1.0, low_open=True, doc="target power of the seeds-needed calculations")
 
 
 SECTIONS = {

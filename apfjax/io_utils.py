@@ -10,8 +10,7 @@ import tempfile
 
 import numpy as np
 
-METRIC_NAMES = ("env_return", "shaped_return", "length", "success", "collision", "final_distance", "apf_updates")
-METRIC_DTYPES = {"length": np.int32, "success": bool, "collision": bool, "apf_updates": np.int32}
+from apfjax.metric_names import AGENTS, NAMES as METRIC_NAMES, dtype as _dtype
 
 
 @contextlib.contextmanager
@@ -54,10 +53,10 @@ def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_t
     ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
     The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
     end and only the npz after every chunk."""
-    arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(METRIC_DTYPES.get(k, np.float32)) for k in METRIC_NAMES}
+    arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(_dtype(k)) for k in METRIC_NAMES}
     with atomic_path(os.path.join(out_dir, "metrics.npz")) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, agents=np.asarray(agents), **arrays)
+            np.savez(fh, **{AGENTS: np.asarray(agents)}, **arrays)
     if not csv_too:
         return
     buf = io.StringIO()

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 import envs
-from apfjax import agents, apf, compaction, replay
+from apfjax import agents, apf, compaction, metric_names, replay
 from apfjax import trajectory_queue as tq
 from apfjax.config import Config
 from apfjax.hparams import HyperParams
@@ -62,6 +62,9 @@ class EpisodeMetrics(NamedTuple):
     critic_loss: jax.Array  # mean over the episode's learning steps
     apf_loss: jax.Array
     finite: jax.Array  # False if any loss or return went NaN/inf
+
+
+metric_names.check_fields(EpisodeMetrics._fields)  # its first fields are metrics.npz's arrays
 
 
 class _StepCarry(NamedTuple):

@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 DPI = 120
-_LABELS = {"ddpg": "DDPG", "apf_ddpg": "APF-DDPG"}
+APF_PREFIX = "apf_"
 # Matches the paper's Fig. 3: DDPG blue, APF-DDPG orange.
 _FIXED_COLORS = {"ddpg": "C0", "apf_ddpg": "C1"}
 
@@ -37,8 +37,12 @@ atomic_file = atomic_path
 
 
 def agent_label(name: str) -> str:
-    """Display name for an agent id ('apf_ddpg' -> 'APF-DDPG')."""
-    return _LABELS.get(str(name), str(name))
+    """Display name for a run name: 'apf_X' -> 'APF-X' and 'X' -> 'X', upper-cased
+    ('apf_td3' -> 'APF-TD3', 'sac' -> 'SAC')."""
+    name = str(name)
+    if name.startswith(APF_PREFIX) and len(name) > len(APF_PREFIX):
+        return "APF-" + name[len(APF_PREFIX):].upper()
+    return name.upper()
 
 
 def agent_colors(agents: Sequence[str]) -> list[str]:

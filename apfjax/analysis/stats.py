@@ -6,6 +6,8 @@ is always the last one. Every window is clipped to the episodes available, so a
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import stats as _sps
 
@@ -19,6 +21,16 @@ __all__ = [
     "iqm",
     "iqm_bootstrap_ci",
     "count_failures",
+    "fisher_failures",
+    "learning_curve_auc",
+    "paired_bootstrap_ci",
+    "autocorrelation",
+    "effective_sample_size",
+    "ttest_effective",
+    "seeds_for_power_proportions",
+    "ttest_power",
+    "seeds_for_power_ttest",
+    "cohens_d",
 ]
 
 
@@ -139,16 +151,29 @@ def iqm_bootstrap_ci(
     bootstrap IQMs.
     """
     arr = check_finite("x", x).ravel()
+    _check_ci(ci)
+    idx = _bootstrap_indices(arr.size, samples, seed)
+    boot = _sps.trim_mean(arr[idx], 0.25, axis=1)
+    lo, hi = _percentile_interval(boot, ci)
+    return iqm(arr), lo, hi
+
+
+def _check_ci(ci) -> None:
+    if not 0.0 < ci <= 1.0:
+        raise ValueError(f"ci must lie in (0, 1], got {ci!r}")
+
+
+def _bootstrap_indices(n: int, samples, seed: int) -> np.ndarray:
+    """(samples, n) seed indices drawn with replacement from default_rng(seed)."""
     if int(samples) != samples or samples < 1:
         raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    if not 0.0 < ci < 1.0:
-        raise ValueError(f"ci must lie in (0, 1), got {ci!r}")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, arr.size, size=(int(samples), arr.size))
-    boot = _sps.trim_mean(arr[idx], 0.25, axis=1)
+    return np.random.default_rng(seed).integers(0, n, size=(int(samples), n))
+
+
+def _percentile_interval(boot: np.ndarray, ci: float) -> tuple[float, float]:
     alpha = (1.0 - ci) / 2.0
     lo, hi = np.quantile(boot, [alpha, 1.0 - alpha])
-    return iqm(arr), float(lo), float(hi)
+    return float(lo), float(hi)
 
 
 def count_failures(last_means, threshold: float) -> tuple[int, list[int]]:
@@ -160,3 +185,190 @@ def count_failures(last_means, threshold: float) -> tuple[int, list[int]]:
     arr = check_finite("last_means", last_means).ravel()
     idx = [int(i) for i in np.flatnonzero(arr < threshold)]
     return len(idx), idx
+
+
+def fisher_failures(failed_a: int, n_a: int, failed_b: int, n_b: int) -> dict:
+    """Fisher's exact test (two-sided) that two agents fail equally often.
+
+    The 2x2 table is [[failed_a, n_a - failed_a], [failed_b, n_b - failed_b]] (rows:
+    agents, columns: failed / not failed seeds). Returns {"odds_ratio", "p", "table"};
+    the odds ratio is scipy's sample odds ratio (failed_a·ok_b)/(ok_a·failed_b), inf
+    or NaN when a cell is zero.
+    """
+    for name, v in (("failed_a", failed_a), ("n_a", n_a), ("failed_b", failed_b), ("n_b", n_b)):
+        if int(v) != v or v < 0:
+            raise ValueError(f"{name} must be a count >= 0, got {v!r}")
+    if failed_a > n_a or failed_b > n_b:
+        raise ValueError("failures cannot exceed the number of seeds")
+    table = [[int(failed_a), int(n_a - failed_a)], [int(failed_b), int(n_b - failed_b)]]
+    res = _sps.fisher_exact(table, alternative="two-sided")
+    return {"odds_ratio": float(res.statistic), "p": float(res.pvalue), "table": table}
+
+
+def learning_curve_auc(x, episodes: int | None = None) -> tuple[np.ndarray, int]:
+    """Area under each seed's learning curve, as a mean return per episode.
+
+    x: (..., episodes) per-episode returns, e.g. (seeds, episodes). Averages the first
+    min(episodes, available) episodes (all of them when `episodes` is None).
+    Returns (x.shape[:-1] array, number of episodes used).
+    """
+    arr = check_finite("x", x)
+    n = arr.shape[-1] if episodes is None else min(_check_window(episodes), arr.shape[-1])
+    return arr[..., :n].mean(axis=-1), n
+
+
+def paired_bootstrap_ci(a, b, samples: int = 2000, ci: float = 0.95,
+                        seed: int = 0) -> tuple[float, float, float]:
+    """Mean paired difference mean(b - a) with a percentile-bootstrap interval.
+
+    a, b: (seeds,) per-seed scores, b[i] paired with a[i]. The seed indices are
+    resampled with replacement `samples` times from numpy.random.default_rng(seed)
+    (the same draws as iqm_bootstrap_ci for the same seed and size), each draw
+    taking both members of a pair. Returns (difference, lo, hi).
+    """
+    a = check_finite("a", a).ravel()
+    b = check_finite("b", b).ravel()
+    if a.size != b.size:
+        raise ValueError(f"paired samples must have equal sizes, got {a.size} and {b.size}")
+    _check_ci(ci)
+    d = b - a
+    boot = d[_bootstrap_indices(d.size, samples, seed)].mean(axis=1)
+    lo, hi = _percentile_interval(boot, ci)
+    return float(d.mean()), lo, hi
+
+
+def autocorrelation(x) -> np.ndarray:
+    """Sample autocorrelation ρ_k, k = 0..n-1, of a 1-D series (n,).
+
+    The usual biased estimator: ρ_k = c_k / c_0 with
+    c_k = (1/n) Σ_{t<n-k} (x_t - x̄)(x_{t+k} - x̄), computed by FFT.
+    All NaN when the series is constant.
+    """
+    arr = check_finite("x", x).ravel()
+    n = arr.size
+    dev = arr - arr.mean()
+    nfft = 1 << (2 * n - 1).bit_length()  # zero padding: a linear, not circular, correlation
+    f = np.fft.rfft(dev, nfft)
+    c = np.fft.irfft(f * np.conj(f), nfft)[:n] / n
+    if c[0] <= 0.0:
+        return np.full(n, np.nan)
+    return c / c[0]
+
+
+def effective_sample_size(x) -> float:
+    """n_eff = n / (1 + 2 Σ_{k>=1} ρ_k) of a 1-D series (n,), e.g. a learning curve.
+
+    The sum is truncated by Geyer's (1992) initial positive sequence: with
+    Γ_m = ρ_{2m} + ρ_{2m+1}, it keeps Γ_0, Γ_1, ... up to the last one before the
+    first Γ_m <= 0, and 1 + 2 Σ_{k>=1} ρ_k = -1 + 2 Σ Γ_m. NaN for a constant series.
+    A series with a trend counts as strongly autocorrelated, as it should: its
+    episodes are not independent draws around one mean.
+    """
+    rho = autocorrelation(x)
+    n = rho.size
+    if not np.isfinite(rho[0]):
+        return float("nan")
+    m = n // 2
+    gamma = rho[: 2 * m: 2] + rho[1: 2 * m: 2]  # (m,) Γ_0 .. Γ_{m-1}
+    if m == 0:
+        return float(n)
+    nonpos = np.flatnonzero(gamma <= 0.0)
+    keep = gamma[: nonpos[0]] if nonpos.size else gamma
+    tau = -1.0 + 2.0 * keep.sum() if keep.size else 1.0
+    return float(n / tau)
+
+
+def ttest_effective(a, b, n_eff_a: float, n_eff_b: float) -> dict:
+    """Welch's t-test of mean(a) vs mean(b) with each sample counted as n_eff values.
+
+    a, b: 1-D series (e.g. the paper's two seed-averaged curves, (episodes,));
+    n_eff_a, n_eff_b: their effective sample sizes. Uses the sample means and
+    standard deviations (ddof=1) with scipy.stats.ttest_ind_from_stats(nobs=n_eff,
+    equal_var=False). Returns {"t", "p", "df"}; all NaN unless both n_eff > 1.
+    """
+    a, b = _two_sample(a, b)
+    if not (n_eff_a > 1.0 and n_eff_b > 1.0):
+        return {"t": float("nan"), "p": float("nan"), "df": float("nan")}
+    va, vb = a.var(ddof=1) / n_eff_a, b.var(ddof=1) / n_eff_b
+    res = _sps.ttest_ind_from_stats(a.mean(), a.std(ddof=1), n_eff_a,
+                                    b.mean(), b.std(ddof=1), n_eff_b, equal_var=False)
+    df = (va + vb) ** 2 / (va ** 2 / (n_eff_a - 1) + vb ** 2 / (n_eff_b - 1)) \
+        if va + vb > 0 else float("nan")
+    return {"t": float(res.statistic), "p": float(res.pvalue), "df": float(df)}
+
+
+def _check_power(alpha: float, power: float) -> None:
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie in (0, 1), got {alpha!r}")
+    if not 0.0 < power < 1.0:
+        raise ValueError(f"power must lie in (0, 1), got {power!r}")
+
+
+def seeds_for_power_proportions(p1: float, p2: float, alpha: float = 0.05,
+                                power: float = 0.8) -> int | None:
+    """Seeds per agent for a two-sided test of p1 = p2 to reach `power` at level alpha.
+
+    The normal-approximation two-proportion formula without continuity correction
+    (Fleiss, Statistical Methods for Rates and Proportions, eq. 4.14):
+    n = (z_{1-α/2} √(2 p̄ (1-p̄)) + z_{power} √(p1(1-p1) + p2(1-p2)))² / (p1 - p2)²,
+    p̄ = (p1 + p2) / 2, rounded up. None when p1 == p2 (no sample size suffices).
+    """
+    _check_power(alpha, power)
+    for name, p in (("p1", p1), ("p2", p2)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must lie in [0, 1], got {p!r}")
+    if p1 == p2:
+        return None
+    pbar = (p1 + p2) / 2.0
+    za, zb = _sps.norm.ppf(1.0 - alpha / 2.0), _sps.norm.ppf(power)
+    root = za * math.sqrt(2.0 * pbar * (1.0 - pbar)) + zb * math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))
+    return max(2, math.ceil(root ** 2 / (p1 - p2) ** 2 - 1e-9))
+
+
+def ttest_power(d: float, n: int, alpha: float = 0.05) -> float:
+    """Power of the two-sided two-sample Student t-test, n per group, effect size d.
+
+    Under the alternative t follows a noncentral t with df = 2n - 2 and noncentrality
+    d·√(n/2); power = P(|T| > t_{1-α/2, df}) from scipy.stats.nct.
+    """
+    df = 2 * n - 2
+    crit = _sps.t.ppf(1.0 - alpha / 2.0, df)
+    nc = abs(d) * math.sqrt(n / 2.0)
+    return float(_sps.nct.sf(crit, df, nc) + _sps.nct.cdf(-crit, df, nc))
+
+
+def seeds_for_power_ttest(d: float, alpha: float = 0.05, power: float = 0.8,
+                          n_max: int = 10**7) -> int | None:
+    """Smallest seeds per agent n >= 2 at which the two-sided two-sample t-test of an
+    effect of Cohen's d reaches `power` (ttest_power). Found by doubling, then
+    bisection (power grows with n). None when d == 0 or n would exceed n_max.
+    """
+    _check_power(alpha, power)
+    if not math.isfinite(d):
+        raise ValueError(f"d must be finite, got {d!r}")
+    if d == 0.0:
+        return None
+    lo, hi = 1, 2  # power(lo) < target (n = 1 has no test), test hi
+    while ttest_power(d, hi, alpha) < power:
+        lo, hi = hi, hi * 2
+        if hi > 2 * n_max:
+            return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ttest_power(d, mid, alpha) >= power:
+            hi = mid
+        else:
+            lo = mid
+    return hi if hi <= n_max else None
+
+
+def cohens_d(a, b) -> float:
+    """(mean(b) - mean(a)) / pooled sd (ddof=1). a, b: (seeds,), 2 or more each.
+    ±inf when the pooled sd is zero and the means differ, NaN when both hold equal values."""
+    a, b = _two_sample(a, b)
+    na, nb = a.size, b.size
+    sp = math.sqrt(((na - 1) * a.var(ddof=1) + (nb - 1) * b.var(ddof=1)) / (na + nb - 2))
+    diff = b.mean() - a.mean()
+    if sp == 0.0:
+        return float("nan") if diff == 0.0 else math.copysign(float("inf"), diff)
+    return float(diff / sp)
