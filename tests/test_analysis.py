@@ -1,5 +1,5 @@
 """Tests for apfjax.analysis: statistics against hand computations and scipy,
-plus one end-to-end report on a synthetic run directory."""
+plus end-to-end reports on synthetic run directories."""
 import json
 import math
 
@@ -8,8 +8,10 @@ import pytest
 import yaml
 from scipy import stats as sps
 
-from apfjax.analysis import stats
-from apfjax.analysis.report import main, write_report
+from apfjax import config as config_lib
+from apfjax import io_utils, metric_names
+from apfjax.analysis import plots, stats
+from apfjax.analysis.report import agent_pairs, main, report_settings, write_report
 
 
 def _hand_moving_average(x, w):
@@ -262,5 +264,293 @@ def test_report_smoothed_clipped_and_single_agent(tmp_path, capsys):
     text = (one / "stats.json").read_text()
     assert "NaN" not in text
     md = (one / "report.md").read_text()
-    assert "unavailable" in md and "needs exactly 2 agents" in md
+    assert "unavailable" in md and "needs an agent X and its APF variant apf_X" in md
+    assert st1["comparisons"] == [] and st1["pairs"] == []
     assert (one / "fig_returns.png").stat().st_size > 0
+
+
+# ------------------------------------------------------------------ Fisher
+
+def _hand_fisher_p(table):
+    """Two-sided Fisher p from the hypergeometric law written out with math.comb:
+    the sum of the probabilities of every table with the same margins that is at
+    most as likely as the observed one."""
+    (a, b), (c, d) = table
+    r1, c1, n = a + b, a + c, a + b + c + d
+    prob = {x: math.comb(c1, x) * math.comb(n - c1, r1 - x) / math.comb(n, r1)
+            for x in range(max(0, r1 + c1 - n), min(r1, c1) + 1)}
+    return sum(p for p in prob.values() if p <= prob[a] * (1 + 1e-7))
+
+
+@pytest.mark.parametrize("fa,na,fb,nb", [(5, 20, 7, 20), (6, 20, 2, 20), (0, 3, 3, 3), (4, 10, 4, 10)])
+def test_fisher_matches_scipy_and_hypergeometric(fa, na, fb, nb):
+    got = stats.fisher_failures(fa, na, fb, nb)
+    table = [[fa, na - fa], [fb, nb - fb]]
+    ref = sps.fisher_exact(table)
+    assert got["table"] == table
+    assert got["p"] == pytest.approx(ref.pvalue, rel=1e-12)
+    assert got["p"] == pytest.approx(_hand_fisher_p(table), rel=1e-9)
+    if (na - fa) * fb:
+        assert got["odds_ratio"] == pytest.approx(fa * (nb - fb) / ((na - fa) * fb))
+
+
+def test_fisher_rejects_bad_counts():
+    with pytest.raises(ValueError):
+        stats.fisher_failures(3, 2, 0, 2)
+
+
+# ------------------------------------------------------------------ AUC and paired bootstrap
+
+def test_learning_curve_auc_clips_to_the_run():
+    x = np.random.default_rng(4).normal(size=(3, 40))
+    early, n = stats.learning_curve_auc(x, 10)
+    np.testing.assert_allclose(early, x[:, :10].mean(axis=1))
+    assert n == 10
+    short, n = stats.learning_curve_auc(x, 500)  # a run shorter than the window
+    np.testing.assert_allclose(short, x.mean(axis=1))
+    assert n == 40
+    everything, n = stats.learning_curve_auc(x)
+    np.testing.assert_allclose(everything, x.mean(axis=1))
+
+
+def test_paired_bootstrap_equals_hand_rolled_numpy():
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=12)
+    b = a + 0.3 + rng.normal(0, 0.5, 12)
+    got = stats.paired_bootstrap_ci(a, b, samples=700, ci=0.9, seed=11)
+    hand_rng = np.random.default_rng(11)
+    d = b - a
+    boot = np.array([d[hand_rng.integers(0, 12, size=12)].mean() for _ in range(700)])
+    assert got[0] == pytest.approx(np.mean(b) - np.mean(a))
+    assert got[1] == pytest.approx(np.quantile(boot, 0.05), rel=1e-12)
+    assert got[2] == pytest.approx(np.quantile(boot, 0.95), rel=1e-12)
+
+
+def test_paired_bootstrap_covers_the_true_difference():
+    """Over 200 synthetic 20-seed experiments with a true difference of 2, the 95%
+    interval covers 2 about 95% of the time (percentile intervals run a little short)."""
+    rng = np.random.default_rng(6)
+    covered = 0
+    for rep in range(200):
+        seed_effect = rng.normal(0, 3, 20)  # shared by both agents of a seed
+        a = seed_effect + rng.normal(0, 1, 20)
+        b = seed_effect + 2.0 + rng.normal(0, 1, 20)
+        _, lo, hi = stats.paired_bootstrap_ci(a, b, samples=400, ci=0.95, seed=rep)
+        covered += lo <= 2.0 <= hi
+    assert 0.88 <= covered / 200 <= 0.99
+
+
+# ------------------------------------------------------------------ autocorrelation, n_eff
+
+def test_autocorrelation_matches_direct_sum():
+    x = np.random.default_rng(7).normal(size=37).cumsum()
+    dev = x - x.mean()
+    c = np.array([np.sum(dev[: 37 - k] * dev[k:]) / 37 for k in range(37)])
+    np.testing.assert_allclose(stats.autocorrelation(x), c / c[0], atol=1e-12)
+    assert np.isnan(stats.autocorrelation(np.ones(5))).all()
+
+
+def _ar1(rho, n, rng):
+    """x_t = ρ x_{t-1} + e_t, started from its stationary law (scipy.signal.lfilter)."""
+    from scipy.signal import lfilter
+
+    e = rng.normal(size=n)
+    e[0] /= math.sqrt(1 - rho ** 2)
+    return lfilter([1.0], [1.0, -rho], e)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])
+def test_n_eff_of_ar1_matches_theory(rho):
+    """AR(1): 1 + 2 Σ ρ^k = (1 + ρ) / (1 - ρ), so n_eff = n (1 - ρ) / (1 + ρ)."""
+    rng = np.random.default_rng(8)
+    n = 20000
+    got = np.mean([stats.effective_sample_size(_ar1(rho, n, rng)) for _ in range(8)])
+    assert got == pytest.approx(n * (1 - rho) / (1 + rho), rel=0.1)
+
+
+def test_n_eff_of_a_trend_is_small():
+    """A learning curve with a trend: its episodes are far from independent."""
+    ep = np.arange(2000)
+    curve = -60 + 55 * (1 - np.exp(-ep / 300)) + np.random.default_rng(9).normal(0, 2, 2000)
+    assert stats.effective_sample_size(curve) < 50
+
+
+def test_ttest_effective_matches_welch_at_full_n_and_shrinks():
+    rng = np.random.default_rng(10)
+    a, b = rng.normal(0, 1, 50), rng.normal(0.5, 2, 60)
+    full = stats.ttest_effective(a, b, 50, 60)
+    ref = sps.ttest_ind(a, b, equal_var=False)
+    assert full["t"] == pytest.approx(ref.statistic, rel=1e-10)
+    assert full["p"] == pytest.approx(ref.pvalue, rel=1e-10)
+    # Hand Welch-Satterthwaite with n_eff in place of n.
+    va, vb = a.var(ddof=1) / 5, b.var(ddof=1) / 6
+    t = (a.mean() - b.mean()) / math.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va ** 2 / 4 + vb ** 2 / 5)
+    eff = stats.ttest_effective(a, b, 5, 6)
+    assert eff["t"] == pytest.approx(t, rel=1e-10)
+    assert eff["df"] == pytest.approx(df, rel=1e-10)
+    assert eff["p"] == pytest.approx(2 * sps.t.sf(abs(t), df), rel=1e-8)
+    assert math.isnan(stats.ttest_effective(a, b, 1.0, 6)["p"])
+
+
+# ------------------------------------------------------------------ power
+
+@pytest.mark.parametrize("d,n", [(0.2, 394), (0.5, 64), (0.8, 26)])
+def test_seeds_for_power_ttest_textbook(d, n):
+    """Cohen (1988), Table 2.4.1: n per group for 80% power at two-sided α = 0.05."""
+    assert stats.seeds_for_power_ttest(d, 0.05, 0.8) == n
+    assert stats.seeds_for_power_ttest(-d, 0.05, 0.8) == n
+
+
+def _brute_power(d, n, alpha):
+    """Power from the definition, without the noncentral t: T = (Z + δ) / √(V/df),
+    Z ~ N(0, 1), V ~ χ²(df), so P(|T| > c) = E_V[Φ(δ - c√(V/df)) + Φ(-δ - c√(V/df))],
+    integrated over the χ² density."""
+    from scipy.integrate import quad
+
+    df, delta = 2 * n - 2, d * math.sqrt(n / 2)
+    crit = sps.t.ppf(1 - alpha / 2, df)
+
+    def integrand(v):
+        s = crit * math.sqrt(v / df)
+        return (sps.norm.cdf(delta - s) + sps.norm.cdf(-delta - s)) * sps.chi2.pdf(v, df)
+    lo, hi = sps.chi2.ppf(1e-13, df), sps.chi2.isf(1e-13, df)  # all but 2e-13 of V's mass
+    return quad(integrand, lo, hi, limit=200, epsabs=1e-10)[0]
+
+
+@pytest.mark.parametrize("d", [0.35, 1.3])
+def test_seeds_for_power_ttest_is_the_smallest_n(d):
+    n = stats.seeds_for_power_ttest(d, 0.05, 0.8)
+    assert _brute_power(d, n, 0.05) >= 0.8 - 1e-4
+    assert _brute_power(d, n - 1, 0.05) < 0.8
+    assert stats.seeds_for_power_ttest(0.0) is None
+
+
+def test_seeds_for_power_proportions():
+    # Fleiss's table (no continuity correction): p = 0.1 vs 0.3 needs 62 per group.
+    assert stats.seeds_for_power_proportions(0.1, 0.3) == 62
+    assert stats.seeds_for_power_proportions(0.3, 0.1) == 62
+    assert stats.seeds_for_power_proportions(0.25, 0.25) is None
+
+    def power(n, p1, p2):  # the same normal approximation, solved for power
+        pbar = (p1 + p2) / 2
+        za = sps.norm.ppf(0.975)
+        z = (abs(p1 - p2) * math.sqrt(n) - za * math.sqrt(2 * pbar * (1 - pbar))) / \
+            math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))
+        return sps.norm.cdf(z)
+    n = stats.seeds_for_power_proportions(0.25, 0.35)
+    assert power(n, 0.25, 0.35) >= 0.8 > power(n - 1, 0.25, 0.35)
+
+
+def test_cohens_d_hand():
+    a, b = np.array([1.0, 2.0, 3.0]), np.array([3.0, 5.0])
+    sp = math.sqrt((2 * 1.0 + 1 * 2.0) / 3)
+    assert stats.cohens_d(a, b) == pytest.approx((4.0 - 2.0) / sp)
+    assert stats.cohens_d([1.0, 1.0], [2.0, 2.0]) == math.inf
+
+
+# ------------------------------------------------------------------ names and settings
+
+def test_agent_pairs_and_labels():
+    agents = ["ddpg", "apf_ddpg", "td3", "apf_td3", "sac", "apf_other"]
+    assert agent_pairs(agents) == [("ddpg", "apf_ddpg"), ("td3", "apf_td3")]
+    assert agent_pairs(["apf_sac", "sac"]) == [("sac", "apf_sac")]
+    assert [plots.agent_label(a) for a in ("ddpg", "apf_ddpg", "apf_td3", "sac")] == \
+        ["DDPG", "APF-DDPG", "APF-TD3", "SAC"]
+
+
+def test_report_settings_come_from_report_config():
+    import dataclasses
+
+    assert report_settings({}) == dataclasses.asdict(config_lib.ReportConfig())
+    assert report_settings({"report": {"last_window": 7, "ci": None}})["last_window"] == 7
+    with pytest.raises(config_lib.ConfigError, match="report.ttest_on"):
+        report_settings({"report": {"ttest_on": "median"}})
+    with pytest.raises(config_lib.ConfigError, match="report.power"):
+        report_settings({"report": {"power": 1.0}})
+
+
+def test_metrics_npz_holds_the_named_arrays(tmp_path):
+    shape = (2, 3, 4)
+    metrics = {k: np.ones(shape) for k in metric_names.NAMES}
+    metrics["critic_loss"] = np.zeros(shape)  # the trainer's extras are not saved
+    io_utils.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False)
+    with np.load(tmp_path / "metrics.npz") as npz:
+        assert npz.files == [metric_names.AGENTS, *metric_names.NAMES]
+        assert len(metric_names.NAMES) == 7
+        for k in metric_names.NAMES:
+            assert npz[k].dtype == np.dtype(metric_names.dtype(k)) and npz[k].shape == shape
+
+
+# ------------------------------------------------------------------ end to end, new statistics
+
+def test_report_pair_statistics_end_to_end(tmp_path):
+    env_return, _ = _synthetic_run(tmp_path)
+    st = write_report(tmp_path)
+    assert st["pairs"] == [["ddpg", "apf_ddpg"]]
+    comp = st["comparisons"][0]
+    assert comp["ttest"] == st["ttest"] and comp["welch"] == st["welch"]
+
+    ref = sps.fisher_exact([[2, 1], [0, 3]])
+    assert comp["fisher"]["p"] == pytest.approx(ref.pvalue)
+    assert st["failures"]["rate"] == {"ddpg": pytest.approx(2 / 3), "apf_ddpg": 0.0}
+
+    # 30 episodes < 500: the early AUC covers the whole run.
+    assert st["windows"]["auc"] == {"configured": 500, "used": E}
+    auc = env_return.mean(axis=-1)  # (agents, seeds)
+    for i, a in enumerate(AGENTS):
+        np.testing.assert_allclose(st["auc"][a]["early"]["per_seed"], auc[i])
+        np.testing.assert_allclose(st["auc"][a]["all"]["per_seed"], auc[i])
+    diff, lo, hi = stats.paired_bootstrap_ci(auc[0], auc[1], 300, 0.9, 0)
+    assert comp["auc"]["early"]["difference"] == pytest.approx(diff)
+    assert (comp["auc"]["all"]["ci_low"], comp["auc"]["all"]["ci_high"]) == \
+        (pytest.approx(lo), pytest.approx(hi))
+    assert diff > 0  # APF-DDPG learns on every seed
+
+    curves = env_return.mean(axis=1)
+    assert comp["ttest"]["n_eff_a"] == pytest.approx(stats.effective_sample_size(curves[0]))
+    assert comp["ttest"]["n_eff_b"] == pytest.approx(stats.effective_sample_size(curves[1]))
+
+    p = comp["power"]
+    assert p["failures"]["seeds_per_agent"] == stats.seeds_for_power_proportions(2 / 3, 0.0)
+    d = stats.cohens_d(auc[0], auc[1])
+    assert p["auc_all"]["cohens_d"] == pytest.approx(d)
+    assert p["auc_all"]["seeds_per_agent"] == stats.seeds_for_power_ttest(d)
+
+    md = (tmp_path / "report.md").read_text()
+    for needle in ("Fisher's exact test", "initial positive sequence", "min(500, episodes)",
+                   "seed index", "80% power", "noncentral t", "episodes 0–29"):
+        assert needle in md, needle
+
+
+def test_report_generic_agents(tmp_path):
+    """Six agents in config order: DDPG and TD3 pair with their APF variants, SAC
+    alone; APF-SAC missing. The pairs' numbers equal a two-agent run of each pair."""
+    rng = np.random.default_rng(12)
+    agents = ["ddpg", "apf_ddpg", "td3", "apf_td3", "sac"]
+    env = rng.normal(-30, 10, size=(5, 4, 12))
+    np.savez(tmp_path / "metrics.npz", agents=np.array(agents), env_return=env)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"report": {"bootstrap_samples": 50}}))
+    st = write_report(tmp_path)
+    assert st["pairs"] == [["ddpg", "apf_ddpg"], ["td3", "apf_td3"]]
+    assert set(st["iqm"]) == set(agents) and set(st["auc"]) == set(agents)
+
+    sub = tmp_path / "td3"
+    sub.mkdir()
+    np.savez(sub / "metrics.npz", agents=np.array(["td3", "apf_td3"]), env_return=env[2:4])
+    (sub / "config.yaml").write_text((tmp_path / "config.yaml").read_text())
+    alone = write_report(sub)
+    assert alone["comparisons"][0] == st["comparisons"][1]
+    md = (tmp_path / "report.md").read_text()
+    assert "APF-TD3" in md and "| SAC |" in md
+    assert md.startswith("# APF-DDPG vs DDPG, APF-TD3 vs TD3, SAC: run report")
+    assert "Comparison with the paper" in md  # the DDPG pair is the paper's
+    assert "Comparison with the paper" not in (sub / "report.md").read_text()
+
+
+def test_report_cli_user_error(tmp_path, capsys):
+    _synthetic_run(tmp_path)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"report": {"last_window": 0}}))
+    assert main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "report.last_window" in err and len(err.strip().splitlines()) == 1

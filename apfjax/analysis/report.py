@@ -447,9 +447,10 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
            f"Definition: a seed's AUC is its mean environment return per episode, over "
            f"episodes 0–{w['configured'] - 1} (early; min({w['configured']}, episodes) of "
            f"them){short} and over all {st['episodes']} episodes (all); the difference "
-           f"APF-X − X is the mean over seed indices i of AUC(APF-X, seed i) − AUC(X, seed i) "
-           f"(seed i of both agents starts from the same seed key), with a {ci_pct} "
-           f"percentile-bootstrap interval over seed indices ({cfg['bootstrap_samples']} "
+           f"APF-X − X pairs the agents by seed index, the mean over i of AUC(APF-X, seed i) − "
+           f"AUC(X, seed i) (seed i of both agents starts from the same seed key), with a "
+           f"{ci_pct} percentile-bootstrap interval that resamples the seed indices "
+           f"({cfg['bootstrap_samples']} "
            f"resamples, generator seed {cfg['seed']}).", "",
            f"| Agent | AUC, episodes 0–{w['used'] - 1} (mean ± std over seeds) | "
            "AUC, all episodes |", "|---|---|---|"]
