@@ -554,3 +554,26 @@ def test_report_cli_user_error(tmp_path, capsys):
     assert main([str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "report.last_window" in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ compaction work replay
+
+def test_compaction_work_hand_count(tmp_path, capsys):
+    """3 runs, episodes of lengths (3, 1, 2) and (1, 1, 4). Without compaction each
+    loop step computes all 3 runs: 3·3 + 3·4 = 21 run-steps for 12 taken. With a
+    sub-batch of 2 (fraction 0.5): 3+2+2 and 3+2+2+2, 16. With sub-batches 2 and 1:
+    3+2+1 and 3+1+1+1, 12, the floor."""
+    from apfjax.analysis import work
+
+    length = np.array([[[3, 1], [1, 1], [2, 4]]])  # (agents=1, seeds=3, episodes=2)
+    metrics = {k: np.zeros(length.shape) for k in metric_names.NAMES}
+    metrics["length"] = length
+    io_utils.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False)
+    w = work.run_work(tmp_path, [(0.5,), (0.5, 0.25)])
+    assert (w["runs"], w["episodes"]) == (3, 2)
+    assert w["taken"] == pytest.approx(12 / 21)
+    assert [s["sub_batches"] for s in w["schedules"]] == [[2], [2, 1]]
+    assert [s["computed"] for s in w["schedules"]] == [pytest.approx(16 / 21), pytest.approx(12 / 21)]
+    assert work.main([str(tmp_path), "--fractions", "0.5"]) == 0
+    assert "computed 0.762" in capsys.readouterr().out
+    assert work.main([str(tmp_path / "missing")]) == 2
