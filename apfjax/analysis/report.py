@@ -441,12 +441,12 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
 
     # ---------------------------------------------------------------- AUC
     w = st["windows"]["auc"]
-    short = (f" (the run has {st['episodes']} episodes, so the early window is episodes "
-             f"0–{w['used'] - 1})" if w["used"] < w["configured"] else "")
+    early = (f"episodes 0–{w['used'] - 1}" if w["used"] == w["configured"] else
+             f"here episodes 0–{w['used'] - 1}, as the run has only {st['episodes']}")
     md += ["## Area under the learning curve", "",
-           f"Definition: a seed's AUC is its mean environment return per episode, over "
-           f"episodes 0–{w['configured'] - 1} (early; min({w['configured']}, episodes) of "
-           f"them){short} and over all {st['episodes']} episodes (all); the difference "
+           f"Definition: a seed's AUC is its mean environment return per episode over its "
+           f"first min({w['configured']}, episodes) episodes (early: {early}) and over all "
+           f"{st['episodes']} episodes (all); the difference "
            f"APF-X − X pairs the agents by seed index, the mean over i of AUC(APF-X, seed i) − "
            f"AUC(X, seed i) (seed i of both agents starts from the same seed key), with a "
            f"{ci_pct} percentile-bootstrap interval that resamples the seed indices "

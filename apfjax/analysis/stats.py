@@ -269,9 +269,9 @@ def effective_sample_size(x) -> float:
     if not np.isfinite(rho[0]):
         return float("nan")
     m = n // 2
-    gamma = rho[: 2 * m: 2] + rho[1: 2 * m: 2]  # (m,) Γ_0 .. Γ_{m-1}
-    if m == 0:
+    if m == 0:  # one value: nothing to correlate
         return float(n)
+    gamma = rho[: 2 * m: 2] + rho[1: 2 * m: 2]  # (m,) Γ_0 .. Γ_{m-1}
     nonpos = np.flatnonzero(gamma <= 0.0)
     keep = gamma[: nonpos[0]] if nonpos.size else gamma
     tau = -1.0 + 2.0 * keep.sum() if keep.size else 1.0
