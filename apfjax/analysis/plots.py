@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 DPI = 120
-APF_PREFIX = "apf_"
+APF_PREFIX = "apf_"  # run name of an agent with APF shaping: apf_X
 # Matches the paper's Fig. 3: DDPG blue, APF-DDPG orange.
 _FIXED_COLORS = {"ddpg": "C0", "apf_ddpg": "C1"}
 
