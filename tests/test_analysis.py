@@ -11,7 +11,8 @@ from scipy import stats as sps
 from apfjax import config as config_lib
 from apfjax import io_utils, metric_names
 from apfjax.analysis import plots, stats
-from apfjax.analysis.report import agent_pairs, main, report_settings, write_report
+from apfjax.analysis.report import (agent_pairs, compute_stats, main, render_markdown,
+                                    report_settings, write_report)
 
 
 def _hand_moving_average(x, w):
@@ -189,9 +190,16 @@ def _synthetic_run(path):
     return env_return, success
 
 
-def test_write_report_end_to_end(tmp_path):
-    env_return, success = _synthetic_run(tmp_path)
-    st = write_report(tmp_path)
+@pytest.fixture(scope="module")
+def synthetic_report(tmp_path_factory):
+    """(run directory, env_return, success, stats) of one report of _synthetic_run."""
+    path = tmp_path_factory.mktemp("synthetic")
+    env_return, success = _synthetic_run(path)
+    return path, env_return, success, write_report(path)
+
+
+def test_write_report_end_to_end(synthetic_report):
+    tmp_path, env_return, success, st = synthetic_report
 
     names = ["stats.json", "report.md"] + [f"fig_{k}.{e}" for k in
                                            ("returns", "last100", "success", "length")
@@ -484,9 +492,8 @@ def test_metrics_npz_holds_the_named_arrays(tmp_path):
 
 # ------------------------------------------------------------------ end to end, new statistics
 
-def test_report_pair_statistics_end_to_end(tmp_path):
-    env_return, _ = _synthetic_run(tmp_path)
-    st = write_report(tmp_path)
+def test_report_pair_statistics_end_to_end(synthetic_report):
+    tmp_path, env_return, _, st = synthetic_report
     assert st["pairs"] == [["ddpg", "apf_ddpg"]]
     comp = st["comparisons"][0]
     assert comp["ttest"] == st["ttest"] and comp["welch"] == st["welch"]
@@ -535,17 +542,14 @@ def test_report_generic_agents(tmp_path):
     assert st["pairs"] == [["ddpg", "apf_ddpg"], ["td3", "apf_td3"]]
     assert set(st["iqm"]) == set(agents) and set(st["auc"]) == set(agents)
 
-    sub = tmp_path / "td3"
-    sub.mkdir()
-    np.savez(sub / "metrics.npz", agents=np.array(["td3", "apf_td3"]), env_return=env[2:4])
-    (sub / "config.yaml").write_text((tmp_path / "config.yaml").read_text())
-    alone = write_report(sub)
+    settings = report_settings({"report": {"bootstrap_samples": 50}})
+    alone = compute_stats(["td3", "apf_td3"], {"env_return": env[2:4]}, settings)
     assert alone["comparisons"][0] == st["comparisons"][1]
     md = (tmp_path / "report.md").read_text()
     assert "APF-TD3" in md and "| SAC |" in md
     assert md.startswith("# APF-DDPG vs DDPG, APF-TD3 vs TD3, SAC: run report")
     assert "Comparison with the paper" in md  # the DDPG pair is the paper's
-    assert "Comparison with the paper" not in (sub / "report.md").read_text()
+    assert "Comparison with the paper" not in render_markdown(alone, {}, [])
 
 
 def test_report_cli_user_error(tmp_path, capsys):
