@@ -1,7 +1,7 @@
 """Environment throughput: Baxter reach env steps per second, vmapped worlds, per step mode.
 
     python benchmarks/bench_env.py [--steps 200] [--dynamic-steps 50] [--worlds 1 20 40]
-        [--modes kinematic dynamic] [--repeats 5] [--compare-cpu-flag] [--json PATH]
+        [--modes kinematic dynamic] [--repeats 5] [--compare-cpu-flag] [--json PATH] [--xml PATH]
 
 For every (mode, worlds) it jits one call = ``lax.scan`` over ``steps`` steps of
 ``vmap(env.step)`` with random actions in [-1, 1], times its compile (lower + compile),
@@ -112,10 +112,15 @@ def main(argv=None) -> None:
     p.add_argument("--flag-steps", type=int, default=3, help="steps per call for --compare-cpu-flag")
     p.add_argument("--flag-repeats", type=int, default=3)
     p.add_argument("--json", help="write the results here")
+    p.add_argument("--xml", help="time this MJCF instead of envs/assets/baxter.xml (same bodies and sites)")
     p.add_argument("--_child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
     jax.config.update("jax_enable_compilation_cache", False)
+    if args.xml:
+        import envs.baxter_reach
+
+        envs.baxter_reach.XML_PATH = os.path.abspath(args.xml)
     if args._child:  # one row for --compare-cpu-flag, as JSON on the last line
         print(json.dumps(bench("kinematic", 20, args.steps, args.repeats)))
         return
