@@ -1,6 +1,7 @@
 <!--
-  Baxter for the APF reaching task. Written for apfjax from the Rethink URDF numbers
-  collected in shared/reference/baxter_facts.md; primitive geoms only (no meshes).
+  Baxter for the APF reaching task. Written for apfjax from the Rethink URDF numbers;
+  primitive geoms only (no meshes). The torso and pedestal obstacles are fitted to
+  the Rethink collision meshes (copies in tests/data/meshes/).
 
   Frames
     base          the URDF torso frame, lifted 0.9242 m so that the floor is z = 0.
@@ -13,10 +14,9 @@
     torso, pedestal                    conaffinity 1  (the authors' set)
     head, left arm, floor              conaffinity 2  (added by the "full" set)
     goal marker                        0 / 0: never collides.
-  All obstacle geoms are capsules or a plane: in MJX a box goes through the convex
-  path. Measured on the 2-core CPU, kinematics + collision for 20 worlds took 535 us
-  per step with these capsules and 1427 us (2.7x) with boxes for the torso slabs and
-  the pedestal foot.
+  All obstacle geoms are capsules, spheres or a plane: in MJX a box goes through the
+  convex path, which on the 2-core CPU made kinematics + collision 2.7x slower when the
+  torso slabs and pedestal foot were boxes.
 -->
 <mujoco model="baxter_reach">
   <compiler angle="radian" eulerseq="XYZ" autolimits="true"/>
@@ -53,22 +53,33 @@
     <geom name="floor" class="extra" type="plane" size="3 3 0.1" material="grid" rgba="1 1 1 1"/>
 
     <body name="base" pos="0 0 0.9242">
-      <!-- torso (base_link_collision bounds, torso frame): shoulder block z 0.04..0.24 -->
-      <geom name="torso_shoulder_front" class="obstacle" size="0.1" fromto="0.091 -0.236 0.14 0.091 0.236 0.14"/>
-      <geom name="torso_shoulder_back" class="obstacle" size="0.1" fromto="-0.109 -0.236 0.14 -0.109 0.236 0.14"/>
-      <!-- spine plate z 0.24..0.44, x -0.119..-0.059 -->
-      <geom name="torso_spine" class="obstacle" size="0.05" fromto="-0.089 -0.139 0.34 -0.089 0.139 0.34"/>
-      <!-- chest z 0.44..0.54, x -0.218..0.123, |y| <= 0.226 -->
-      <geom name="torso_chest_front" class="obstacle" size="0.05" fromto="0.073 -0.176 0.49 0.073 0.176 0.49"/>
-      <geom name="torso_chest_back" class="obstacle" size="0.05" fromto="-0.168 -0.176 0.49 -0.168 0.176 0.49"/>
-      <geom name="torso_chest_mid" class="obstacle" size="0.05" fromto="-0.048 -0.176 0.49 -0.048 0.176 0.49"/>
-      <!-- neck z 0.54..0.74, |y| <= 0.082 -->
-      <geom name="torso_neck" class="obstacle" size="0.08" fromto="-0.05 0 0.56 -0.05 0 0.70"/>
-      <!-- pedestal: column (half-width ~0.162 at the top) and foot block z -0.924..-0.62 -->
-      <geom name="pedestal_column" class="obstacle" size="0.165" fromto="0 0 -0.60 0 0 -0.10"/>
-      <geom name="pedestal_foot_front" class="obstacle" size="0.15" fromto="0.267 -0.266 -0.774 0.267 0.266 -0.774"/>
-      <geom name="pedestal_foot_mid" class="obstacle" size="0.15" fromto="-0.042 -0.266 -0.774 -0.042 0.266 -0.774"/>
-      <geom name="pedestal_foot_back" class="obstacle" size="0.15" fromto="-0.352 -0.266 -0.774 -0.352 0.266 -0.774"/>
+      <!-- Torso and pedestal: capsules and spheres fitted to the cross-sections of the
+           Rethink collision meshes (base_link_collision, pedestal_link_collision), torso
+           frame. The mesh test (tests/test_mesh_collision.py) checks the fit. -->
+      <!-- pedestal column (x -0.15..0.16, y -0.16..0.15) and the round torso base
+           (z -0.06..0.04) on top of it, as one column -->
+      <geom name="torso_column" class="obstacle" size="0.16" fromto="0.005 -0.005 -0.60 0.005 -0.005 0.04"/>
+      <!-- shoulder block in front of the spine: x -0.01..0.135, |y| <= 0.33, z 0.055..0.195 -->
+      <geom name="torso_shoulder_low" class="obstacle" size="0.07" fromto="0.065 -0.255 0.085 0.065 0.255 0.085"/>
+      <geom name="torso_shoulder_high" class="obstacle" size="0.07" fromto="0.065 -0.255 0.135 0.065 0.255 0.135"/>
+      <!-- back slab: x -0.21..-0.03, |y| <= 0.16, z 0.04..0.54 -->
+      <geom name="torso_back_right" class="obstacle" size="0.095" fromto="-0.115 -0.07 0.135 -0.115 -0.07 0.44"/>
+      <geom name="torso_back_left" class="obstacle" size="0.095" fromto="-0.115 0.07 0.135 -0.115 0.07 0.44"/>
+      <!-- chest ridge in front of the slab: x -0.02..0.12, |y| <= 0.04..0.07, z 0.2..0.54 -->
+      <geom name="torso_ridge" class="obstacle" size="0.06" fromto="0.05 0 0.26 0.05 0 0.48"/>
+      <!-- neck plate (x -0.20..0.10, |y| <= 0.04, z 0.54..0.58) and post (z 0.58..0.72) -->
+      <geom name="torso_neck" class="obstacle" size="0.04" fromto="-0.16 0 0.56 0.06 0 0.56"/>
+      <geom name="torso_post" class="obstacle" size="0.04" fromto="-0.13 0 0.58 -0.06 0 0.70"/>
+      <!-- head block on the post: x -0.06..0.14, |y| <= 0.08, z 0.715..0.875 -->
+      <geom name="torso_head" class="obstacle" size="0.095" fromto="0.035 -0.005 0.795 0.045 -0.005 0.795"/>
+      <!-- pedestal plate (z -0.75..-0.66): the centre under the column, arms to the four feet -->
+      <geom name="pedestal_plate_a" class="obstacle" size="0.045" fromto="-0.42 -0.34 -0.705 0.34 0.34 -0.705"/>
+      <geom name="pedestal_plate_b" class="obstacle" size="0.045" fromto="-0.42 0.34 -0.705 0.34 -0.34 -0.705"/>
+      <!-- pedestal legs at the corners, z -0.924..-0.75 -->
+      <geom name="pedestal_foot_back_right" class="obstacle" type="sphere" size="0.09" pos="-0.41 -0.30 -0.835"/>
+      <geom name="pedestal_foot_back_left" class="obstacle" type="sphere" size="0.09" pos="-0.41 0.30 -0.835"/>
+      <geom name="pedestal_foot_front_right" class="obstacle" type="sphere" size="0.09" pos="0.33 -0.31 -0.835"/>
+      <geom name="pedestal_foot_front_left" class="obstacle" type="sphere" size="0.09" pos="0.33 0.31 -0.835"/>
 
       <!-- head collision spheres r=0.22 at (-0.07, -/+0.04, 0) in a frame at (0.11, 0, 0.75) -->
       <geom name="head" class="extra" size="0.22" fromto="0.04 -0.04 0.75 0.04 0.04 0.75"/>
