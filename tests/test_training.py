@@ -117,22 +117,23 @@ def _first_compacted_episode(length: np.ndarray, sub_size: int) -> int:
 
 
 def test_compaction_trains_by_the_same_rules(smoke_cfg, smoke_run, tmp_path):
-    """The smoke experiment with compaction (4 runs: sub-batches of 2, then 1). Its
+    """The smoke experiment with compaction (4 runs: sub-batches of 3, then 2). Its
     numbers follow the task and queue rules, and they equal the uncompacted run's
     bitwise up to the first episode that compacts. From there XLA:CPU may round a run
     in the last bit differently at another row of a smaller batch, and the runs diverge
     as RL runs do (``test_compaction.py`` checks the mechanism exactly)."""
     _, plain = smoke_run
-    cfg = smoke_cfg.replace(**{"train.compaction": [0.5, 0.25]})
+    # 3 of 4 rows: in the smoke runs, one run ending early is common, two rarely are
+    cfg = smoke_cfg.replace(**{"train.compaction": [0.75, 0.5]})
     m = runner.train(cfg, str(tmp_path / "compact"), progress=False)
     _check_task_rules(cfg, m)
     for s in range(cfg.train.seeds):
         want = _expected_apf_updates(m["env_return"][1, s], cfg.apf.queue_capacity, cfg.apf.min_trajectories)
         np.testing.assert_array_equal(m["apf_updates"][1, s], want)
-    first = _first_compacted_episode(m["length"], 2)
+    first = _first_compacted_episode(m["length"], 3)
     assert 0 <= first < 5, first  # the test must exercise compaction
     _same({k: v[..., : first] for k, v in plain.items()}, {k: v[..., : first] for k, v in m.items()})
-    assert _first_compacted_episode(plain["length"], 2) == first
+    assert _first_compacted_episode(plain["length"], 3) == first
 
 
 def test_same_seed_same_numbers_and_other_seed_differs(smoke_cfg, smoke_run, tmp_path):
