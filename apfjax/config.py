@@ -20,6 +20,8 @@ from typing import Any
 
 import yaml
 
+from envs import options
+
 
 class ConfigError(ValueError):
     """A config key or value is not allowed."""
@@ -33,10 +35,10 @@ def _f(default, *, vmap: bool = False, choices=None, low=None, high=None, low_op
 @dataclass(frozen=True)
 class EnvConfig:
     name: str = _f("baxter_reach", choices=("baxter_reach",))
-    step_mode: str = _f("kinematic", choices=("kinematic", "dynamic"))
-    goal: str = _f("fixed", choices=("fixed", "box"))
-    observation: str = _f("paper", choices=("paper", "authors_code"))
-    collision: str = _f("authors", choices=("authors", "full"))
+    step_mode: str = _f("kinematic", choices=options.allowed("step_mode"), doc=options.describe("step_mode"))
+    goal: str = _f("fixed", choices=options.allowed("goal"), doc=options.describe("goal"))
+    observation: str = _f("paper", choices=options.allowed("observation"), doc=options.describe("observation"))
+    collision: str = _f("authors", choices=options.allowed("collision"), doc=options.describe("collision"))
     max_steps: int = _f(100, low=1)
     time_limit_quirk: bool = _f(False, doc="authors: max_steps+1 steps, -1 on the last")
 
@@ -333,3 +335,28 @@ def program_key(cfg: Config) -> Config:
 def _default(dotted: str):
     section, name = dotted.split(".")
     return next(f.default for f in dataclasses.fields(SECTIONS[section]) if f.name == name)
+
+
+def reference() -> str:
+    """The config reference as a Markdown table: every field's dotted key, default,
+    allowed values or range, whether it may differ between runs of one call, and its
+    meaning. The env options' values and meanings come from ``envs/options.py``."""
+    lines = ["| key | default | allowed | per run | meaning |", "|---|---|---|---|---|"]
+    for name, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            if m.get("choices"):
+                allowed = ", ".join(str(c) for c in m["choices"])
+            elif m.get("low") is not None:
+                allowed = (">" if m.get("low_open") else ">=") + f" {m['low']}"
+                allowed += f", <= {m['high']}" if m.get("high") is not None else ""
+            else:
+                allowed = ""
+            default = list(f.default) if isinstance(f.default, tuple) else f.default
+            lines.append(f"| `{name}.{f.name}` | `{default}` | {allowed} | {'yes' if m.get('vmap') else ''} "
+                         f"| {m.get('doc', '')} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(reference())

@@ -23,15 +23,12 @@ import numpy as np
 from flax import struct
 
 from envs._xla import import_mjx
+from envs.options import COLLISIONS, GOALS, OBSERVATIONS, STEP_MODES
 
 mjx = import_mjx()
 
 XML_PATH = os.path.join(os.path.dirname(__file__), "assets", "baxter.xml")
 
-STEP_MODES = ("kinematic", "dynamic")
-GOALS = ("fixed", "box")
-OBSERVATIONS = ("paper", "authors_code")
-COLLISIONS = ("authors", "full")
 
 # Joints 1, 2 and 4 of the right arm (S0, S1, E1) are the controlled ones.
 CONTROLLED_JOINTS = (0, 1, 3)
@@ -109,7 +106,8 @@ def _contact_dist(data) -> jax.Array:
 
 
 class BaxterReach:
-    """The reaching task. Options (defaults = the paper's text):
+    """The reaching task. Options (defaults = the paper's text; the allowed values of
+    the first four are in ``envs/options.py``):
 
     step_mode:  "kinematic" (set the joints, then FK + collision) or "dynamic"
                 (position servos track the target through ``substeps`` physics steps).
