@@ -14,12 +14,9 @@ import os
 import sys
 import time
 
-import envs  # noqa: F401  (sets the XLA:CPU flag before JAX starts)
-from apfjax import settings
+from apfjax import settings  # importing apfjax applies the XLA flags and the compile cache
 
 HERE = settings.ROOT
-
-settings.apply_before_jax()
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -1,13 +1,18 @@
-"""Process-wide settings for the CLI and benchmarks: XLA flags and the compile cache.
+"""Process-wide settings, applied on ``import apfjax``: XLA flags and the compile cache.
 
 - GPU determinism, by APFJAX_GPU_DETERMINISTIC:
   ``1`` (default) sets ``--xla_gpu_deterministic_ops=true``: deterministic scatter and
   GEMM kernels, and no autotuning, so a fresh compile picks the same kernels;
   ``autotuned`` sets ``--xla_gpu_exclude_nondeterministic_ops=true``: the same
   deterministic kernels, but XLA autotunes among them (faster; a fresh compile may
-  pick other kernels, hence other last bits); ``0`` sets neither.
+  pick other kernels, hence other last bits); ``0`` sets neither. A determinism flag
+  already in XLA_FLAGS wins.
 - JAX's persistent compilation cache in ~/.cache/apfjax/jax (APFJAX_CACHE_DIR to move
   it, empty to disable): a repeated CLI run skips the tens of seconds of compile.
+
+Both travel as environment variables (XLA_FLAGS, JAX_COMPILATION_CACHE_DIR,
+JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS), so importing apfjax does not import JAX,
+and subprocesses inherit the same settings.
 """
 
 from __future__ import annotations
@@ -21,23 +26,41 @@ GPU_DETERMINISM = {
     "autotuned": "--xla_gpu_exclude_nondeterministic_ops=true",
     "0": "",
 }
+DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "apfjax", "jax")
+CACHE_MIN_COMPILE_S = "2.0"  # programs that compile faster are not worth a cache entry
 
 
 def apply_before_jax() -> None:
-    """Call before JAX starts a backend (XLA reads XLA_FLAGS once)."""
+    """Set XLA_FLAGS and the compile cache. ``import apfjax`` calls it; calling it
+    again changes nothing. XLA reads XLA_FLAGS once, when JAX starts its first backend
+    (importing JAX does not start one), so it must run before any JAX computation.
+
+    A bad APFJAX_GPU_DETERMINISTIC stops the process with one line and status 2."""
     flags = os.environ.get("XLA_FLAGS", "")
     mode = os.environ.get("APFJAX_GPU_DETERMINISTIC", "1")
     if mode not in GPU_DETERMINISM:
-        raise ValueError(f"APFJAX_GPU_DETERMINISTIC={mode!r}: allowed values are {sorted(GPU_DETERMINISM)}")
+        print(f"APFJAX_GPU_DETERMINISTIC={mode!r} is not allowed; allowed values: {sorted(GPU_DETERMINISM)}",
+              file=sys.stderr)
+        raise SystemExit(2)
     user_set = "xla_gpu_deterministic_ops" in flags or "xla_gpu_exclude_nondeterministic_ops" in flags
     if GPU_DETERMINISM[mode] and not user_set:
         os.environ["XLA_FLAGS"] = f"{flags} {GPU_DETERMINISM[mode]}".strip()
-    cache = os.environ.get("APFJAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "apfjax", "jax"))
-    import jax
+    # APFJAX_CACHE_DIR decides when set (empty: no cache, also in subprocesses that
+    # inherit a parent's JAX_COMPILATION_CACHE_DIR); unset, a user's JAX_* setting wins.
+    cache = os.environ.get("APFJAX_CACHE_DIR")
+    if cache is None:
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", DEFAULT_CACHE)
+    elif cache:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = cache
+    else:
+        os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", CACHE_MIN_COMPILE_S)
+    if "jax" in sys.modules:  # JAX read the environment at its import: tell it directly
+        import jax
 
-    if cache:
-        jax.config.update("jax_compilation_cache_dir", cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
+        jax.config.update("jax_compilation_cache_dir", os.environ.get("JAX_COMPILATION_CACHE_DIR"))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the checkout

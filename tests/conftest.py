@@ -1,19 +1,13 @@
 """Shared test setup.
 
-``import envs`` first: it sets XLA_FLAGS (the XLA:CPU flag MJX needs) before JAX
-starts. Tests that start subprocesses share a persistent compile cache with this
-process through APFJAX_CACHE_DIR, so the same program compiles once per session.
+Tests that start subprocesses share a persistent compile cache with this process
+through APFJAX_CACHE_DIR, so the same program compiles once per session. It must be
+set before apfjax is imported: ``import apfjax`` applies it (and the XLA flags).
 """
 
 import os
-import sys
 import tempfile
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
 os.environ.setdefault("APFJAX_CACHE_DIR", os.path.join(tempfile.gettempdir(), "apfjax-test-cache"))
 
-import envs  # noqa: E402,F401
-from apfjax import settings  # noqa: E402
-
-settings.apply_before_jax()
+import apfjax  # noqa: E402,F401

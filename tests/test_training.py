@@ -253,10 +253,7 @@ def test_pure_train_function_is_jittable_and_deterministic(smoke_cfg, smoke_run)
 
 
 SHARDED = r"""
-import os, sys, json
-sys.path.insert(0, {root!r})
-import envs
-from apfjax import settings; settings.apply_before_jax()
+import apfjax  # the XLA flags and the compile cache, before JAX starts
 import jax, numpy as np
 from apfjax import config, runner
 assert len(jax.devices()) == 4, jax.devices()
