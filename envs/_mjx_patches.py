@@ -5,7 +5,7 @@ which JAX lowers to an argsort, three scatters and two scatter-adds. Kinematics 
 it once per hinge joint, so one step of the 7-joint arm carries 7 sorts and 35
 scatters. Under ``--xla_gpu_deterministic_ops`` XLA rewrites every one of those
 scatters into a sort-based kernel sequence (they are not marked unique), which cost
-about 90 µs of the 1.17 ms RL step on an H100 (``benchmarks/probe_step.py --profile``).
+about 90 µs of the 1.17 ms RL step on an H100 (``benchmarks/bench_train.py --profile``).
 
 The replacement concatenates the same two pieces, so the quaternion is bitwise the
 same. XLA then fuses the kinematics around it differently, so body positions can
@@ -47,14 +47,6 @@ def install() -> None:
     if "axis_angle_to_quat" not in _ORIGINAL:
         _ORIGINAL["axis_angle_to_quat"] = mjx_math.axis_angle_to_quat
     mjx_math.axis_angle_to_quat = axis_angle_to_quat
-
-
-def uninstall() -> None:
-    """Restore MJX's own function (tests compare the two)."""
-    from mujoco.mjx._src import math as mjx_math
-
-    if "axis_angle_to_quat" in _ORIGINAL:
-        mjx_math.axis_angle_to_quat = _ORIGINAL["axis_angle_to_quat"]
 
 
 def original_axis_angle_to_quat():
