@@ -122,3 +122,14 @@ def device_label() -> str:
 
     d = jax.devices()[0]
     return f"{d.platform}:{getattr(d, 'device_kind', d)}"
+
+
+def device_slug(n_devices: int = 1) -> str:
+    """``device_label`` as a file-name part: 'cpu', 'nvidia_h100_80gb_hbm3'; '_xN' for N devices."""
+    import re
+
+    import jax
+
+    d = jax.devices()[0]
+    name = "cpu" if d.platform == "cpu" else re.sub(r"[^a-z0-9]+", "_", str(d.device_kind).lower()).strip("_")
+    return name + (f"_x{n_devices}" if n_devices > 1 else "")

@@ -10,8 +10,9 @@ keeps the median. Reported: µs per step (one vmapped call of step, i.e. the cal
 divided by ``steps``), env-steps/s (worlds × steps / call time), and the compile time.
 Episodes are not reset inside the call: a finished world keeps stepping, at the same cost.
 
-It runs on whatever backend JAX picks (CPU here, GPU where there is one). The
+It runs on whatever backend JAX picks (a GPU where there is one, else the CPU). The
 persistent compilation cache is turned off so that the compile column is a real compile.
+Writes ``benchmarks/results/env_<device>.json`` (``--json`` to choose) and prints a table.
 
 ``--compare-cpu-flag`` also times kinematic mode at 20 worlds on the CPU in two
 subprocesses, with XLA's default fusion emitters and with the ``envs`` flag
@@ -29,12 +30,12 @@ import subprocess
 import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import envs
+from apfjax import io_utils, settings  # first: importing apfjax sets the XLA flags before JAX starts
 
-import envs  # noqa: E402  (first: sets the XLA:CPU flag before JAX starts)
-import jax  # noqa: E402
+import jax
 
-from apfjax import io_utils, settings  # noqa: E402
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 
 FLAG_NAME = "xla_cpu_use_fusion_emitters"
 
@@ -111,7 +112,7 @@ def main(argv=None) -> None:
                    help="also time kinematic/20 worlds on the CPU with and without the fusion-emitter flag")
     p.add_argument("--flag-steps", type=int, default=3, help="steps per call for --compare-cpu-flag")
     p.add_argument("--flag-repeats", type=int, default=3)
-    p.add_argument("--json", help="write the results here")
+    p.add_argument("--json", help="output file (default benchmarks/results/env_<device>.json)")
     p.add_argument("--_child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
@@ -133,8 +134,11 @@ def main(argv=None) -> None:
             print(f"  cpu flag child (emitters {'on' if on else 'off'}) done", file=sys.stderr, flush=True)
 
     print(table(rows))
-    if args.json:
-        io_utils.write_json(args.json, {"jax": jax.__version__, "backend": jax.default_backend(), "rows": rows})
+    path = args.json or os.path.join(RESULTS, f"env_{settings.device_slug()}.json")
+    io_utils.write_json(path, {"device": settings.device_label(), "jax": jax.__version__,
+                               "command": " ".join(["python", "benchmarks/bench_env.py", *(argv or sys.argv[1:])]),
+                               "source_digest": settings.source_digest(), "rows": rows})
+    print(f"written: {path}")
 
 
 if __name__ == "__main__":
