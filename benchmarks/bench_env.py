@@ -31,6 +31,7 @@ import sys
 import time
 
 import envs
+from envs.options import STEP_MODES
 from apfjax import io_utils, settings  # first: importing apfjax sets the XLA flags before JAX starts
 
 import jax
@@ -106,7 +107,7 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=200, help="steps per call, kinematic mode")
     p.add_argument("--dynamic-steps", type=int, default=50, help="steps per call, dynamic mode")
     p.add_argument("--worlds", type=int, nargs="+", default=[1, 20, 40])
-    p.add_argument("--modes", nargs="+", default=["kinematic", "dynamic"], choices=["kinematic", "dynamic"])
+    p.add_argument("--modes", nargs="+", default=list(STEP_MODES), choices=list(STEP_MODES))
     p.add_argument("--repeats", type=int, default=5, help="timed calls; the median is reported")
     p.add_argument("--compare-cpu-flag", action="store_true",
                    help="also time kinematic/20 worlds on the CPU with and without the fusion-emitter flag")
