@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A GPU benchmark session for a machine without network access, bounded in time.
+# A GPU benchmark job for a machine without network access, bounded in time.
 #
 #   bash benchmarks/gpu.sh wheels   # with network, Python 3.12 x86-64 target: fetch the
 #                                   # wheels the GPU image lacks into .whl/ (~55 MiB)
@@ -9,13 +9,13 @@
 # and one timed `run.py` per entry of RUNS, each under `timeout`, all within LIMIT_S
 # seconds. It expects jax with CUDA, numpy, scipy, matplotlib, pyyaml and tqdm in the
 # image. Results land in $OUT (default /tmp/apfjax-gpu): env_*.json, train_*.json,
-# NAME.log and NAME.tgz (the run directory without checkpoints) per run, session.log.
+# NAME.log and NAME.tgz (the run directory without checkpoints) per run, steps.log.
 #
 #   RUNS        ';'-separated NAME:RUN.PY-ARGS (default: the paper protocol, "paper:")
 #   ENV_ARGS    bench_env.py arguments (default: --worlds 40)
 #   TRAIN_ARGS  bench_train.py arguments (default: --config configs/paper.yaml
 #               --replay results/gpu_paper_authors_lr)
-#   LIMIT_S     the whole session's budget in seconds (default 560)
+#   LIMIT_S     the whole job's budget in seconds (default 560)
 # e.g. RUNS="paper:;authors_lr:--set agent.actor_lr=0.001 --set agent.critic_lr=0.002 --set apf.lr=0.002" bash benchmarks/gpu.sh
 set -u
 cd "$(dirname "$0")/.."
@@ -36,7 +36,7 @@ fi
 
 out=${OUT:-/tmp/apfjax-gpu}; mkdir -p "$out"
 end=$(( $(date +%s) + ${LIMIT_S:-560} ))
-log="$out/session.log"
+log="$out/steps.log"
 step() {  # NAME LIMIT_S COMMAND...: run under the smaller of LIMIT_S and the time left
   local name=$1 limit=$2; shift 2
   local left=$(( end - $(date +%s) )); [ "$left" -lt "$limit" ] && limit=$left

@@ -1,7 +1,7 @@
 """Shared test setup.
 
 Tests that start subprocesses share a persistent compile cache with this process
-through APFJAX_CACHE_DIR, so the same program compiles once per session. It must be
+through APFJAX_CACHE_DIR, so the same program compiles once per test run. It must be
 set before apfjax is imported: ``import apfjax`` applies it (and the XLA flags).
 """
 
