@@ -77,10 +77,47 @@ def add(buffer: Replay, item: Transition, mask: jax.Array) -> Replay:
     return Replay(rows, (ptr + step) % capacity(buffer), jnp.minimum(buffer.size + step, capacity(buffer)))
 
 
-def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int) -> Transition:
-    """Uniform batch (with replacement) from the filled part. With an empty buffer the
-    batch is slot 0 (zeros): callers gate learning on ``size >= batch_size``."""
-    idx = jax.random.randint(rng, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+SAMPLINGS = ("with_replacement", "without_replacement")
+
+
+def subset_indices(rng: jax.Array, n: jax.Array, k: int) -> jax.Array:
+    """k distinct indices, a uniform random k-subset of [0, n) (n >= k), by Floyd's
+    algorithm: for i = 0 … k−1 with j_i = n−k+i draw t_i ~ U{0, …, j_i}; take t_i,
+    or j_i if t_i is taken already. Returns (k,) int32; the order within the subset
+    is not random (a batch's losses are means over it).
+
+    Floyd's loop is sequential; this computes the same picks with vector steps
+    only (no loop nested in the environment-step loop). t_i is taken iff it equals an earlier t_l, or it is j_m for
+    some m < i and step m took j_m. That last clause follows a chain of strictly
+    earlier steps, resolved by pointer doubling in ceil(log2 k) vector steps.
+    Work O(k²) and k random draws, whatever n (a permutation or a top-k over n
+    random keys costs O(n) per batch)."""
+    base = n - k
+    i = jnp.arange(k, dtype=jnp.int32)
+    t = jax.random.randint(rng, (k,), 0, base + i + 1)
+    seen = jnp.any((t[:, None] == t[None, :]) & (i[None, :] < i[:, None]), axis=1)
+    m = t - base  # t_i == j_m
+    has = (m >= 0) & (m < i)
+    ptr = jnp.where(has, m, 0)
+    taken = seen
+    for _ in range(max(k - 1, 1).bit_length()):  # chains are shorter than k
+        taken, has, ptr = taken | (has & taken[ptr]), has & has[ptr], jnp.where(has, ptr[ptr], ptr)
+    return jnp.where(taken, base + i, t)
+
+
+def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int,
+           sampling: str = "with_replacement") -> Transition:
+    """Uniform batch from the filled part: ``batch_size`` independent draws
+    (``sampling="with_replacement"``) or a uniform subset with no repeats
+    (``"without_replacement"``, ``subset_indices``). While the buffer holds fewer
+    than ``batch_size`` transitions the batch includes unfilled (zero) slots:
+    callers gate learning on ``size >= batch_size``."""
+    if sampling == "with_replacement":
+        idx = jax.random.randint(rng, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    elif sampling == "without_replacement":
+        idx = subset_indices(rng, jnp.maximum(buffer.size, batch_size), batch_size)
+    else:
+        raise ValueError(f"replay_sampling={sampling!r}; allowed values: {list(SAMPLINGS)}")
     return unpack(buffer.rows[idx], obs_size)
 
 
