@@ -16,7 +16,7 @@
 #   TRAIN_ARGS  bench_train.py arguments (default: --config configs/paper.yaml
 #               --replay results/gpu_paper_authors_lr)
 #   LIMIT_S     the whole job's budget in seconds (default 560)
-# e.g. RUNS="paper:;authors_lr:--set agent.actor_lr=0.001 --set agent.critic_lr=0.002 --set apf.lr=0.002" bash benchmarks/gpu.sh
+# e.g. RUNS="authors_lr:--config configs/paper_authors_lr.yaml;seeds60:--set train.seeds=60" bash benchmarks/gpu.sh
 set -u
 cd "$(dirname "$0")/.."
 
