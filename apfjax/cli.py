@@ -19,8 +19,7 @@ import sys
 import time
 from typing import Callable, NamedTuple
 
-import envs  # noqa: F401  (sets the XLA:CPU flag before JAX starts)
-from apfjax import settings
+from apfjax import settings  # importing apfjax applies the XLA flags and the compile cache
 from apfjax.errors import Interrupted, UserError
 
 HERE = settings.ROOT
