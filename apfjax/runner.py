@@ -158,6 +158,7 @@ def train_points(
     if bar is not None:
         bar.close()
     _write_points(layout, out_dirs, metrics, done)
+    _write_actors(layout, out_dirs, state, done)
     wall = time.time() - t_start
     # One loop step = every run's act, env step and update; an episode takes as many
     # as its longest run, so this counts the work done, not just the env steps taken.
@@ -204,6 +205,18 @@ def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
 def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, csv_too: bool = True) -> None:
     for out, arrays in zip(out_dirs, _point_arrays(layout, metrics)):
         io_utils.write_metrics(out, layout.agents, arrays, done, csv_too=csv_too)
+
+
+def _write_actors(layout: Layout, out_dirs, state, done: int) -> None:
+    """Each point's final actors into OUT/actors.npz (small; see ``policy.py``)."""
+    from apfjax import policy
+    from apfjax.train import make_env
+
+    env = make_env(layout.points[0])
+    per_point = len(layout.agents) * layout.seeds
+    for p, (cfg, out) in enumerate(zip(layout.points, out_dirs)):
+        policy.write_from_state(out, cfg, layout.agents, layout.seeds, state.agent, p * per_point, done,
+                                env.observation_size, env.action_size)
 
 
 def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:

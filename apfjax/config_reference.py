@@ -1,0 +1,110 @@
+"""A reference of every config field, generated from the dataclasses in ``config.py``:
+dotted key, type, default, allowed values and a one-line meaning (``apfjax config --list``).
+
+A field's meaning is its ``doc`` metadata where it has one, else the line in
+``MEANINGS`` below.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from apfjax import config
+
+MEANINGS = {
+    "env.name": "registered environment",
+    "env.step_mode": "kinematic: set the joints, then FK + collision; dynamic: position servos through physics substeps",
+    "env.goal": "fixed: the scene's goal; box: a random goal per episode from the authors' box",
+    "env.observation": "paper: tip xyz, j1, j2, j4; authors_code: tip, goal, j1, j2, j4",
+    "env.collision": "authors: right arm vs torso, pedestal, base; full: adds head, left arm and floor",
+    "env.max_steps": "time limit in steps; a collision gives -max_steps",
+    "agent.algorithm": "off-policy learner",
+    "agent.actor_hidden": "actor MLP hidden widths",
+    "agent.critic_hidden": "critic MLP hidden widths",
+    "agent.actor_lr": "actor Adam learning rate",
+    "agent.critic_lr": "critic Adam learning rate",
+    "agent.gamma": "discount factor",
+    "agent.tau": "Polyak rate of the target networks",
+    "agent.batch_size": "replay minibatch size",
+    "agent.buffer_size": "replay buffer capacity, transitions",
+    "agent.exploration": "exploration rule while training",
+    "apf.potential_state": "input of the potential: tip position, or tip and goal",
+    "apf.hidden": "potential MLP hidden widths",
+    "apf.lr": "potential Adam learning rate",
+    "apf.gamma_f": "discount of the shaping term F = gamma_f * phi(s') - phi(s)",
+    "apf.queue_capacity": "trajectories kept for potential updates",
+    "apf.good_fraction": "top fraction of the queue (by return) counted as good trajectories",
+    "apf.good_batch": "good trajectories per potential update",
+    "apf.bad_batch": "bad trajectories per potential update",
+    "apf.min_trajectories": "trajectories in the queue before potential updates start",
+    "apf.shaping": "collection: shape rewards when stored; update: re-shape each sampled batch",
+    "train.agents": "agent variants to train (ddpg = APF off, apf_ddpg = APF on)",
+    "train.seeds": "seeds per agent",
+    "train.episodes": "episodes per run",
+    "report.smooth_window": "moving-average window of the learning curves, episodes",
+    "report.last_window": "final episodes averaged per seed for the comparison",
+    "report.ttest_on": "t-test on raw or smoothed last-window returns",
+    "report.bootstrap_samples": "bootstrap resamples for confidence intervals",
+    "report.ci": "confidence level of the intervals",
+    "report.seed": "seed of the bootstrap",
+}
+
+
+def _type_name(f) -> str:
+    return str(f.type) if isinstance(f.type, str) else f.type.__name__
+
+
+def _allowed(f) -> str:
+    meta = f.metadata
+    if meta.get("choices"):
+        return ", ".join(str(c) for c in meta["choices"])
+    if _type_name(f) == "bool":
+        return "true, false"
+    low, high = meta.get("low"), meta.get("high")
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if meta.get('low_open') else '>='} {low}")
+    if high is not None:
+        parts.append(f"<= {high}")
+    if parts:
+        return " and ".join(parts)
+    if _type_name(f) == "tuple":
+        return "list"
+    return "any"
+
+
+def _default_text(value) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(str(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def fields() -> list[dict]:
+    """One dict per field: key, type, default, allowed, vmap, meaning."""
+    rows = []
+    for section, cls in config.SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            key = f"{section}.{f.name}"
+            rows.append({
+                "key": key,
+                "type": _type_name(f),
+                "default": _default_text(f.default),
+                "allowed": _allowed(f),
+                "vmap": bool(f.metadata.get("vmap")),
+                "meaning": (f.metadata.get("doc") or MEANINGS.get(key, "")).strip(),
+            })
+    return rows
+
+
+def as_text() -> str:
+    """The reference as a Markdown table (one line per field)."""
+    lines = [
+        "| key | type | default | allowed | meaning |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in fields():
+        per_run = " (may differ per run in one batch)" if r["vmap"] else ""
+        lines.append(f"| {r['key']} | {r['type']} | {r['default']} | {r['allowed']} | {r['meaning']}{per_run} |")
+    return "\n".join(lines) + "\n"
