@@ -11,6 +11,8 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+# mujoco picks its OpenGL backend when first imported: headless EGL for the render tests
+os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("APFJAX_CACHE_DIR", os.path.join(tempfile.gettempdir(), "apfjax-test-cache"))
 
 import envs  # noqa: E402,F401

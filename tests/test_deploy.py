@@ -1,0 +1,223 @@
+"""A trained policy outside training: the actors file, the numpy export (actor, FK,
+the Δq rule against the JAX actor and env), rendering, the CLI commands' errors, the
+config reference and the shipped configs."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from apfjax import config, config_reference, export, policy, presets, rollout, runner
+from apfjax.networks import Actor
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A 10-episode smoke run (the smoke program, compiled once per session)."""
+    out = str(tmp_path_factory.mktemp("deploy_run"))
+    runner.train(config.load(SMOKE, {"train.episodes": 10}), out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(run_dir, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("exported"))
+    export.export(run_dir, out, "apf_ddpg", 1)
+    spec = importlib.util.spec_from_file_location("baxter_policy_test", os.path.join(out, export.MODULE))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return out, module
+
+
+def test_actors_file_holds_each_runs_final_actor(run_dir):
+    import orbax.checkpoint as ocp
+
+    meta = policy.read_meta(run_dir)
+    assert meta["agents"] == ["ddpg", "apf_ddpg"] and meta["seeds"] == 2 and meta["episodes_done"] == 10
+    assert (meta["obs_size"], meta["action_size"], meta["actor_hidden"]) == (6, 3, [32, 32])
+    # the same numbers as the final checkpoint's actors (runs agent-major)
+    state = ocp.StandardCheckpointer().restore(os.path.join(run_dir, "checkpoints", "10", "state"))
+    ckpt = state["agent"]["actor"]["params"]["MLP_0"]
+    for a, agent in enumerate(meta["agents"]):
+        for s in range(2):
+            mats = policy.layers(policy.load(run_dir, agent, s).params)
+            for i, w in enumerate(mats):
+                np.testing.assert_array_equal(w, np.asarray(ckpt[f"Affine_{i}"]["w"][a * 2 + s]))
+    size = os.path.getsize(os.path.join(run_dir, policy.FILE))
+    assert size < 60_000, size
+    with pytest.raises(policy.PolicyFileError, match="allowed"):
+        policy.load(run_dir, "td3", 0)
+    with pytest.raises(policy.PolicyFileError, match="allowed: 0..1"):
+        policy.load(run_dir, "ddpg", 2)
+
+
+def test_numpy_actor_equals_the_jax_actor(run_dir, exported):
+    _, bp = exported
+    actor = policy.load(run_dir, "apf_ddpg", 1)
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (256, 6)).astype(np.float32)
+    want = np.asarray(Actor(actor.hidden, 3).apply(jax.tree.map(jnp.asarray, actor.params), jnp.asarray(obs)))
+    np.testing.assert_allclose(bp.act(obs), want, atol=1e-5)
+    np.testing.assert_allclose(policy.numpy_act(policy.layers(actor.params), obs), want, atol=1e-5)
+    assert np.all(np.abs(bp.act(obs * 50)) <= 1.0)
+
+
+def test_numpy_fk_equals_the_env_fk(exported):
+    from envs.baxter_reach import BaxterReach, tip_position
+
+    _, bp = exported
+    env = BaxterReach()
+    low, high = np.asarray(env.joint_low), np.asarray(env.joint_high)
+    q7 = np.random.default_rng(1).uniform(low, high, (64, 7))
+    q7[0] = 0.0  # the start pose
+    np.testing.assert_allclose(bp.tip_position(q7), np.asarray(tip_position(q7)), atol=1e-5)
+    np.testing.assert_allclose(bp.tip_position(q7[5]), bp.tip_position(q7)[5], atol=1e-12)
+
+
+def test_exported_module_is_numpy_only_and_the_readme_shows_the_loop(exported):
+    out, _ = exported
+    src = open(os.path.join(out, export.MODULE)).read()
+    imports = {line.split()[1].split(".")[0] for line in src.splitlines() if line.startswith(("import ", "from "))}
+    assert imports == {"os", "numpy"}, imports
+    with np.load(os.path.join(out, export.WEIGHTS)) as npz:
+        assert sorted(npz.files) == ["b0", "b1", "b2", "w0", "w1", "w2"]
+        assert npz["w0"].shape == (6, 32) and npz["b2"].shape == (3,)
+    readme = open(os.path.join(out, "README.md")).read()
+    for needed in ("bp.observation(q7", "bp.act(obs)", "bp.joint_targets(q7, action)", "pi/16"):
+        assert needed in readme, needed
+    # it runs with numpy alone, in a fresh interpreter, from its own directory
+    code = "import sys, numpy as np; import baxter_policy as bp; " \
+           "print(bp.act(bp.observation(np.zeros(7))).shape); print(sorted(m for m in sys.modules " \
+           "if m.split('.')[0] in ('jax', 'mujoco', 'apfjax', 'envs')))"
+    res = subprocess.run([sys.executable, "-c", code], cwd=out, capture_output=True, text=True, timeout=60,
+                         env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split("\n")[:2] == ["(3,)", "[]"], res.stdout
+
+
+def test_numpy_policy_reproduces_the_jax_tip_path(run_dir, exported):
+    _, bp = exported
+    cfg = rollout.run_config(run_dir)
+    actor = policy.load(run_dir, "apf_ddpg", 1)
+    eps = rollout.greedy_episodes(cfg, actor, 1)
+    n = int(eps["length"][0])
+    assert n >= 1
+    q = np.zeros(7)
+    np.testing.assert_allclose(bp.tip_position(q), eps["tip"][0, 0], atol=1e-4)
+    for t in range(n):
+        action = bp.act(bp.observation(q))
+        q = bp.joint_targets(q, action)
+        np.testing.assert_allclose(q, eps["qpos"][0, t + 1], atol=1e-4, err_msg=f"step {t}")
+        np.testing.assert_allclose(bp.tip_position(q), eps["tip"][0, t + 1], atol=1e-4, err_msg=f"step {t}")
+    # the Δq rule by hand: π/16 per unit, clipped actions, joint limits
+    q0 = np.zeros(7)
+    np.testing.assert_allclose(bp.joint_targets(q0, [0.5, -2.0, 1.0])[[0, 1, 3]], [np.pi / 32, -np.pi / 16, np.pi / 16])
+    np.testing.assert_allclose(bp.joint_targets(np.full(7, 1.7), [1, 1, 1])[[0, 1, 3]], [bp.JOINT_HIGH[0], 1.047, 1.7 + np.pi / 16])
+
+
+def _gl_available() -> str | None:
+    try:
+        from apfjax import render
+
+        import mujoco
+
+        render.make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16).close()
+    except Exception as err:
+        return str(err).splitlines()[0]
+    return None
+
+
+def test_render_draws_the_scene_and_writes_a_clip(run_dir, tmp_path):
+    why = _gl_available()
+    if why:
+        pytest.skip(f"no OpenGL backend for mujoco.Renderer: {why}")
+    from PIL import Image
+
+    from apfjax import render
+
+    cfg = rollout.run_config(run_dir)
+    eps = rollout.greedy_episodes(cfg, policy.load(run_dir, "ddpg", 0), 1)
+    frames = render.frames(cfg, eps, 64, 48, max_frames=3)
+    assert len(frames) == 3 and frames[0].shape == (48, 64, 3) and frames[0].dtype == np.uint8
+    assert frames[0].std() > 5  # a scene, not a blank buffer
+    assert not np.array_equal(frames[0][:8], frames[0][-8:])  # the text bar differs from the floor
+    gif = render.write_clip(frames, str(tmp_path / "clip.gif"))
+    with Image.open(gif) as im:
+        assert im.n_frames == 3 and im.size == (64, 48)
+    if render.video_encoder_available():
+        mp4 = render.write_clip(frames, str(tmp_path / "clip.mp4"))
+        assert mp4.endswith(".mp4") and os.path.getsize(mp4) > 0
+
+
+def _cli(*args, cwd=ROOT):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.run([sys.executable, os.path.join(ROOT, "run.py"), *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300, env=env)
+
+
+def test_cli_user_errors_are_one_line_with_status_2(run_dir, tmp_path):
+    res = _cli("export", str(tmp_path / "nothing"), "--out", str(tmp_path / "x"))
+    assert res.returncode == 2 and "actors.npz not found" in res.stderr and "Traceback" not in res.stderr
+    res = _cli("render", run_dir, "--agent", "sac")
+    assert res.returncode == 2 and "allowed: ['ddpg', 'apf_ddpg']" in res.stderr and "Traceback" not in res.stderr
+    res = _cli("render", run_dir, "--out", str(tmp_path / "a.avi"))
+    assert res.returncode == 2 and ".mp4 and .gif" in res.stderr
+
+
+def test_config_list_names_every_field_with_its_default():
+    res = _cli("config", "--list", cwd="/")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    for section, cls in config.SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            key = f"{section}.{f.name}"
+            row = [line for line in lines if line.startswith(f"| {key} |")]
+            assert len(row) == 1, key
+            cells = [c.strip() for c in row[0].strip("|").split("|")]
+            assert cells[1] == str(f.type) or cells[1] == getattr(f.type, "__name__", "")
+            assert cells[2] == config_reference._default_text(f.default), key
+            assert cells[4], f"{key} has no meaning line: add doc= in config.py or a MEANINGS entry"
+            if f.metadata.get("choices"):
+                assert cells[3] == ", ".join(map(str, f.metadata["choices"])), key
+    n_fields = sum(len(dataclasses.fields(c)) for c in config.SECTIONS.values())
+    assert len(lines) == n_fields + 2
+
+
+def test_shipped_configs_are_found_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert presets.default_config() == os.path.join(ROOT, "configs", "paper.yaml")
+    for name in ("configs/smoke.yaml", "smoke.yaml", "smoke"):
+        assert presets.find_config(name) == os.path.join(ROOT, "configs", "smoke.yaml")
+    assert config.load(presets.find_config("configs/sweeps/../smoke.yaml")).preset == "smoke"
+    (tmp_path / "mine.yaml").write_text("preset: mine\n")
+    assert presets.find_config("mine.yaml") == "mine.yaml"  # an existing path wins
+    # an installed package: no checkout configs/, the copy inside the package
+    inside = tmp_path / "site" / "apfjax" / "configs"
+    inside.mkdir(parents=True)
+    (inside / "paper.yaml").write_text("preset: paper\n")
+    monkeypatch.setattr(presets, "_CHECKOUT", str(tmp_path / "site" / "configs"))
+    monkeypatch.setattr(presets, "_INSTALLED", str(inside))
+    assert presets.default_config() == str(inside / "paper.yaml")
+
+
+def test_wheel_build_puts_the_configs_inside_the_package(tmp_path):
+    """setup.py's build_py copies configs/ (sweeps included) into apfjax/configs."""
+    res = subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(tmp_path)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    want = sorted(os.path.relpath(os.path.join(d, n), os.path.join(ROOT, "configs"))
+                  for d, _, names in os.walk(os.path.join(ROOT, "configs")) for n in names if n.endswith(".yaml"))
+    got = sorted(os.path.relpath(os.path.join(d, n), tmp_path / "apfjax" / "configs")
+                 for d, _, names in os.walk(tmp_path / "apfjax" / "configs") for n in names)
+    assert got == want and "sweeps/step_mode.yaml" in got
+    assert (tmp_path / "apfjax" / "presets.py").exists() and (tmp_path / "envs" / "assets" / "baxter.xml").exists()
