@@ -55,7 +55,7 @@ def camera_for(model: mujoco.MjModel, data: mujoco.MjData, goal_world: np.ndarra
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     shoulder = data.site_xpos[model.site("origin").id]
     cam.lookat[:] = 0.5 * (shoulder + goal_world) + np.array([0.0, 0.0, -0.15])
-    cam.distance = 3.0
+    cam.distance = 3.3
     cam.azimuth = 150.0
     cam.elevation = -20.0
     return cam
@@ -178,11 +178,11 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
     for a, agent in enumerate(meta["agents"]):
         best, worst = int(np.argmax(score[a])), int(np.argmin(score[a]))
         picks += [(agent, "best", best, score[a, best]), (agent, "worst", worst, score[a, worst])]
-    actors = [policy.load(run_dir, agent, seed) for agent, _, seed, _ in picks]
-    episodes = rollout.greedy_episodes_many(cfg, actors, 1)
-    lines, paths = ["", "## Clips", "",
-                    f"One greedy episode per clip; best / worst = highest / lowest mean return over the last "
-                    f"{window} training episodes.", ""]
+    # one actor per call: the same compiled rollout as ``render`` (and any seed count)
+    episodes = [rollout.greedy_episodes(cfg, policy.load(run_dir, agent, seed), 1) for agent, _, seed, _ in picks]
+    paths = []
+    lines = ["", "## Clips", "", f"One greedy episode per clip; best / worst = highest / lowest mean return over "
+             f"the last {window} training episodes.", ""]
     for (agent, which, seed, s), eps in zip(picks, episodes):
         clip = frames(cfg, eps, width, height, title=f"{agent} s{seed}  ")
         path = write_clip(clip, os.path.join(run_dir, f"clip_{agent}_{which}.mp4"))

@@ -221,3 +221,32 @@ def test_wheel_build_puts_the_configs_inside_the_package(tmp_path):
                  for d, _, names in os.walk(tmp_path / "apfjax" / "configs") for n in names)
     assert got == want and "sweeps/step_mode.yaml" in got
     assert (tmp_path / "apfjax" / "presets.py").exists() and (tmp_path / "envs" / "assets" / "baxter.xml").exists()
+
+
+def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsys):
+    import shutil
+
+    from apfjax import cli, io_utils
+
+    why = _gl_available()
+    if why:
+        pytest.skip(f"no OpenGL backend for mujoco.Renderer: {why}")
+    from apfjax import render
+
+    work = tmp_path / "run"
+    shutil.copytree(run_dir, work, ignore=shutil.ignore_patterns("checkpoints"))
+    from apfjax.analysis.report import write_report
+
+    write_report(str(work))
+    paths = render.report_clips(str(work), 32, 24)
+    returns = io_utils.load_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
+    assert len(paths) == 4 and all(os.path.getsize(p) > 0 for p in paths)
+    md = (work / "report.md").read_text()
+    for a, agent in enumerate(["ddpg", "apf_ddpg"]):
+        assert f"{agent} best seed {int(np.argmax(returns[a]))} " in md
+        assert f"{agent} worst seed {int(np.argmin(returns[a]))} " in md
+    # without an actors file the report still comes out, with one line about the clips
+    os.remove(work / "actors.npz")
+    assert cli.main(["report", str(work), "--clips"]) == 0
+    out = capsys.readouterr().out
+    assert [line for line in out.splitlines() if line.startswith("clips skipped: ")], out
