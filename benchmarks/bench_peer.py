@@ -1,6 +1,6 @@
 """Cost per seed-step: Stable-Baselines3 DDPG on the Gymnasium env vs apfjax's jitted loop.
 
-    python benchmarks/bench_peer.py [--sb3-steps 3000] [--seeds 1 8] [--episodes 2]
+    python benchmarks/bench_peer.py [--sb3-steps 3000] [--seeds 1 8] [--episodes 1] [--torch-threads 1]
         [--json benchmarks/results/peer_cpu.json]
 
 Both sides use the paper's sizes: actor and critic MLPs 512-512, batch 64, replay
@@ -73,9 +73,11 @@ def ours(seeds: int, episodes: int) -> dict:
     }
 
 
-def peer(steps: int) -> dict:
+def peer(steps: int, threads: int) -> dict:
     import stable_baselines3
     import torch
+
+    torch.set_num_threads(threads)
     from stable_baselines3 import DDPG
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -102,7 +104,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sb3-steps", type=int, default=3000)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
-    p.add_argument("--episodes", type=int, default=2)
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch intra-op threads (1: with 2 on a busy 2-core machine, its OpenMP workers spin "
+                        "and one 512-512 update took ~10x the CPU time)")
     p.add_argument("--json", default=os.path.join("benchmarks", "results", "peer_cpu.json"))
     args = p.parse_args(argv)
     try:
@@ -110,7 +115,7 @@ def main(argv=None) -> int:
     except ImportError:
         print("stable-baselines3 is not installed: pip install -e '.[peer]'", file=sys.stderr)
         return 2
-    rows = [peer(args.sb3_steps)]
+    rows = [peer(args.sb3_steps, args.torch_threads)]
     print(f"SB3 DDPG (torch, C MuJoCo), 1 seed: {rows[0]['us_per_seed_step']:.0f} us wall, "
           f"{rows[0]['cpu_us_per_seed_step']:.0f} us CPU per seed-step over {args.sb3_steps} steps", flush=True)
     for s in args.seeds:
@@ -122,7 +127,8 @@ def main(argv=None) -> int:
               f"{rows[0]['us_per_seed_step'] / r['us_per_seed_step']:.2f}x wall, "
               f"{rows[0]['cpu_us_per_seed_step'] / r['cpu_us_per_seed_step']:.2f}x CPU", flush=True)
     io_utils.write_json(args.json, {
-        "device": settings.device_label(), "cpu_count": os.cpu_count(), "python": platform.python_version(),
+        "device": settings.device_label(), "cpu_count": os.cpu_count(),
+        "load_average_1_5_15": os.getloadavg(),  # other processes share the CPU: read the figures with it "python": platform.python_version(),
         "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]), "rows": rows,
     })
