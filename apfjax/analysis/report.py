@@ -1,14 +1,18 @@
 """Turn a training run directory into figures, stats.json and report.md.
 
-Input (OUT/): metrics.npz (agents, and arrays shaped (agents, seeds, episodes))
-and config.yaml (the resolved config; only its `report` section is required to
-exist, and even that falls back to defaults).
+Input (OUT/): metrics.npz (``agents`` and arrays shaped (agents, seeds, episodes),
+see apfjax.metric_names) and config.yaml (the resolved config; only its ``report``
+section is read, and a missing section or file means ReportConfig's defaults).
+
+Each agent ``X`` is compared with its APF variant ``apf_X`` when the run has both;
+an agent without a partner gets its own statistics only.
 
     python -m apfjax.analysis.report OUT [--report-dir DIR]
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -18,40 +22,25 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from apfjax import config as config_lib
+from apfjax import metric_names
 from apfjax.io_utils import write_text
 
 from . import plots, stats
+from .markdown import PAPER, fmt, render_markdown
 
 __all__ = [
-    "REPORT_DEFAULTS",
     "PAPER",
     "load_run",
     "report_settings",
+    "agent_pairs",
     "compute_stats",
     "render_markdown",
     "write_report",
     "main",
 ]
 
-REPORT_DEFAULTS = {
-    "smooth_window": 100,
-    "last_window": 100,
-    "failure_threshold": -20.0,
-    "ttest_on": "raw",
-    "bootstrap_samples": 2000,
-    "ci": 0.95,
-    "seed": 0,
-}
-
-# Numbers printed in the paper (20 seeds x 2000 episodes per agent).
-PAPER = {
-    "ttest": {"t": -19.1, "p": 5.8e-78},
-    "failures": {"ddpg": 6, "apf_ddpg": 2},
-    "seeds": 20,
-}
-
-_METRIC_KEYS = ("env_return", "shaped_return", "length", "success", "collision",
-                "final_distance", "apf_updates")
+APF_PREFIX = plots.APF_PREFIX
 
 
 # --------------------------------------------------------------------------- input
@@ -60,19 +49,21 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
     """Read OUT/metrics.npz and OUT/config.yaml.
 
     Returns (agents, metrics, config): agents as a list of str; metrics maps each
-    known key present in the file to an array of shape (agents, seeds, episodes);
-    config is the YAML mapping as a plain dict ({} when the file is missing or empty).
+    metrics.npz array present in the file to an array of shape (agents, seeds,
+    episodes); config is the YAML mapping as a plain dict ({} when the file is
+    missing or empty).
     """
     run_dir = Path(run_dir)
     with np.load(run_dir / "metrics.npz", allow_pickle=False) as npz:
-        if "agents" not in npz.files:
-            raise ValueError("metrics.npz has no 'agents' array")
-        if "env_return" not in npz.files:
-            raise ValueError("metrics.npz has no 'env_return' array")
-        agents = [str(a) for a in np.atleast_1d(npz["agents"])]
-        metrics = {k: np.asarray(npz[k]) for k in _METRIC_KEYS if k in npz.files}
+        for key in (metric_names.AGENTS, "env_return"):
+            if key not in npz.files:
+                raise ValueError(f"metrics.npz has no {key!r} array")
+        agents = [str(a) for a in np.atleast_1d(npz[metric_names.AGENTS])]
+        metrics = {k: np.asarray(npz[k]) for k in metric_names.NAMES if k in npz.files}
     if not agents:
         raise ValueError("metrics.npz lists no agents")
+    if len(set(agents)) != len(agents):
+        raise ValueError(f"metrics.npz lists an agent twice: {agents}")
     shape = metrics["env_return"].shape
     if len(shape) != 3 or shape[0] != len(agents) or shape[1] < 1 or shape[2] < 1:
         raise ValueError(
@@ -93,31 +84,31 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
 
 
 def report_settings(config: Mapping) -> dict:
-    """The config's `report` section over REPORT_DEFAULTS, validated."""
+    """The config's ``report`` section as a validated ReportConfig, as a dict.
+
+    Keys the section leaves out (or sets to null) take ReportConfig's defaults; an
+    unknown key or a bad value raises config.ConfigError naming ``report.<key>``.
+    """
     section = config.get("report") or {}
     if not isinstance(section, Mapping):
-        raise ValueError("config 'report' section must be a mapping")
-    s = {**REPORT_DEFAULTS, **{k: v for k, v in section.items() if v is not None}}
-    if s["ttest_on"] not in ("raw", "smoothed"):
-        raise ValueError(f"report.ttest_on must be 'raw' or 'smoothed', got {s['ttest_on']!r}")
-    for key in ("smooth_window", "last_window", "bootstrap_samples"):
-        if int(s[key]) != s[key] or s[key] < 1:
-            raise ValueError(f"report.{key} must be an integer >= 1, got {s[key]!r}")
-        s[key] = int(s[key])
-    s["failure_threshold"] = float(s["failure_threshold"])
-    s["ci"] = float(s["ci"])
-    s["seed"] = int(s["seed"])
-    return s
+        raise config_lib.ConfigError("config 'report' section must be a mapping")
+    section = {k: v for k, v in section.items() if v is not None}
+    settings = dataclasses.asdict(config_lib.from_dict({"report": section}).report)
+    for key in ("alpha", "power"):  # 1.0 is allowed by the config range but has no answer
+        if settings[key] >= 1.0:
+            raise config_lib.ConfigError(f"report.{key}={settings[key]!r} is out of range; "
+                                         "allowed: > 0 and < 1")
+    return settings
 
 
 # --------------------------------------------------------------------------- stats
 
-def _pair(agents: Sequence[str]) -> tuple[int, int]:
-    """Index order for two-agent tests: DDPG first when both paper agents are present,
-    so a better APF-DDPG gives t < 0 like the paper; otherwise file order."""
-    if set(agents) == {"ddpg", "apf_ddpg"}:
-        return agents.index("ddpg"), agents.index("apf_ddpg")
-    return 0, 1
+def agent_pairs(agents: Sequence[str]) -> list[tuple[str, str]]:
+    """(X, apf_X) for every agent X whose APF variant apf_X is also in the run, in the
+    order of X in `agents`. X comes first, so a better APF-X gives t < 0 like the paper."""
+    names = set(agents)
+    return [(a, APF_PREFIX + a) for a in agents
+            if not a.startswith(APF_PREFIX) and APF_PREFIX + a in names]
 
 
 def _failure_criterion(window: int, threshold: float) -> str:
@@ -125,18 +116,102 @@ def _failure_criterion(window: int, threshold: float) -> str:
             f"episodes is strictly below {threshold:g}")
 
 
+def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict:
+    """The paper's Student t between two seed-averaged curves (episodes,), beside the
+    effective sample size of each curve and Welch's t recomputed with it."""
+    a, b = curves[ia], curves[ib]
+    n = a.size
+    out: dict[str, Any] = {"t": None, "p": None, "on": on}
+    if on == "smoothed":
+        out["smooth_window"] = sw
+    if n < 2:
+        out["note"] = "needs at least 2 episodes"
+        return out
+    out.update(stats.student_ttest(a, b))
+    out["n_per_sample"] = n
+    if not math.isfinite(out["t"]):
+        out["note"] = "undefined: both curves are constant"
+    ne_a, ne_b = stats.effective_sample_size(a), stats.effective_sample_size(b)
+    eff = stats.ttest_effective(a, b, ne_a, ne_b)
+    out.update(n_eff_a=ne_a, n_eff_b=ne_b, n_eff_method="geyer_initial_positive_sequence",
+               t_n_eff=eff["t"], p_n_eff=eff["p"], df_n_eff=eff["df"])
+    return out
+
+
+def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.ndarray,
+                last: Mapping, auc: Mapping, failures: Mapping, settings: Mapping,
+                sw: int) -> dict:
+    """Every two-agent statistic of one (X, apf_X) pair."""
+    n_seeds = env.shape[1]
+    alpha, power = settings["alpha"], settings["power"]
+    out: dict[str, Any] = {"a": a, "b": b}
+    tt = _paper_ttest(curves, ia, ib, settings["ttest_on"], sw)
+    out["ttest"] = {**tt, "a": a, "b": b}
+
+    welch: dict[str, Any] = {"t": None, "p": None, "on": "last_window_mean",
+                             "window": failures["window"], "a": a, "b": b}
+    if n_seeds < 2:
+        welch["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
+    else:
+        welch.update(stats.welch_ttest(last[a], last[b]))
+        if not math.isfinite(welch["t"]):
+            welch["note"] = "undefined: every seed of both agents has the same score"
+    out["welch"] = welch
+
+    fisher = stats.fisher_failures(failures[a], n_seeds, failures[b], n_seeds)
+    out["fisher"] = {**fisher, "alternative": "two-sided"}
+
+    out["auc"] = {}
+    out["power"] = {"alpha": alpha, "power": power}
+    for kind in ("early", "all"):
+        diff, lo, hi = stats.paired_bootstrap_ci(
+            auc[a][kind]["per_seed"], auc[b][kind]["per_seed"],
+            settings["bootstrap_samples"], settings["ci"], settings["seed"])
+        out["auc"][kind] = {"episodes": auc[a][kind]["episodes"], "difference": diff,
+                            "ci_low": lo, "ci_high": hi, "ci": settings["ci"],
+                            "samples": settings["bootstrap_samples"], "pairing": "seed_index"}
+        entry: dict[str, Any] = {"cohens_d": None, "seeds_per_agent": None,
+                                 "method": "two_sample_t_noncentral_t"}
+        if n_seeds < 2:
+            entry["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
+        else:
+            d = stats.cohens_d(auc[a][kind]["per_seed"], auc[b][kind]["per_seed"])
+            entry["cohens_d"] = d
+            if math.isnan(d):
+                entry["note"] = "no effect and no spread: every seed of both agents has the same AUC"
+            elif math.isinf(d):
+                entry.update(seeds_per_agent=2, note="the seeds do not vary: any 2 seeds tell the agents apart")
+            else:
+                entry["seeds_per_agent"] = stats.seeds_for_power_ttest(d, alpha, power)
+                if entry["seeds_per_agent"] is None:
+                    entry["note"] = ("the observed effect is zero" if d == 0 else
+                                     "over 10^7 seeds: the observed effect is negligible")
+        out["power"][f"auc_{kind}"] = entry
+
+    ra, rb = failures[a] / n_seeds, failures[b] / n_seeds
+    fp: dict[str, Any] = {"rate_a": ra, "rate_b": rb, "method": "two_proportion_normal_approximation",
+                          "seeds_per_agent": stats.seeds_for_power_proportions(ra, rb, alpha, power)}
+    if fp["seeds_per_agent"] is None:
+        fp["note"] = "equal failure rates: the observed effect is zero"
+    out["power"]["failures"] = fp
+    return out
+
+
 def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
                   settings: Mapping) -> dict:
     """All numbers of the report as a JSON-ready dict (NaN / undefined -> None).
 
     metrics arrays: (agents, seeds, episodes); settings: from report_settings().
+    ``ttest`` and ``welch`` repeat the first pair's tests of ``comparisons``.
     """
     agents = list(agents)
     env = stats.check_finite("metrics.npz:env_return", metrics["env_return"])
     n_agents, n_seeds, n_eps = env.shape
     sw = min(settings["smooth_window"], n_eps)
     lw = min(settings["last_window"], n_eps)
+    aw = min(settings["auc_episodes"], n_eps)
     last = {a: stats.last_window_mean(env[i], lw) for i, a in enumerate(agents)}
+    pairs = agent_pairs(agents)
 
     out: dict[str, Any] = {
         "agents": agents,
@@ -145,42 +220,11 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
         "windows": {
             "smooth": {"configured": settings["smooth_window"], "used": sw},
             "last": {"configured": settings["last_window"], "used": lw},
+            "auc": {"configured": settings["auc_episodes"], "used": aw},
         },
         "settings": dict(settings),
+        "pairs": [list(p) for p in pairs],
     }
-
-    # Student's t between seed-averaged per-episode curves (the paper's test).
-    on = settings["ttest_on"]
-    ttest: dict[str, Any] = {"t": None, "p": None, "on": on}
-    if n_agents != 2:
-        ttest["note"] = f"needs exactly 2 agents, run has {n_agents}"
-    elif n_eps < 2:
-        ttest["note"] = "needs at least 2 episodes"
-    else:
-        ia, ib = _pair(agents)
-        curves = env if on == "raw" else stats.moving_average(env, sw)
-        mean_curves = curves.mean(axis=1)  # (agents, episodes)
-        ttest.update(stats.student_ttest(mean_curves[ia], mean_curves[ib]))
-        ttest.update(a=agents[ia], b=agents[ib], n_per_sample=n_eps)
-        if on == "smoothed":
-            ttest["smooth_window"] = sw
-        if not math.isfinite(ttest["t"]):
-            ttest["note"] = "undefined: both curves are constant"
-    out["ttest"] = ttest
-
-    # Welch on per-seed final performance: the seeds, not episodes, are the samples.
-    welch: dict[str, Any] = {"t": None, "p": None, "on": "last_window_mean", "window": lw}
-    if n_agents != 2:
-        welch["note"] = f"needs exactly 2 agents, run has {n_agents}"
-    elif n_seeds < 2:
-        welch["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
-    else:
-        ia, ib = _pair(agents)
-        welch.update(stats.welch_ttest(last[agents[ia]], last[agents[ib]]))
-        welch.update(a=agents[ia], b=agents[ib])
-        if not math.isfinite(welch["t"]):
-            welch["note"] = "undefined: every seed of both agents has the same score"
-    out["welch"] = welch
 
     out["iqm"] = {}
     for a in agents:
@@ -191,14 +235,40 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
 
     thr = settings["failure_threshold"]
     failures: dict[str, Any] = {}
-    seeds_failed = {}
+    seeds_failed, rates = {}, {}
     for a in agents:
         n, idx = stats.count_failures(last[a], thr)
         failures[a] = n
         seeds_failed[a] = idx
+        rates[a] = n / n_seeds
     failures.update(criterion=_failure_criterion(lw, thr), threshold=thr, window=lw,
-                    out_of=n_seeds, seeds=seeds_failed)
+                    out_of=n_seeds, seeds=seeds_failed, rate=rates)
     out["failures"] = failures
+
+    auc: dict[str, Any] = {}
+    for i, a in enumerate(agents):
+        auc[a] = {}
+        for kind, first in (("early", aw), ("all", None)):
+            per_seed, used = stats.learning_curve_auc(env[i], first)
+            auc[a][kind] = {"episodes": used, "per_seed": per_seed.tolist(),
+                            "mean": float(per_seed.mean()), "std": float(per_seed.std())}
+    out["auc"] = auc
+
+    on = settings["ttest_on"]
+    curves = (env if on == "raw" else stats.moving_average(env, sw)).mean(axis=1)
+    out["comparisons"] = [
+        _pair_stats(a, b, agents.index(a), agents.index(b), env, curves, last, auc,
+                    failures, settings, sw)
+        for a, b in pairs
+    ]
+    if out["comparisons"]:
+        out["ttest"] = out["comparisons"][0]["ttest"]
+        out["welch"] = out["comparisons"][0]["welch"]
+    else:
+        note = (f"needs an agent X and its APF variant {APF_PREFIX}X; this run has "
+                f"{', '.join(agents)}")
+        out["ttest"] = {"t": None, "p": None, "on": on, "note": note}
+        out["welch"] = {"t": None, "p": None, "on": "last_window_mean", "window": lw, "note": note}
 
     final = {}
     for i, a in enumerate(agents):
@@ -244,113 +314,6 @@ def _json_safe(obj):
     return obj
 
 
-# --------------------------------------------------------------------------- markdown
-
-def _num(v, spec: str = ".3g", missing: str = "unavailable") -> str:
-    return missing if v is None else format(v, spec)
-
-
-def _scalars(section, prefix: str = "") -> list[str]:
-    """Flatten a config section into 'key=value' strings (nested keys dotted)."""
-    items = []
-    if isinstance(section, Mapping):
-        for k, v in section.items():
-            items += _scalars(v, f"{prefix}{k}.") if isinstance(v, Mapping) else \
-                [f"{prefix}{k}={v}"]
-    elif section is not None:
-        items.append(f"{prefix.rstrip('.')}={section}")
-    return items
-
-
-def _pair_label(test: Mapping) -> str:
-    if "a" not in test:
-        return ""
-    return f" ({plots.agent_label(test['a'])} vs {plots.agent_label(test['b'])})"
-
-
-def _config_lines(config: Mapping, st: Mapping) -> list[str]:
-    lines = []
-    if config.get("preset") is not None:
-        lines.append(f"- Preset: `{config['preset']}`")
-    lines.append(f"- Data: {len(st['agents'])} agent(s) ({', '.join(st['agents'])}) × "
-                 f"{st['seeds']} seed(s) × {st['episodes']} episode(s)")
-    train = config.get("train") if isinstance(config.get("train"), Mapping) else {}
-    if train.get("seeds") is not None or train.get("episodes") is not None:
-        lines.append(f"- Configured: {train.get('seeds', '?')} seeds × "
-                     f"{train.get('episodes', '?')} episodes")
-    for name in ("env", "agent", "apf", "train"):
-        items = _scalars(config.get(name))
-        if items:
-            lines.append(f"- `{name}`: " + ", ".join(f"`{s}`" for s in items))
-    w = st["windows"]
-    for kind, label in (("smooth", "smoothing window"), ("last", "final-performance window")):
-        if w[kind]["used"] < w[kind]["configured"]:
-            lines.append(f"- Note: the {label} is {w[kind]['configured']} episodes in the "
-                         f"config but the run has only {st['episodes']}, so "
-                         f"{w[kind]['used']} is used.")
-    return lines
-
-
-def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str:
-    """report.md text from compute_stats() output; figures are paths relative to it."""
-    agents, n_seeds = st["agents"], st["seeds"]
-    tt, we, fa = st["ttest"], st["welch"], st["failures"]
-    md = ["# APF-DDPG vs DDPG: run report", "", "## Configuration", ""]
-    md += _config_lines(config, st)
-
-    md += ["", "## Comparison with the paper", "",
-           f"The paper used {PAPER['seeds']} seeds × 2000 episodes per agent; "
-           "the comparison is only like for like when this run does too.", "",
-           "| Statistic | This run | Paper |", "|---|---|---|"]
-    pair = _pair_label(tt)
-    note = f" — {tt['note']}" if tt.get("note") else ""
-    md.append(f"| Student's t, seed-averaged curves, {tt['on']}{pair} | "
-              f"{_num(tt['t'], '.4g')}{note} | {PAPER['ttest']['t']} |")
-    md.append(f"| p-value (two-sided) | {_num(tt['p'])} | {PAPER['ttest']['p']:.1e} |")
-    pair = _pair_label(we)
-    note = f" — {we['note']}" if we.get("note") else ""
-    md.append(f"| Welch's t, per-seed last-{we['window']} means{pair} | "
-              f"{_num(we['t'], '.4g')}{note} | not reported |")
-    md.append(f"| Welch's p | {_num(we['p'])} | not reported |")
-    for a in agents:
-        paper = PAPER["failures"].get(a)
-        paper_s = f"{paper}/{PAPER['seeds']}" if paper is not None else "—"
-        md.append(f"| Failed seeds, {plots.agent_label(a)} | {fa[a]}/{n_seeds} | {paper_s} |")
-
-    md += ["", f"Failure criterion: {fa['criterion']}.", "",
-           "Student's t is the paper's test: it takes the episodes of the two "
-           "seed-averaged curves as independent samples, so its p-value ignores how "
-           "much the seeds vary and comes out tiny for small, seed-driven differences. "
-           "Welch's test takes the seeds as the samples.", ""]
-    if any(fa["seeds"][a] for a in agents):
-        md += ["Failed seed indices: " + "; ".join(
-            f"{plots.agent_label(a)}: {fa['seeds'][a] or 'none'}" for a in agents) + ".", ""]
-
-    md += ["## Final performance (per-seed mean env return over the last "
-           f"{fa['window']} episodes)", ""]
-    ci = st["iqm"][agents[0]]
-    md += [f"IQM = interquartile mean over seeds; the {ci['ci']:.0%} interval is a "
-           f"percentile bootstrap over seeds with {ci['samples']} resamples.", ""]
-    if n_seeds < 2:
-        md += [f"Only {n_seeds} seed: the bootstrap interval and the std are degenerate "
-               "and Welch's test is unavailable.", ""]
-    md += ["| Agent | IQM | CI low | CI high | Mean | Std | Success rate |",
-           "|---|---|---|---|---|---|---|"]
-    for a in agents:
-        q, f = st["iqm"][a], st["final"][a]
-        sr = f.get("success_rate_last_window")
-        md.append(f"| {plots.agent_label(a)} | {_num(q['iqm'], '.2f')} | "
-                  f"{_num(q['ci_low'], '.2f')} | {_num(q['ci_high'], '.2f')} | "
-                  f"{_num(f['mean'], '.2f')} | {_num(f['std'], '.2f')} | "
-                  f"{_num(sr, '.1%')} |")
-
-    md += ["", "## Figures", ""]
-    for rel in figures:
-        stem = Path(rel).stem
-        md += [f"![{stem}]({rel})", ""]
-    return "\n".join(md).rstrip() + "\n"
-
-
 # --------------------------------------------------------------------------- driver
 
 def _write_text(path: Path, text: str) -> None:
@@ -391,9 +354,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--report-dir", default=None,
                         help="where to write the report (default: run_dir)")
     args = parser.parse_args(argv)
-    st = write_report(args.run_dir, args.report_dir)
+    try:
+        st = write_report(args.run_dir, args.report_dir)
+    except (OSError, ValueError) as err:  # a missing file, a bad array or setting
+        print(f"report: {args.run_dir}: {err}", file=sys.stderr)
+        return 2
     tt, fa = st["ttest"], st["failures"]
-    print(f"t = {_num(tt['t'])}, p = {_num(tt['p'])} ({tt['on']}); failures: " +
+    print(f"t = {fmt(tt['t'])}, p = {fmt(tt['p'])} ({tt['on']}); failures: " +
           ", ".join(f"{a} {fa[a]}/{st['seeds']}" for a in st["agents"]))
     print(f"wrote {Path(args.report_dir or args.run_dir) / 'report.md'}")
     return 0
