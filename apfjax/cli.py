@@ -1,9 +1,12 @@
 """apfjax command line.
 
   python run.py [train] [--config FILE] [--set key=value ...] [--out DIR] [--resume]
-  python run.py report RUN_DIR
+  python run.py report RUN_DIR [--clips]
   python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
   python run.py sweep FILE [--set key=value ...] [--points 0,3] [--out DIR] [--resume]
+  python run.py render RUN_DIR [--agent NAME] [--seed N] [--episodes K] [--out FILE]
+  python run.py export RUN_DIR [--agent NAME] [--seed N] --out DIR
+  python run.py config --list
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
 --resume and no --config, it continues the run in --out with its own config.yaml.
@@ -23,7 +26,6 @@ from apfjax import settings  # importing apfjax applies the XLA flags and the co
 from apfjax.errors import Interrupted, UserError
 
 HERE = settings.ROOT
-PAPER = os.path.join(HERE, "configs", "paper.yaml")
 SMOKE = os.path.join("configs", "smoke.yaml")
 CPU_WARN_RUN_STEPS = 10**6  # runs x episodes x max_steps above which a CPU run takes hours
 
@@ -131,7 +133,9 @@ def cmd_train(args, argv) -> int:
                             "with checkpoints")
         cfg = rundir.read_run_config(args.out).replace(**overrides)
     else:
-        cfg = config.load(args.config or PAPER, overrides)
+        from apfjax import presets
+
+        cfg = config.load(presets.find_config(args.config) if args.config else presets.default_config(), overrides)
     out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
     rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
     n_devices = _check_devices(args.devices)
@@ -209,12 +213,15 @@ def _print_stats(stats: dict) -> None:
 def _report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--out", help="pool the run directories (one config, other seeds) into this new directory")
+    p.add_argument("--clips", action="store_true", help="add a clip of the best and the worst seed of each agent")
 
 
 @command("report", "figures, stats.json and report.md for a run directory, or several pooled", _report_arguments)
 def cmd_report(args, argv) -> int:
     if len(args.run_dirs) == 1 and not args.out:
         _report_one(args.run_dirs[0])
+        if args.clips:
+            _clips(args.run_dirs[0])
         return 0
     if not args.out:
         raise UserError("report with several run directories pools them: it needs --out POOLED")
@@ -224,6 +231,8 @@ def cmd_report(args, argv) -> int:
     _print_stats(stats)
     print(f"pooled {len(args.run_dirs)} run directories ({stats.get('seeds')} seeds) into {args.out}/ "
           "(report.md, stats.json, metrics.npz, config.yaml)")
+    if args.clips:
+        _clips(args.out)
     return 0
 
 
@@ -256,6 +265,83 @@ def cmd_sweep(args, argv) -> int:
     points = len({r["point"] for r in rows})
     print(f"done: {points} point(s) with results; comparison in {os.path.join(out, 'comparison.md')}")
     return 0
+
+
+# ---------------------------------------------------------------------------- render, export, config
+def _pick(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir")
+    p.add_argument("--agent", help="agent name in the run (default: the last one, e.g. apf_ddpg)")
+    p.add_argument("--seed", type=int, default=0, help="seed index (default 0)")
+
+
+def _render_arguments(p: argparse.ArgumentParser) -> None:
+    _pick(p)
+    p.add_argument("--episodes", type=int, default=1, help="greedy episodes to show (default 1)")
+    p.add_argument("--out", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedN.mp4)")
+
+
+@command("render", "a video of one run's final greedy policy", _render_arguments)
+def cmd_render(args, argv) -> int:
+    if args.episodes < 1:
+        raise UserError(f"--episodes {args.episodes}: allowed values are integers >= 1")
+    if args.out and os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
+        raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
+    from apfjax import render  # first: it picks the OpenGL backend before mujoco loads
+    from apfjax.policy import PolicyFileError
+
+    try:
+        path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out)
+    except (PolicyFileError, render.RenderUnavailable) as err:
+        raise UserError(str(err)) from None
+    if args.out and path != args.out:
+        print("no video encoder (pip install 'apfjax[render]'): wrote a GIF instead")
+    print(f"{path}: {len(eps['length'])} episode(s), lengths {eps['length'].tolist()}, "
+          f"returns {[round(float(r), 2) for r in eps['env_return']]}")
+    return 0
+
+
+def _export_arguments(p: argparse.ArgumentParser) -> None:
+    _pick(p)
+    p.add_argument("--out", required=True, help="output directory")
+
+
+@command("export", "one run's policy as numpy weights, a numpy-only module and a README", _export_arguments)
+def cmd_export(args, argv) -> int:
+    from apfjax.export import export
+    from apfjax.policy import PolicyFileError
+
+    try:
+        paths = export(args.run_dir, args.out, args.agent, args.seed)
+    except PolicyFileError as err:
+        raise UserError(str(err)) from None
+    print("wrote " + ", ".join(paths.values()))
+    return 0
+
+
+def _config_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--list", action="store_true", help="every field: type, default, allowed values, meaning")
+
+
+@command("config", "the config reference", _config_arguments)
+def cmd_config(args, argv) -> int:
+    from apfjax.config_reference import as_text
+
+    if not args.list:
+        raise UserError("config: pass --list (the only action); allowed: apfjax config --list")
+    print(as_text(), end="")
+    return 0
+
+
+def _clips(run_dir: str) -> None:
+    """report --clips: clips beside the figures, or one line saying why not."""
+    try:
+        from apfjax import render
+
+        paths = render.report_clips(run_dir)
+    except Exception as err:  # no GL backend, no actors file: the report itself stands
+        print(f"clips skipped: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
+        return
+    print("clips: " + ", ".join(paths))
 
 
 # ---------------------------------------------------------------------------- main

@@ -300,6 +300,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
     finally:
         bar.close()
     _write_points(layout, [p.out for p in plans], metrics, done)  # with metrics.csv
+    _write_actors(layout, [p.out for p in plans], state, done)
     return [_point_result(layout, metrics, p, done) for p in range(len(plans))]
 
 
@@ -385,6 +386,18 @@ def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, re
             finish_without_training(p, sys.argv if argv is None else argv)
         return [io_utils.load_metrics(p.out) for p in plans]
     return run_plans(plans, argv=argv, **kwargs)
+
+
+def _write_actors(layout: Layout, out_dirs, state, done: int) -> None:
+    """Each point's final actors into OUT/actors.npz (small; see ``policy.py``)."""
+    from apfjax import policy
+    from apfjax.train import make_env
+
+    env = make_env(layout.points[0])
+    per_point = len(layout.agents) * layout.seeds
+    for p, (cfg, out) in enumerate(zip(layout.points, out_dirs)):
+        policy.write_from_state(out, cfg, layout.agents, layout.seeds, state.agent, p * per_point, done,
+                                env.observation_size, env.action_size)
 
 
 def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:
