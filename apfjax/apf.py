@@ -9,7 +9,7 @@ by 1 / (N_g + N_b), so the loss equals the mean over distinct cells.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import chex
 import jax
@@ -119,3 +119,67 @@ def update(state: APFState, net, queue: tq.Queue, rng, *, enabled, good_fraction
     new = APFState(params, opt_state, state.updates + 1)
     state = select(do, new, state)
     return state, jnp.where(do, loss, 0.0), do
+
+
+# ---------------------------------------------------------------------------- wrapper
+class APF(NamedTuple):
+    """APF around any agent: the training loop calls these and nothing else of APF.
+
+    Per run (no run axis; ``hp`` is the run's HyperParams, ``on`` its () bool APF flag):
+
+    init(rng (2,), hp) -> (APFState, memory)
+        ``memory`` (the trajectory queue) is read and written only at episode ends,
+        so the loop can keep it out of its step loop.
+    potential_state(obs (..., O)) -> z (..., state_dim) int32 cells
+    shape(state, hp, on, z, z_next) -> F (...,): γ_F Φ(z') − Φ(z), or 0 while APF is
+        off for the run or still warming up (fewer than ``apf.warmup_updates`` updates)
+    shape_batch(state, hp, on, batch) -> batch: with ``apf.shaping: update`` the
+        batch's reward becomes env_reward + F under the current Φ; otherwise unchanged
+        (the reward was shaped when it was collected)
+    end_episode(state, memory, hp, on, traj (T + 1, Z), steps (), env_return (), rng)
+        -> (state, memory, loss ()): the episode's potential states (the first
+        steps + 1 rows of traj) go into the queue, then one Φ update if APF is on
+        and the queue has signal (loss 0 otherwise)
+    """
+
+    state_dim: int
+    init: Callable
+    potential_state: Callable
+    shape: Callable
+    shape_batch: Callable
+    end_episode: Callable
+
+
+def make(cfg, horizon: int) -> APF:
+    """The APF of ``cfg`` (a Config) for episodes of at most ``horizon`` steps."""
+    p_cfg = cfg.apf
+    net = Potential(tuple(p_cfg.hidden))
+    dim, cell = cfg.apf_state_dim, p_cfg.cell
+
+    def init_(rng, hp):
+        state = init(rng, net, dim, hp.apf.lr)
+        return state, tq.init(p_cfg.queue_capacity, horizon + 1, dim)
+
+    def z_of(obs):
+        return potential_state(obs, dim, cell)
+
+    def shape(state: APFState, hp, on, z, z_next):
+        gate = on & (state.updates >= hp.apf.warmup_updates)
+        f = shaping(net, state.params, z, z_next, hp.apf.gamma_f, cell)
+        return jnp.where(gate, f, 0.0)
+
+    def shape_batch(state: APFState, hp, on, batch):
+        if p_cfg.shaping != "update":
+            return batch
+        f = shape(state, hp, on, z_of(batch.obs), z_of(batch.next_obs))
+        return batch._replace(reward=batch.env_reward + f)
+
+    def end_episode(state: APFState, memory, hp, on, traj, steps, env_return, rng):
+        memory = tq.insert(memory, env_return, traj, steps + 1)
+        state, loss, _ = update(
+            state, net, memory, rng, enabled=on, good_fraction=hp.apf.good_fraction,
+            n_good=p_cfg.good_batch, n_bad=p_cfg.bad_batch, min_trajectories=p_cfg.min_trajectories, cell=cell,
+        )
+        return state, memory, loss
+
+    return APF(dim, init_, z_of, shape, shape_batch, end_episode)

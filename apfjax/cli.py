@@ -91,7 +91,7 @@ def main(argv=None) -> int:
         print(f"\nrun directory: {out}")
         print(f"t-test ({stats['ttest'].get('on')}): t={stats['ttest'].get('t')}, p={stats['ttest'].get('p')}"
               if stats.get("ttest") else "t-test: unavailable")
-        print("failures: " + ", ".join(f"{a}={fails.get(a)}" for a in cfg.train.agents))
+        print("failures: " + ", ".join(f"{a}={fails.get(a)}" for a in cfg.agents))
         print(f"criterion: {fails.get('criterion')}")
     return 0
 

@@ -1,8 +1,10 @@
 """Typed, frozen experiment config: YAML loading, validation and ``--set`` overrides.
 
-A config has five sections (``env``, ``agent``, ``apf``, ``train``, ``report``) plus
-its ``preset`` name. Every field is checked on construction: an unknown key or a bad
-value raises ``ConfigError`` naming the key and what is allowed.
+A config has its ``preset`` name and these sections: ``env``, ``agent`` (the fields
+the algorithms share), one per registered algorithm (``ddpg``, ``td3``, ``sac``: that
+agent's own fields, see ``apfjax.agents``), ``apf``, ``train`` and ``report``. Every
+field is checked on construction: an unknown key or a bad value raises
+``ConfigError`` naming the key and what is allowed.
 
 Fields marked ``vmap=True`` are numbers that may differ between runs of one jitted
 call (learning rates, γ_F, noise...). The others are static: they fix shapes or the
@@ -20,14 +22,12 @@ from typing import Any
 
 import yaml
 
+from apfjax.agents import REGISTRY
+from apfjax.fields import setting as _f
+
 
 class ConfigError(ValueError):
     """A config key or value is not allowed."""
-
-
-def _f(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open=False, doc=""):
-    meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "doc": doc}
-    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    algorithm: str = _f("ddpg", choices=("ddpg",))
+    algorithm: str = _f("ddpg", choices=tuple(REGISTRY), doc="the agent; its own fields are in the section of that name")
     actor_hidden: tuple = _f((512, 512))
     critic_hidden: tuple = _f((512, 512))
     actor_lr: float = _f(0.01, vmap=True, low=0.0, low_open=True)
@@ -52,7 +52,8 @@ class AgentConfig:
     tau: float = _f(0.005, vmap=True, low=0.0, high=1.0)
     batch_size: int = _f(64, low=1)
     buffer_size: int = _f(10_000, low=1)
-    exploration: str = _f("epsilon_greedy", choices=("epsilon_greedy", "gaussian"))
+    exploration: str = _f("epsilon_greedy", choices=("epsilon_greedy", "gaussian"),
+                          doc="deterministic policies (ddpg, td3); sac samples its own policy")
     epsilon: float = _f(0.1, vmap=True, low=0.0, high=1.0, doc="epsilon_greedy: P(uniform action)")
     noise_sigma: float = _f(0.1, vmap=True, low=0.0, doc="gaussian: std added to tanh output")
     done_quirk: bool = _f(False, doc="authors: terminal = (shaped reward == 1)")
@@ -76,7 +77,8 @@ class APFConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    agents: tuple = _f(("ddpg", "apf_ddpg"))
+    apf: tuple = _f((False, True), doc="APF off / on, one agent each, in run order: [false, true] trains "
+                                       "<algorithm> and apf_<algorithm>")
     seeds: int = _f(20, low=1)
     seed: int = _f(0, vmap=True, low=0, doc="base seed; run keys are derived from it")
     episodes: int = _f(2000, low=1)
@@ -104,21 +106,20 @@ class ReportConfig:
 SECTIONS = {
     "env": EnvConfig,
     "agent": AgentConfig,
+    **{name: module.CONFIG for name, module in REGISTRY.items()},  # e.g. td3: TD3Config
     "apf": APFConfig,
     "train": TrainConfig,
     "report": ReportConfig,
 }
-AGENT_NAMES = ("ddpg", "apf_ddpg")
 
 
-@dataclass(frozen=True)
-class Config:
-    preset: str = "paper"
-    env: EnvConfig = field(default_factory=EnvConfig)
-    agent: AgentConfig = field(default_factory=AgentConfig)
-    apf: APFConfig = field(default_factory=APFConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
-    report: ReportConfig = field(default_factory=ReportConfig)
+def run_name(algorithm: str, apf_on: bool) -> str:
+    """A run's agent name: ``td3`` without APF, ``apf_td3`` with it."""
+    return f"apf_{algorithm}" if apf_on else algorithm
+
+
+class _ConfigMethods:
+    """Methods of ``Config`` (its fields, one per section, come from ``SECTIONS``)."""
 
     def __post_init__(self):
         for name, cls in SECTIONS.items():
@@ -127,7 +128,6 @@ class Config:
             _validate_section(name, getattr(self, name))
         _validate_cross(self)
 
-    # ---------------------------------------------------------------- helpers
     def replace(self, **overrides: Any) -> "Config":
         """A copy with dotted-key overrides, e.g. ``replace(**{"agent.actor_lr": 1e-3})``."""
         return from_dict(set_dotted(to_dict(self), overrides))
@@ -135,6 +135,21 @@ class Config:
     @property
     def apf_state_dim(self) -> int:
         return 3 if self.apf.potential_state == "tip" else 6
+
+    @property
+    def agents(self) -> tuple:
+        """The experiment's agent (run) names in config order, e.g. ("td3", "apf_td3")."""
+        return tuple(run_name(self.agent.algorithm, on) for on in self.train.apf)
+
+
+Config = dataclasses.make_dataclass(
+    "Config",
+    [("preset", str, field(default="paper"))] + [(n, cls, field(default_factory=cls)) for n, cls in SECTIONS.items()],
+    bases=(_ConfigMethods,),
+    frozen=True,
+)
+Config.__module__ = __name__
+Config.__doc__ = "The whole experiment config: ``preset`` plus one frozen dataclass per section of ``SECTIONS``."
 
 
 # -------------------------------------------------------------------- validation
@@ -166,9 +181,10 @@ def _check_type(key: str, value, type_str) -> None:
             if not ok or any(b >= a for a, b in zip(value, value[1:])):
                 raise ConfigError(f"{key}={list(value)!r} must be a list of strictly decreasing fractions in (0, 1), "
                                   "e.g. [0.5, 0.25], or [] for no compaction")
-        elif key == "train.agents":
-            if not value or any(a not in AGENT_NAMES for a in value) or len(set(value)) != len(value):
-                raise ConfigError(f"{key}={list(value)!r}: each entry must be one of {list(AGENT_NAMES)}, no repeats")
+        elif key == "train.apf":
+            if not value or any(not isinstance(v, bool) for v in value) or len(set(value)) != len(value):
+                raise ConfigError(f"{key}={list(value)!r} must be [false, true], [true, false], [false] or [true] "
+                                  "(APF off / on per agent)")
         elif not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
             raise ConfigError(f"{key}={list(value)!r} must be a non-empty list of positive ints (layer widths)")
 
@@ -215,6 +231,7 @@ def from_dict(raw: dict) -> Config:
     unknown = [k for k in raw if k not in allowed]
     if unknown:
         raise ConfigError(f"unknown config key {unknown[0]!r}; allowed top-level keys: {allowed}")
+    raw = _agents_as_apf_flags(raw)
     preset = raw.get("preset", "paper")
     if not isinstance(preset, str):
         raise ConfigError(f"preset={preset!r} must be a string")
@@ -237,6 +254,28 @@ def from_dict(raw: dict) -> Config:
             kwargs[key] = value
         sections[name] = cls(**kwargs)
     return Config(preset=preset, **sections)
+
+
+def _agents_as_apf_flags(raw: dict) -> dict:
+    """Reads ``train.agents`` (run names, e.g. [ddpg, apf_ddpg]) as ``train.apf`` (APF
+    off / on), so that a config naming its runs loads; the names must belong to
+    ``agent.algorithm``."""
+    train = raw.get("train")
+    if not isinstance(train, dict) or "agents" not in train:
+        return raw
+    train = dict(train)
+    names = train.pop("agents")
+    agent = raw.get("agent")
+    algorithm = agent.get("algorithm", _default("agent.algorithm")) if isinstance(agent, dict) else _default("agent.algorithm")
+    allowed = [run_name(algorithm, False), run_name(algorithm, True)]
+    if not isinstance(names, (list, tuple)) or not names or any(n not in allowed for n in names) or len(set(names)) != len(names):
+        raise ConfigError(f"train.agents={names!r}: each entry must be one of {allowed} (agent.algorithm={algorithm!r}), "
+                          "no repeats; or set train.apf, e.g. [false, true]")
+    flags = [n == allowed[1] for n in names]
+    if "apf" in train and list(train["apf"] or []) != flags:
+        raise ConfigError(f"train.agents={list(names)!r} and train.apf={train['apf']!r} disagree; set only one of them")
+    train["apf"] = flags
+    return {**raw, "train": train}
 
 
 def _read_yaml(path: str, seen: tuple = ()) -> dict:
@@ -314,20 +353,30 @@ def vmappable_fields() -> list[str]:
 
 
 def static_part(cfg: Config) -> Config:
-    """The config with every vmappable field reset to its default: configs with the
-    same static part can run as one batch of one compiled program."""
+    """The config with every vmappable field reset to its default."""
     return cfg.replace(**{k: _default(k) for k in vmappable_fields()})
 
 
 # Fields that only steer the host loop or the report, not the compiled program.
-_HOST_ONLY = ("train.agents", "train.seeds", "train.episodes", "train.chunk_episodes")
+_HOST_ONLY = ("train.apf", "train.seeds", "train.episodes", "train.chunk_episodes")
 
 
 def program_key(cfg: Config) -> Config:
     """What the compiled training program depends on (its cache key); shapes such as
-    the number of runs are keyed separately by jit itself."""
+    the number of runs are keyed separately by jit itself. The sections of the
+    algorithms not in use do not count."""
     keyed = static_part(cfg).replace(**{k: _default(k) for k in _HOST_ONLY})
-    return dataclasses.replace(keyed, preset="", report=ReportConfig())
+    idle = {name: SECTIONS[name]() for name in REGISTRY if name != cfg.agent.algorithm}
+    return dataclasses.replace(keyed, preset="", report=ReportConfig(), **idle)
+
+
+def batch_key(cfg: Config) -> tuple:
+    """Configs with equal batch keys can train as one batch of runs of one compiled
+    program (a sweep's points): the same program, and the same agents, seeds and
+    episodes in the same chunks. They may differ in vmappable fields, the report
+    section, the preset and the sections of algorithms not in use."""
+    t = cfg.train
+    return program_key(cfg), t.apf, t.seeds, t.episodes, t.chunk_episodes
 
 
 def _default(dotted: str):

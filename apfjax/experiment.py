@@ -1,9 +1,11 @@
 """The run axis of one jitted call: points × agents × seeds, flattened in that order.
 
-A *point* is one config (a sweep has several that share a static part). Each run
-gets its hyperparameters from its point, APF on or off from its agent name, and its
-key from (point's ``train.seed``, seed index) only: both agents of a seed share the
-key (common random numbers: same initial networks, same goals).
+A *point* is one config (a sweep has several with one ``config.batch_key``). The
+agents are the algorithm without and/or with APF (``train.apf``), named like
+``td3`` and ``apf_td3``. Each run gets its hyperparameters from its point, APF on
+or off from its agent, and its key from (point's ``train.seed``, seed index) only:
+both agents of a seed share the key (common random numbers: same initial networks,
+same goals).
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from apfjax import hparams
-from apfjax.config import Config, ConfigError, static_part
+from apfjax.config import Config, ConfigError, batch_key
 
 
 class Layout(NamedTuple):
     points: tuple  # (P,) Config
-    agents: tuple  # (A,) names
+    agents: tuple  # (A,) names, e.g. ("td3", "apf_td3")
     seeds: int  # S
+    apf: tuple  # (A,) bool, APF on per agent
 
     @property
     def n_runs(self) -> int:
@@ -44,15 +47,13 @@ def make_layout(points: Sequence[Config]) -> Layout:
     points = tuple(points)
     if not points:
         raise ConfigError("an experiment needs at least one config")
-    base = static_part(points[0])
+    key = batch_key(points[0])
     for cfg in points[1:]:
-        if static_part(cfg) != base:
-            raise ConfigError("configs batched in one call must differ only in vmappable fields")
-    first = points[0].train
-    for cfg in points[1:]:
-        if (cfg.train.agents, cfg.train.seeds, cfg.train.episodes) != (first.agents, first.seeds, first.episodes):
-            raise ConfigError("configs batched in one call must share train.agents, train.seeds, train.episodes")
-    return Layout(points, tuple(first.agents), first.seeds)
+        if batch_key(cfg) != key:
+            raise ConfigError("configs batched in one call must differ only in vmappable fields, the report "
+                              "section or the preset (see config.batch_key)")
+    first = points[0]
+    return Layout(points, first.agents, first.train.seeds, tuple(first.train.apf))
 
 
 def run_inputs(layout: Layout, base_key: jax.Array | None = None):
@@ -67,5 +68,5 @@ def run_inputs(layout: Layout, base_key: jax.Array | None = None):
         base = jax.random.PRNGKey(cfg.train.seed) if base_key is None else base_key
         keys.append(jax.random.fold_in(base, seed))
         configs.append(cfg)
-        apf_on.append(agent.startswith("apf_"))
+        apf_on.append(layout.apf[layout.agents.index(agent)])
     return jnp.stack(keys), hparams.stack(configs), jnp.asarray(apf_on)

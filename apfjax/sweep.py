@@ -10,8 +10,10 @@ Sweep file::
     grid:                        # ... and/or a Cartesian grid (optional)
       apf.gamma_f: [1.0, 0.99]
 
-Points = points × grid. Points whose configs differ only in vmappable fields (see
-``config.vmappable_fields``) train together in one jitted call; others in turn.
+Points = points × grid. Points with the same ``config.batch_key`` (they differ only
+in vmappable fields, see ``config.vmappable_fields``, or in what the program does
+not read) train together in one jitted call; others in turn. Comparing algorithms
+is a grid over ``agent.algorithm``: one call per algorithm.
 """
 
 from __future__ import annotations
@@ -75,11 +77,10 @@ def load_sweep(path: str) -> list[Point]:
 
 
 def groups(points: list[Point]) -> list[list[int]]:
-    """Indices of points that can share one jitted call (same static config)."""
+    """Indices of points that can share one jitted call (same ``config.batch_key``)."""
     out: dict = {}
     for i, p in enumerate(points):
-        key = (config.static_part(p.cfg), p.cfg.train.agents, p.cfg.train.seeds, p.cfg.train.episodes)
-        out.setdefault(key, []).append(i)
+        out.setdefault(config.batch_key(p.cfg), []).append(i)
     return list(out.values())
 
 

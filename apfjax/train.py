@@ -1,14 +1,16 @@
 """make_train(config): every run of an experiment as one jittable program.
 
-A *run* is one agent variant (APF off = ``ddpg``, on = ``apf_ddpg``) with one seed
-and one set of hyperparameters. All runs advance episode by episode together:
+A *run* is one agent variant (the algorithm with APF off, e.g. ``td3``, or on,
+``apf_td3``) with one seed and one set of hyperparameters. The agent
+(``agents.make``) and the APF wrapper (``apf.make``) are plug-ins: this loop calls
+their functions only. All runs advance episode by episode together:
 
   episode = reset all worlds
             → lax.while_loop over steps while any run's episode is live
-              (act, env step, shape, store, DDPG update: masked per run)
+              (act, env step, shape, store, agent update: masked per run)
               once few runs are live, it goes on with a gathered sub-batch of
               them (``train.compaction``; see ``compaction.py``)
-            → per run: trajectory into the queue, one APF update
+            → per run: APF's episode end (its memory, one Φ update)
   chunk   = lax.scan over episodes (one jitted call; the runner checkpoints between)
 
 Random keys are derived from (run key, episode, step) rather than carried, so a
@@ -29,10 +31,7 @@ import jax.numpy as jnp
 
 import envs
 from apfjax import agents, apf, compaction, replay
-from apfjax import trajectory_queue as tq
 from apfjax.config import Config
-from apfjax.hparams import HyperParams
-from apfjax.networks import Potential
 from apfjax.pytrees import select
 
 
@@ -42,10 +41,10 @@ class RunState(NamedTuple):
     agent: Any
     apf: apf.APFState
     replay: replay.Replay
-    queue: tq.Queue
+    apf_memory: Any  # APF's between-episode memory (not used by a step)
     key: jax.Array  # (2,) uint32, fixed per run
     episode: jax.Array  # () int32, episodes finished
-    hp: HyperParams
+    hp: Any  # hparams.stack's HyperParams
     apf_on: jax.Array  # () bool
 
 
@@ -81,7 +80,7 @@ class _StepCarry(NamedTuple):
 
 
 class Train(NamedTuple):
-    """init(keys (R, 2), hp (R,), apf_on (R,)) -> RunState with a leading (R,) axis.
+    """init(keys (R, 2), hp (R,) HyperParams, apf_on (R,)) -> RunState with a leading (R,) axis.
     run_chunk(runs, n_episodes) -> (runs, EpisodeMetrics of shape (n_episodes, R)).
     Both are pure; ``run_chunk`` is meant to be jitted with n_episodes static."""
 
@@ -102,19 +101,20 @@ def make_train(cfg: Config) -> Train:
     """Build the pure init / run_chunk functions for the static part of ``cfg``."""
     env = make_env(cfg)
     agent = agents.make(cfg, env.observation_size, env.action_size)
-    a_cfg, p_cfg = cfg.agent, cfg.apf
-    pnet = Potential(tuple(p_cfg.hidden))
-    dim, cell = cfg.apf_state_dim, p_cfg.cell
+    a_cfg = cfg.agent
     horizon = env.episode_limit
+    shaper = apf.make(cfg, horizon)
+    dim = shaper.state_dim
 
     # ------------------------------------------------------------------ init
-    def init_run(key, hp: HyperParams, apf_on) -> RunState:
+    def init_run(key, hp, apf_on) -> RunState:
         k_agent, k_apf = jax.random.split(jax.random.fold_in(key, 0x1A17))
+        apf_state, apf_memory = shaper.init(k_apf, hp)
         return RunState(
             agent=agent.init(k_agent, hp),
-            apf=apf.init(k_apf, pnet, dim, hp.apf_lr),
+            apf=apf_state,
             replay=replay.init(a_cfg.buffer_size, env.observation_size, env.action_size),
-            queue=tq.init(p_cfg.queue_capacity, horizon + 1, dim),
+            apf_memory=apf_memory,
             key=key,
             episode=jnp.zeros((), jnp.int32),
             hp=hp,
@@ -122,21 +122,16 @@ def make_train(cfg: Config) -> Train:
         )
 
     # ------------------------------------------------------------------ one step, one run
-    def z_of(obs):
-        return apf.potential_state(obs, dim, cell)
-
-    def shaping_term(run: RunState, z, z_next):
-        on = run.apf_on & (run.apf.updates >= run.hp.warmup_updates)
-        f = apf.shaping(pnet, run.apf.params, z, z_next, run.hp.gamma_f, cell)
-        return jnp.where(on, f, 0.0)
+    z_of = shaper.potential_state
 
     def step_run(run: RunState, env_state, active, key):
         k_act, k_sample = jax.random.split(key)
+        k_update = jax.random.fold_in(key, 7)  # for agents whose update samples
         obs = env_state.obs
         action = agent.act(run.agent, obs, k_act, run.hp, explore=True)
         nxt = env.step(env_state, action)
         z_next = z_of(nxt.obs)
-        shaped = nxt.reward + shaping_term(run, z_of(obs), z_next)
+        shaped = nxt.reward + shaper.shape(run.apf, run.hp, run.apf_on, z_of(obs), z_next)
         if a_cfg.done_quirk:
             terminal = shaped == 1.0
         else:
@@ -146,10 +141,8 @@ def make_train(cfg: Config) -> Train:
 
         learn = active & (buffer.size >= a_cfg.batch_size)
         batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size)
-        if p_cfg.shaping == "update":
-            f = shaping_term(run, z_of(batch.obs), z_of(batch.next_obs))
-            batch = batch._replace(reward=batch.env_reward + f)
-        new_agent, info = agent.update(run.agent, batch, run.hp, learn)
+        batch = shaper.shape_batch(run.apf, run.hp, run.apf_on, batch)
+        new_agent, info = agent.update(run.agent, batch, run.hp, learn, k_update)
         run = run._replace(agent=new_agent, replay=buffer)
         return run, nxt, z_next, nxt.reward, shaped, learn, info
 
@@ -194,21 +187,16 @@ def make_train(cfg: Config) -> Train:
                 actor_loss=c.actor_loss + jnp.where(learn, info["actor_loss"], 0.0),
             )
 
-        # The queue is not used by a step: keep it out of the loop (and its gathers).
-        queues = runs.queue
-        carry = carry._replace(runs=runs._replace(queue=None))
+        # APF's memory is not used by a step: keep it out of the loop (and its gathers).
+        memory = runs.apf_memory
+        carry = carry._replace(runs=runs._replace(apf_memory=None))
         c = compaction.step_until_done(carry, step_all, live, compaction.sizes(n, cfg.train.compaction))
-        c = c._replace(runs=c.runs._replace(queue=queues))
+        c = c._replace(runs=c.runs._replace(apf_memory=memory))
         chex.assert_shape(c.traj, (n, horizon + 1, dim))
 
         def finish(run: RunState, traj, length, ret, key):
-            queue = tq.insert(run.queue, ret, traj, length + 1)
-            state, loss, _ = apf.update(
-                run.apf, pnet, queue, key, enabled=run.apf_on, good_fraction=run.hp.good_fraction,
-                n_good=p_cfg.good_batch, n_bad=p_cfg.bad_batch,
-                min_trajectories=p_cfg.min_trajectories, cell=cell,
-            )
-            return run._replace(queue=queue, apf=state, episode=run.episode + 1), loss
+            state, memory, loss = shaper.end_episode(run.apf, run.apf_memory, run.hp, run.apf_on, traj, length, ret, key)
+            return run._replace(apf_memory=memory, apf=state, episode=run.episode + 1), loss
 
         runs, apf_loss = jax.vmap(finish)(c.runs, c.traj, c.length, c.env_return, k_apf)
         critic_loss = c.critic_loss / jnp.maximum(c.learn_steps, 1)
@@ -235,7 +223,7 @@ def make_train(cfg: Config) -> Train:
         with jax.default_matmul_precision(cfg.train.matmul_precision):
             return jax.lax.scan(lambda r, _: run_episode(r), runs, None, length=n_episodes)
 
-    def init(keys, hp: HyperParams, apf_on):
+    def init(keys, hp, apf_on):
         runs = jax.vmap(init_run)(keys, hp, apf_on)
         chex.assert_tree_shape_prefix(runs, (keys.shape[0],))
         return runs

@@ -37,7 +37,7 @@ apf:
   min_trajectories: 64
   shaping: collection
 train:
-  agents: [ddpg, apf_ddpg]
+  apf: [false, true]          # APF off and on: the agents ddpg and apf_ddpg (agent.algorithm, with apf_ when on)
   seeds: 20
   seed: 0
   episodes: 2000

@@ -202,8 +202,8 @@ def _tree(f, *trees):
 def test_one_ddpg_update_matches_hand_computed_reference():
     cfg = config.Config().replace(**{"agent.actor_hidden": [5], "agent.critic_hidden": [4], "agent.tau": 0.1})
     obs_size, act_size, batch_size = 3, 2, 6
-    agent = ddpg.make(cfg.agent, obs_size, act_size)
-    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
+    agent = ddpg.make(cfg, obs_size, act_size)
+    hp = hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(0), hp)
     # distinct targets so that the target networks matter
     state = state._replace(
@@ -289,8 +289,8 @@ def test_padded_product_equals_sliced_product(monkeypatch):
 
 def test_exploration_modes():
     cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.epsilon": 0.3})
-    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
-    agent = ddpg.make(cfg.agent, 6, 3)
+    hp = hparams.of(cfg)
+    agent = ddpg.make(cfg, 6, 3)
     state = agent.init(jax.random.PRNGKey(0), hp)
     obs = jnp.ones(6)
     greedy = np.asarray(agent.act(state, obs, jax.random.PRNGKey(0), hp, False))
@@ -298,8 +298,8 @@ def test_exploration_modes():
     is_greedy = np.all(np.isclose(acts, greedy, atol=1e-6), axis=1)
     assert abs((1 - is_greedy.mean()) - 0.3) < 0.03 and np.abs(acts).max() <= 1.0
     gauss = config.Config().replace(**{"agent.actor_hidden": [8], "agent.exploration": "gaussian", "agent.noise_sigma": 0.2})
-    hp_g = jax.tree.map(lambda x: x[0], hparams.stack([gauss]))
-    agent_g = ddpg.make(gauss.agent, 6, 3)
+    hp_g = hparams.of(gauss)
+    agent_g = ddpg.make(gauss, 6, 3)
     acts = np.asarray(jax.vmap(lambda k: agent_g.act(state, obs, k, hp_g, True))(jax.random.split(jax.random.PRNGKey(2), 4000)))
     inside = np.abs(acts) < 0.999
     noise = (acts - greedy)[inside]
@@ -308,8 +308,8 @@ def test_exploration_modes():
 
 def test_masked_ddpg_update_leaves_the_state_unchanged():
     cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.critic_hidden": [8]})
-    agent = ddpg.make(cfg.agent, 3, 2)
-    hp = jax.tree.map(lambda x: x[0], hparams.stack([cfg]))
+    agent = ddpg.make(cfg, 3, 2)
+    hp = hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(0), hp)
     rng = np.random.default_rng(1)
     batch = replay.Transition(*(jnp.asarray(rng.normal(size=(4,) + s).astype(np.float32)) for s in [(3,), (2,), (), (), (3,), ()]))
@@ -319,3 +319,264 @@ def test_masked_ddpg_update_leaves_the_state_unchanged():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     moved, _ = update(state, batch, hp, jnp.asarray(True))
     assert any(not np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(jax.tree.leaves(moved), jax.tree.leaves(state)))
+
+
+# ----------------------------------------------------------------------------- TD3 and SAC
+
+
+class _NumpyAdam:
+    """optax.adam on a pytree of float64 arrays (bias-corrected, eps outside the root)."""
+
+    def __init__(self, params, lr, b1=0.9, b2=0.999, eps=1e-8):
+        self.m = _tree(np.zeros_like, params)
+        self.v = _tree(np.zeros_like, params)
+        self.t, self.lr, self.b1, self.b2, self.eps = 0, lr, b1, b2, eps
+
+    def step(self, params, grads):
+        self.t += 1
+        b1, b2, t = self.b1, self.b2, self.t
+        self.m = _tree(lambda m, g: b1 * m + (1 - b1) * g, self.m, grads)
+        self.v = _tree(lambda v, g: b2 * v + (1 - b2) * g**2, self.v, grads)
+        return _tree(lambda p, m, v: p - self.lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + self.eps),
+                     params, self.m, self.v)
+
+
+def _batch(rng, batch_size, obs_size, act_size):
+    return replay.Transition(
+        obs=rng.normal(size=(batch_size, obs_size)).astype(np.float32),
+        action=rng.uniform(-1, 1, (batch_size, act_size)).astype(np.float32),
+        env_reward=np.zeros(batch_size, np.float32),
+        reward=rng.normal(size=batch_size).astype(np.float32),
+        next_obs=rng.normal(size=(batch_size, obs_size)).astype(np.float32),
+        terminal=(rng.random(batch_size) < 0.3).astype(np.float32),
+    )
+
+
+def _np(t):
+    """Flax params -> the float64 numpy tree of their MLP (tuples of them kept)."""
+    if isinstance(t, tuple):
+        return tuple(_np(x) for x in t)
+    return jax.tree.map(lambda x: np.asarray(x, np.float64), t["params"]["MLP_0"])
+
+
+def _close(got, want):
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(np.asarray(a), b, rtol=2e-4, atol=2e-6), got, want)
+
+
+def _critic_step(critics, adam, x, y, batch_size):
+    """MSE(Q1) + MSE(Q2) regression on y: (new critics, mean of the two MSEs)."""
+    grads, mses = [], []
+    for p in critics:
+        q, pre = _mlp(p, x)
+        mses.append(np.mean((q[:, 0] - y) ** 2))
+        grads.append(_mlp_backward(p, x, pre, (2 * (q[:, 0] - y) / batch_size)[:, None])[0])
+    return adam.step(critics, tuple(grads)), float(np.mean(mses))
+
+
+def _dq_da(critic, obs, action, weight):
+    """Q (B,) of one critic and d(sum weight·Q)/d action (B, A)."""
+    x = np.concatenate([obs, action], 1)
+    q, pre = _mlp(critic, x)
+    _, dx = _mlp_backward(critic, x, pre, weight[:, None])
+    return q[:, 0], dx[:, obs.shape[1]:]
+
+
+def test_two_td3_updates_match_hand_computed_reference_with_the_delayed_actor_step():
+    """Update 1 moves only the critics (1 % 2 != 0); update 2 moves the critics, then
+    the actor under the new Q1, then every target. Target noise and the action clip
+    both bite (σ̃ = 0.6 clipped to ±0.3; targets pushed towards ±1)."""
+    from apfjax.agents import td3
+
+    cfg = config.Config().replace(**{
+        "agent.algorithm": "td3", "agent.actor_hidden": [5], "agent.critic_hidden": [4], "agent.tau": 0.1,
+        "td3.target_noise": 0.6, "td3.noise_clip": 0.3, "td3.policy_delay": 2,
+    })
+    obs_size, act_size, batch_size = 3, 2, 6
+    agent, hp = td3.make(cfg, obs_size, act_size), hparams.of(cfg)
+    state = agent.init(jax.random.PRNGKey(0), hp)
+    state = state._replace(
+        target_actor=_tree(lambda x: x * 3.0, state.target_actor),
+        target_critics=(_tree(lambda x: x + 0.05, state.target_critics[0]),
+                        _tree(lambda x: x - 0.05, state.target_critics[1])),
+    )
+    assert not np.allclose(_np(state.critics[0])["Affine_0"]["w"], _np(state.critics[1])["Affine_0"]["w"])
+    rng = np.random.default_rng(0)
+    batches = [_batch(rng, batch_size, obs_size, act_size) for _ in range(2)]
+    keys = [jax.random.PRNGKey(10), jax.random.PRNGKey(11)]
+    update = jax.jit(agent.update)
+    with jax.default_matmul_precision("highest"):
+        s1, info1 = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, True, keys[0])
+        s2, info2 = update(s1, jax.tree.map(jnp.asarray, batches[1]), hp, True, keys[1])
+
+    a, tau, gamma = cfg.agent, cfg.agent.tau, cfg.agent.gamma
+    actor, critics = _np(state.actor), _np(state.critics)
+    t_actor, t_critics = _np(state.target_actor), _np(state.target_critics)
+    adam_c, adam_a = _NumpyAdam(critics, a.critic_lr), _NumpyAdam(actor, a.actor_lr)
+    clipped = []
+    for i, (batch, key) in enumerate(zip(batches, keys)):
+        b = jax.tree.map(lambda x: np.asarray(x, np.float64), batch)
+        eps = np.asarray(jax.random.normal(key, (batch_size, act_size)), np.float64) * 0.6
+        clipped.append(np.mean(np.abs(eps) > 0.3))
+        smoothed = np.tanh(_mlp(t_actor, b.next_obs)[0]) + np.clip(eps, -0.3, 0.3)
+        clipped.append(np.mean(np.abs(smoothed) > 1))
+        x_next = np.concatenate([b.next_obs, np.clip(smoothed, -1, 1)], 1)
+        q_next = np.minimum(*(_mlp(p, x_next)[0][:, 0] for p in t_critics))
+        y = b.reward + gamma * (1 - b.terminal) * q_next
+        critics, c_loss = _critic_step(critics, adam_c, np.concatenate([b.obs, b.action], 1), y, batch_size)
+        # actor: minimise −mean Q1_new(s, μ(s))
+        out, a_pre = _mlp(actor, b.obs)
+        act = np.tanh(out)
+        q1, dq = _dq_da(critics[0], b.obs, act, np.full(batch_size, -1.0 / batch_size))
+        info = (info1, info2)[i]
+        assert float(info["critic_loss"]) == pytest.approx(c_loss, rel=1e-5)
+        assert float(info["actor_loss"]) == pytest.approx(-q1.mean(), rel=1e-4, abs=1e-6)
+        assert float(info["actor_step"]) == float(i == 1)
+        if i == 1:
+            g_actor, _ = _mlp_backward(actor, b.obs, a_pre, dq * (1 - act**2))
+            actor = adam_a.step(actor, g_actor)
+            t_actor = _tree(lambda t, p: (1 - tau) * t + tau * p, t_actor, actor)
+            t_critics = _tree(lambda t, p: (1 - tau) * t + tau * p, t_critics, critics)
+        got = (s1, s2)[i]
+        _close(_np(got.critics), critics)
+        _close(_np(got.actor), actor)
+        _close(_np(got.target_actor), t_actor)
+        _close(_np(got.target_critics), t_critics)
+        assert int(got.updates) == i + 1
+    assert min(clipped) > 0, "the noise clip and the action clip must both be exercised"
+    # the critic-only step leaves the actor, its optimizer and the targets bitwise as they were
+    for field in ("actor", "actor_opt", "target_actor", "target_critics"):
+        for x, y in zip(jax.tree.leaves(getattr(s1, field)), jax.tree.leaves(getattr(state, field))):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+    held, _ = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, False, keys[0])
+    for x, y in zip(jax.tree.leaves(held), jax.tree.leaves(state)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def _np_squashed_log_prob(u, mean, log_std):
+    from scipy.stats import norm
+
+    return np.sum(norm.logpdf(u, mean, np.exp(log_std)) - np.log(1 - np.tanh(u) ** 2), axis=-1)
+
+
+def test_sac_log_probability_is_the_squashed_gaussian():
+    from apfjax.agents import sac
+
+    rng = np.random.default_rng(0)
+    mean = rng.normal(size=(200, 3)) * 2
+    log_std = rng.uniform(-3, 1, (200, 3))
+    u = mean + np.exp(log_std) * rng.normal(size=(200, 3))
+    u[:5] = [[6.0, -7.0, 8.5]] * 5  # far out on the tanh tails
+    got = np.asarray(sac.squashed_log_prob(*(jnp.asarray(x, jnp.float32) for x in (u, mean, log_std))))
+    np.testing.assert_allclose(got, _np_squashed_log_prob(u, mean, log_std), rtol=1e-5, atol=1e-4)
+    # sample: a = tanh(mean + σ ε) with ε = normal(rng), and its log π
+    key = jax.random.PRNGKey(3)
+    m, ls = jnp.asarray(mean[:8], jnp.float32), jnp.asarray(log_std[:8], jnp.float32)
+    action, logp = sac.sample(m, ls, key)
+    u_ref = mean[:8] + np.exp(log_std[:8]) * np.asarray(jax.random.normal(key, (8, 3)), np.float64)
+    np.testing.assert_allclose(np.asarray(action), np.tanh(u_ref), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(logp), _np_squashed_log_prob(u_ref, mean[:8], log_std[:8]), rtol=1e-5, atol=1e-4)
+    # a density over actions in (-1, 1): it integrates to one (1-D, trapezoid in a)
+    a = np.linspace(-1 + 1e-9, 1 - 1e-9, 400_001)
+    dens = np.exp(np.asarray(sac.squashed_log_prob(jnp.asarray(np.arctanh(a)[:, None]), jnp.float32(0.3)[None],
+                                                   jnp.float32(np.log(0.5))[None]), np.float64))
+    assert np.trapezoid(dens, a) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_two_sac_updates_match_hand_computed_reference_with_the_temperature_loss():
+    """Critics on y = r + γ (1 − d)(min Q̂(s', a') − α log π(a'|s')), the actor on
+    α log π − min Q_new, then log α on α (H − H̄), then the critic targets; twice, so
+    Adam's second step (which sees gradient magnitudes) is checked too. The log σ
+    clip bites ([-0.3, 0.3])."""
+    from apfjax.agents import sac
+
+    cfg = config.Config().replace(**{
+        "agent.algorithm": "sac", "agent.actor_hidden": [5], "agent.critic_hidden": [4], "agent.tau": 0.1,
+        "agent.actor_lr": 0.01, "agent.critic_lr": 0.02, "sac.init_temperature": 0.5, "sac.temperature_lr": 0.05,
+        "sac.target_entropy": -1.0, "sac.log_std_min": -0.3, "sac.log_std_max": 0.3,
+    })
+    obs_size, act_size, batch_size = 3, 2, 6
+    agent, hp = sac.make(cfg, obs_size, act_size), hparams.of(cfg)
+    state = agent.init(jax.random.PRNGKey(1), hp)
+    state = state._replace(target_critics=(_tree(lambda x: x + 0.05, state.target_critics[0]),
+                                           _tree(lambda x: x - 0.05, state.target_critics[1])))
+    assert float(jnp.exp(state.log_alpha)) == pytest.approx(0.5)
+    rng = np.random.default_rng(1)
+    batches = [_batch(rng, batch_size, obs_size, act_size) for _ in range(2)]
+    keys = [jax.random.PRNGKey(20), jax.random.PRNGKey(21)]
+    update = jax.jit(agent.update)
+    with jax.default_matmul_precision("highest"):
+        s1, info1 = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, True, keys[0])
+        s2, info2 = update(s1, jax.tree.map(jnp.asarray, batches[1]), hp, True, keys[1])
+
+    a, tau, gamma = cfg.agent, cfg.agent.tau, cfg.agent.gamma
+    actor, critics, t_critics = _np(state.actor), _np(state.critics), _np(state.target_critics)
+    log_alpha = np.log(0.5)
+    adam_c, adam_a, adam_t = _NumpyAdam(critics, a.critic_lr), _NumpyAdam(actor, a.actor_lr), _NumpyAdam(log_alpha, 0.05)
+    target_entropy = -1.0 * act_size
+    clip_hits = []
+
+    def policy(obs, eps):
+        out, pre = _mlp(actor, obs)
+        mean, raw = out[:, :act_size], out[:, act_size:]
+        log_std = np.clip(raw, -0.3, 0.3)
+        clip_hits.append(np.mean(raw != log_std))
+        u = mean + np.exp(log_std) * eps
+        return u, mean, log_std, raw, pre
+
+    for i, (batch, key) in enumerate(zip(batches, keys)):
+        b = jax.tree.map(lambda x: np.asarray(x, np.float64), batch)
+        k_next, k_pi = jax.random.split(key)
+        eps_next, eps_pi = (np.asarray(jax.random.normal(k, (batch_size, act_size)), np.float64) for k in (k_next, k_pi))
+        alpha = np.exp(log_alpha)
+        # critics
+        u, mean, log_std, _, _ = policy(b.next_obs, eps_next)
+        x_next = np.concatenate([b.next_obs, np.tanh(u)], 1)
+        v_next = np.minimum(*(_mlp(p, x_next)[0][:, 0] for p in t_critics)) - alpha * _np_squashed_log_prob(u, mean, log_std)
+        y = b.reward + gamma * (1 - b.terminal) * v_next
+        critics, c_loss = _critic_step(critics, adam_c, np.concatenate([b.obs, b.action], 1), y, batch_size)
+        # actor: L = mean(α log π(a|s) − min_i Q_i(s, a)), a = tanh(u), u = m + σ ε
+        u, mean, log_std, raw, pre = policy(b.obs, eps_pi)
+        act = np.tanh(u)
+        logp = _np_squashed_log_prob(u, mean, log_std)
+        (q1, dq1), (q2, dq2) = (_dq_da(p, b.obs, act, np.full(batch_size, -1.0 / batch_size)) for p in critics)
+        loss = np.mean(alpha * logp - np.minimum(q1, q2))
+        dl_da = np.where((q1 <= q2)[:, None], dq1, dq2)
+        dl_du = dl_da * (1 - act**2) + (alpha / batch_size) * 2 * act  # d/du −log(1 − tanh²u) = 2 tanh u
+        dl_dlogstd = (dl_du * np.exp(log_std) * eps_pi - alpha / batch_size) * (raw == log_std)
+        g_actor, _ = _mlp_backward(actor, b.obs, pre, np.concatenate([dl_du, dl_dlogstd], 1))
+        actor = adam_a.step(actor, g_actor)
+        # temperature: J = α (H − H̄), differentiated in log α
+        entropy = -logp.mean()
+        t_loss = alpha * (entropy - target_entropy)
+        log_alpha = adam_t.step(log_alpha, t_loss)
+        t_critics = _tree(lambda t, p: (1 - tau) * t + tau * p, t_critics, critics)
+
+        info, got = (info1, info2)[i], (s1, s2)[i]
+        assert float(info["critic_loss"]) == pytest.approx(c_loss, rel=1e-5)
+        assert float(info["actor_loss"]) == pytest.approx(loss, rel=1e-4, abs=1e-6)
+        assert float(info["entropy"]) == pytest.approx(entropy, rel=1e-5, abs=1e-6)
+        assert float(info["temperature"]) == pytest.approx(alpha, rel=1e-6)
+        assert float(info["temperature_loss"]) == pytest.approx(t_loss, rel=1e-5, abs=1e-6)
+        _close(_np(got.critics), critics)
+        _close(_np(got.actor), actor)
+        _close(_np(got.target_critics), t_critics)
+        assert float(got.log_alpha) == pytest.approx(log_alpha, rel=1e-5, abs=1e-7)
+    assert 0 < min(clip_hits) and max(clip_hits) < 1, "the log σ clip must bite on some entries only"
+    held, _ = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, False, keys[0])
+    for x, y in zip(jax.tree.leaves(held), jax.tree.leaves(state)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_sac_acts_greedy_as_tanh_mean_and_explores_by_sampling():
+    from apfjax.agents import sac
+
+    cfg = config.Config().replace(**{"agent.algorithm": "sac", "agent.actor_hidden": [8]})
+    agent, hp = sac.make(cfg, 6, 3), hparams.of(cfg)
+    state = agent.init(jax.random.PRNGKey(0), hp)
+    obs = jnp.ones(6)
+    mean, log_std = sac.GaussianActor((8,), 3, -20.0, 2.0).apply(state.actor, obs)
+    np.testing.assert_allclose(np.asarray(agent.act(state, obs, jax.random.PRNGKey(0), hp, False)), np.tanh(mean), rtol=1e-6)
+    acts = np.asarray(jax.vmap(lambda k: agent.act(state, obs, k, hp, True))(jax.random.split(jax.random.PRNGKey(1), 4000)))
+    u = np.arctanh(np.clip(acts, -1 + 1e-7, 1 - 1e-7))
+    np.testing.assert_allclose(u.mean(0), mean, atol=4 * np.exp(log_std).max() / np.sqrt(4000))
+    np.testing.assert_allclose(u.std(0), np.exp(log_std), rtol=0.05)

@@ -1,30 +1,27 @@
-"""Off-policy agents behind one small interface (see ``Agent``).
+"""Off-policy agents behind one small interface (``Agent``), found by name.
 
-An agent is three pure functions over its own state pytree; the training loop and
-the APF wrapper use nothing else, so TD3 or SAC plug in by adding a module here.
+An agent is one module here that exports ``CONFIG`` (the dataclass of its own config
+section, named like the algorithm) and ``make(cfg, obs_size, action_size) -> Agent``;
+``REGISTRY`` maps ``agent.algorithm`` to it. The config, the per-run hyperparameters
+and the training loop learn everything else from those two names.
 """
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from apfjax.agents.base import Agent
+from apfjax.agents import ddpg, sac, td3
 
+REGISTRY = {
+    "ddpg": ddpg,
+    "td3": td3,
+    "sac": sac,
+}
 
-class Agent(NamedTuple):
-    """init(rng, hp) -> state
-    act(state, obs (O,), rng, hp, explore: bool) -> action (A,) in [-1, 1]
-    update(state, batch: replay.Transition with a (B,) axis, hp, mask) -> (state, info dict);
-        mask false must return the state unchanged, exactly (steps not taken)
-    """
-
-    init: Callable
-    act: Callable
-    update: Callable
+__all__ = ["Agent", "REGISTRY", "make"]
 
 
 def make(cfg, obs_size: int, action_size: int) -> Agent:
-    """The agent named by ``cfg.agent.algorithm``."""
-    if cfg.agent.algorithm == "ddpg":
-        from apfjax.agents import ddpg
-
-        return ddpg.make(cfg.agent, obs_size, action_size)
-    raise ValueError(f"agent.algorithm={cfg.agent.algorithm!r}; allowed values: ['ddpg']")
+    """The agent named by ``cfg.agent.algorithm`` (``cfg``: a Config)."""
+    if cfg.agent.algorithm not in REGISTRY:
+        raise ValueError(f"agent.algorithm={cfg.agent.algorithm!r}; allowed values: {list(REGISTRY)}")
+    return REGISTRY[cfg.agent.algorithm].make(cfg, obs_size, action_size)

@@ -3,19 +3,31 @@
 Critic: minimise (Q(s, a) − y)² with y = r + γ (1 − terminal) Q̂(s', μ̂(s')).
 Actor: maximise Q(s, μ(s)) under the freshly updated critic. Targets track the
 online networks by Polyak averaging with rate τ after every update.
+
+Config: only the shared ``agent:`` section (its ``ddpg:`` section has no fields).
+Info: critic_loss, actor_loss, q.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents import Agent
+from apfjax.agents.base import Agent, behaviour_action, init_optimizer, make_optimizer
 from apfjax.networks import Actor, Critic
 from apfjax.pytrees import select
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """DDPG has no fields beyond the shared ``agent:`` section."""
+
+
+CONFIG = DDPGConfig
 
 
 class DDPGState(NamedTuple):
@@ -27,44 +39,33 @@ class DDPGState(NamedTuple):
     critic_opt: optax.OptState
 
 
-def make_optimizer() -> optax.GradientTransformation:
-    """Adam whose learning rate lives in the optimizer state (one per run)."""
-    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
-
-
 def make(cfg, obs_size: int, action_size: int) -> Agent:
-    """DDPG for ``cfg`` (an AgentConfig): exploration and network sizes are static."""
-    actor, critic = Actor(tuple(cfg.actor_hidden), action_size), Critic(tuple(cfg.critic_hidden))
+    """DDPG for ``cfg`` (a Config): exploration and network sizes are static."""
+    a_cfg = cfg.agent
+    actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
     tx = make_optimizer()
 
     def init(rng, hp) -> DDPGState:
         k_actor, k_critic = jax.random.split(rng)
         obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
         pa, pc = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-        oa, oc = tx.init(pa), tx.init(pc)
-        oa.hyperparams["learning_rate"] = jnp.asarray(hp.actor_lr, jnp.float32)
-        oc.hyperparams["learning_rate"] = jnp.asarray(hp.critic_lr, jnp.float32)
+        oa, oc = init_optimizer(tx, pa, hp.agent.actor_lr), init_optimizer(tx, pc, hp.agent.critic_lr)
         return DDPGState(pa, pc, pa, pc, oa, oc)
 
     def act(state: DDPGState, obs, rng, hp, explore: bool):
         action = actor.apply(state.actor, obs)
-        if not explore:
-            return action
-        if cfg.exploration == "gaussian":
-            noise = hp.noise_sigma * jax.random.normal(rng, action.shape)
-            return jnp.clip(action + noise, -1.0, 1.0)
-        k_coin, k_uniform = jax.random.split(rng)
-        random_action = jax.random.uniform(k_uniform, action.shape, minval=-1.0, maxval=1.0)
-        return jnp.where(jax.random.uniform(k_coin) < hp.epsilon, random_action, action)
+        return behaviour_action(cfg, action, rng, hp) if explore else action
 
-    def update(state: DDPGState, batch, hp, mask=True):
+    def update(state: DDPGState, batch, hp, mask=True, rng=None):
         """One DDPG update; with ``mask`` false the state comes back unchanged, exactly.
 
         The mask selects between the whole new and old state. (Folding it into the
         update, params + mask·Δ, measured no faster on an H100 and made XLA:CPU round
         a lone run differently from a batched one.)"""
+        del rng  # deterministic
+        gamma, tau = hp.agent.gamma, hp.agent.tau
         next_q = critic.apply(state.target_critic, batch.next_obs, actor.apply(state.target_actor, batch.next_obs))
-        y = jax.lax.stop_gradient(batch.reward + hp.gamma * (1.0 - batch.terminal) * next_q)
+        y = jax.lax.stop_gradient(batch.reward + gamma * (1.0 - batch.terminal) * next_q)
 
         def critic_loss(params):
             q = critic.apply(params, batch.obs, batch.action)
@@ -84,8 +85,8 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = DDPGState(
             actor=actor_params,
             critic=critic_params,
-            target_actor=optax.incremental_update(actor_params, state.target_actor, hp.tau),
-            target_critic=optax.incremental_update(critic_params, state.target_critic, hp.tau),
+            target_actor=optax.incremental_update(actor_params, state.target_actor, tau),
+            target_critic=optax.incremental_update(critic_params, state.target_critic, tau),
             actor_opt=actor_opt,
             critic_opt=critic_opt,
         )

@@ -1,0 +1,18 @@
+"""The config field helper shared by ``config.py`` and the agent modules.
+
+A field's metadata says how it is checked and whether it is *vmappable*: a number
+that may differ between the runs of one jitted call (it then travels in the per-run
+``hparams.HyperParams`` pytree, as float32, or int32 for an int field). Every other
+field is static: it fixes shapes or the program's structure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import field
+
+
+def setting(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open: bool = False, doc: str = ""):
+    """A dataclass field with its checks: ``choices`` (allowed values), ``low``/``high``
+    (inclusive bounds; ``low_open`` makes the lower one strict), ``doc`` (a short note)."""
+    meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "doc": doc}
+    return field(default=default, metadata=meta)
