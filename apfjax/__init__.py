@@ -1,4 +1,5 @@
-"""apfjax: DDPG and APF-DDPG on the Baxter reaching task, all runs in one jitted call.
+"""apfjax: off-policy agents (DDPG, TD3, SAC) with and without APF reward shaping on
+the Baxter reaching task, all runs in one jitted call.
 
 Importing apfjax sets the XLA:CPU flag that MJX needs before JAX starts a backend.
 """

@@ -43,6 +43,8 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class AgentConfig:
+    """The fields the algorithms share; each one's own fields are in its section."""
+
     algorithm: str = _f("ddpg", choices=tuple(REGISTRY), doc="the agent; its own fields are in the section of that name")
     actor_hidden: tuple = _f((512, 512))
     critic_hidden: tuple = _f((512, 512))
@@ -190,6 +192,10 @@ def _check_type(key: str, value, type_str) -> None:
 
 
 def _validate_cross(cfg: Config) -> None:
+    for name, module in REGISTRY.items():  # an agent module may check its own section
+        problem = module.check(getattr(cfg, name)) if hasattr(module, "check") else None
+        if problem:
+            raise ConfigError(problem)
     if cfg.env.goal == "box" and cfg.env.observation == "paper":
         raise ConfigError(
             "env.goal='box' needs the goal in the observation; env.observation='paper' lacks it. "
@@ -293,7 +299,21 @@ def _read_yaml(path: str, seen: tuple = ()) -> dict:
     if parent is None:
         return raw
     base = _read_yaml(os.path.join(os.path.dirname(path), parent), seen + (path,))
-    return deep_merge(base, raw)
+    return deep_merge(_drop_shadowed(base, raw), raw)
+
+
+# ``train.agents`` (run names) and ``train.apf`` (APF flags) say the same thing: a
+# layer (a file over the one it extends, or an override) that sets one of them
+# replaces the other one from below.
+_SAME_MEANING = {"agents": "apf", "apf": "agents"}
+
+
+def _drop_shadowed(base: dict, top: dict) -> dict:
+    train, top_train = base.get("train"), top.get("train")
+    if not isinstance(train, dict) or not isinstance(top_train, dict):
+        return base
+    gone = {_SAME_MEANING[k] for k in top_train if k in _SAME_MEANING}
+    return {**base, "train": {k: v for k, v in train.items() if k not in gone}}
 
 
 def deep_merge(base: dict, top: dict) -> dict:
@@ -327,6 +347,7 @@ def set_dotted(raw: dict, overrides: dict) -> dict:
         section, name = parts
         if section not in SECTIONS:
             raise ConfigError(f"unknown config key {key!r}; allowed sections: {list(SECTIONS)}")
+        raw = _drop_shadowed(raw, {section: {name: value}})
         raw.setdefault(section, {})
         raw[section] = dict(raw[section], **{name: value})
     return raw

@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     for d in counts:
         cfg = base
         if args.runs_per_device:
-            cfg = base.replace(**{"train.seeds": max(1, args.runs_per_device * d // len(base.train.agents))})
+            cfg = base.replace(**{"train.seeds": max(1, args.runs_per_device * d // len(base.agents))})
         rows.append(bench(cfg, args.episodes, d))
         print(json.dumps(rows[-1]), flush=True)
     print("\n| device | devices | runs | run-episodes/s | µs per loop step | compile s |")

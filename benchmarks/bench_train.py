@@ -152,7 +152,7 @@ def main(argv=None) -> int:
     p.add_argument("--json")
     args = p.parse_args(argv)
     cfg = config.load(args.config, config.parse_overrides(args.set))
-    n_runs = len(cfg.train.agents) * cfg.train.seeds
+    n_runs = len(cfg.agents) * cfg.train.seeds
     precisions = args.precisions or [cfg.train.matmul_precision]
     rows = []
     for precision in precisions:

@@ -57,7 +57,7 @@ def bench_update(cfg, variant: str) -> dict:
     elif variant == "unaligned":
         networks._padded_product = lambda: False  # [x, 1] @ W[:in + 1], K = 513: the CPU's product
     try:
-        n_runs = len(cfg.train.agents) * cfg.train.seeds
+        n_runs = len(cfg.agents) * cfg.train.seeds
         r = bench_naive(cfg, n_runs, cfg.train.matmul_precision, masked=variant == "masked")
     finally:
         networks.Affine, networks._padded_product = saved

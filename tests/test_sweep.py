@@ -67,3 +67,30 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     assert float(table[1]["last_mean"]) == pytest.approx(float(last), rel=1e-6)
     assert (tmp_path / "a" / "fig_sweep.png").stat().st_size > 0
     assert "| gamma_f=0.5 | apf_ddpg |" in (tmp_path / "a" / "comparison.md").read_text()
+
+
+def test_one_rule_decides_which_points_share_a_call(tmp_path):
+    """config.batch_key: points share a call when they differ only in vmappable fields,
+    the report, the preset or an unused algorithm's section; an algorithm per call."""
+    from apfjax import config
+
+    path = tmp_path / "mixed.yaml"
+    path.write_text(yaml.safe_dump({
+        "base": os.path.join(ROOT, "configs", "smoke.yaml"),
+        "points": [
+            {"name": "ddpg"},
+            {"name": "ddpg_lr", "agent.actor_lr": 0.001, "report.last_window": 3},
+            {"name": "ddpg_sac_field", "sac.log_std_min": -5.0},  # static for sac, unused by ddpg
+            {"name": "td3", "agent.algorithm": "td3"},
+            {"name": "td3_noise", "agent.algorithm": "td3", "td3.target_noise": 0.1},
+            {"name": "sac", "agent.algorithm": "sac"},
+            {"name": "sac_clip", "agent.algorithm": "sac", "sac.log_std_min": -5.0},
+            {"name": "ddpg_apf_only", "train.apf": [True]},
+            {"name": "ddpg_nets", "agent.actor_hidden": [8]},
+        ],
+    }))
+    points = sweep.load_sweep(str(path))
+    assert sweep.groups(points) == [[0, 1, 2], [3, 4], [5], [6], [7], [8]]
+    assert config.program_key(points[0].cfg) == config.program_key(points[7].cfg)  # the same program...
+    assert config.batch_key(points[0].cfg) != config.batch_key(points[7].cfg)  # ...but other runs
+    assert [p.cfg.agents for p in points[3:8]] == [("td3", "apf_td3")] * 2 + [("sac", "apf_sac")] * 2 + [("apf_ddpg",)]

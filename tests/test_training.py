@@ -199,6 +199,76 @@ def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
         runner.train(bad, str(tmp_path / "nan"), progress=False)
 
 
+# ----------------------------------------------------------------------------- TD3, SAC
+
+# Each new agent's program compiles once (its 3-episode chunk serves both runs below).
+AGENT_SMOKE = {"train.seeds": 1, "train.episodes": 6, "train.chunk_episodes": 3, "apf.min_trajectories": 2}
+
+
+@pytest.fixture(scope="module", params=["td3", "sac"])
+def agent_run(request, smoke_cfg, tmp_path_factory):
+    cfg = smoke_cfg.replace(**{"agent.algorithm": request.param, **AGENT_SMOKE})
+    out = str(tmp_path_factory.mktemp(request.param))
+    return cfg, out, runner.train(cfg, out, progress=False)
+
+
+def test_each_agent_trains_on_the_smoke_task_with_and_without_apf(agent_run):
+    cfg, out, m = agent_run
+    algorithm = cfg.agent.algorithm
+    saved = io_utils.load_metrics(out)
+    assert saved["agents"].tolist() == [algorithm, f"apf_{algorithm}"]
+    for k in KEYS:
+        assert saved[k].shape == (2, 1, 6), k
+    _check_task_rules(cfg, m)
+    want = _expected_apf_updates(m["env_return"][1, 0], cfg.apf.queue_capacity, cfg.apf.min_trajectories)
+    np.testing.assert_array_equal(m["apf_updates"][1, 0], want)
+    # the agents learn in every episode that ends with a batch in the buffer, and only there
+    for a in range(2):
+        learning = np.cumsum(m["length"][a, 0]) >= cfg.agent.batch_size
+        assert learning.sum() >= 4
+        assert np.all(m["critic_loss"][a, 0][learning] > 0) and np.all(m["critic_loss"][a, 0][~learning] == 0)
+
+
+def test_each_agent_gives_the_same_numbers_for_the_same_seed(agent_run, tmp_path):
+    cfg, _, first = agent_run
+    again = runner.train(cfg, str(tmp_path / "again"), progress=False)
+    _same(first, again, KEYS + ("critic_loss", "apf_loss"))
+    other = runner.train(cfg.replace(**{"train.seed": 3}), str(tmp_path / "other"), progress=False)
+    assert not np.array_equal(first["env_return"], other["env_return"])
+
+
+def test_agent_names_follow_the_algorithm(tmp_path):
+    cfg = config.load(SMOKE, {"agent.algorithm": "td3"})
+    assert cfg.agents == ("td3", "apf_td3") and cfg.train.apf == (False, True)
+    assert config.load(SMOKE, {"agent.algorithm": "sac", "train.apf": [True]}).agents == ("apf_sac",)
+    # a list of agent names is read as APF flags for the algorithm
+    assert config.load(SMOKE, {"train.agents": ["apf_ddpg", "ddpg"]}).train.apf == (True, False)
+    assert config.load(SMOKE, {"agent.algorithm": "td3", "train.agents": ["td3"]}).agents == ("td3",)
+    paper_run = os.path.join(ROOT, "results", "gpu_paper", "config.yaml")
+    if os.path.exists(paper_run):  # a config.yaml that names its agents
+        with open(paper_run) as fh:
+            assert config.from_dict(yaml.safe_load(fh)).agents == ("ddpg", "apf_ddpg")
+    with pytest.raises(config.ConfigError, match=r"train\.agents=\['ddpg', 'apf_ddpg'\].*\['td3', 'apf_td3'\]"):
+        config.load(SMOKE, {"agent.algorithm": "td3", "train.agents": ["ddpg", "apf_ddpg"]})
+    # an override of either replaces the other one from the file; one mapping with both must agree
+    assert config.load(SMOKE, {"train.agents": ["ddpg"], "train.apf": [True]}).agents == ("apf_ddpg",)
+    assert config.from_dict({"train": {"agents": ["apf_ddpg"], "apf": [True]}}).agents == ("apf_ddpg",)
+    child = tmp_path / "child.yaml"
+    child.write_text(f"extends: {SMOKE}\nagent: {{algorithm: sac}}\ntrain: {{agents: [apf_sac]}}\n")
+    assert config.load(str(child)).agents == ("apf_sac",)
+    with pytest.raises(config.ConfigError, match=r"train\.agents.*train\.apf.*disagree"):
+        config.from_dict({"train": {"agents": ["ddpg"], "apf": [True]}})
+    for bad in ([], [True, True], ["on"], [1]):
+        with pytest.raises(config.ConfigError, match=r"train\.apf=.*\[false, true\]"):
+            config.load(SMOKE, {"train.apf": bad})
+    with pytest.raises(config.ConfigError, match=r"agent\.algorithm='ppo'.*\['ddpg', 'td3', 'sac'\]"):
+        config.load(SMOKE, {"agent.algorithm": "ppo"})
+    with pytest.raises(config.ConfigError, match=r"sac\.log_std_min=2\.0 must be < sac\.log_std_max=2\.0"):
+        config.load(SMOKE, {"sac.log_std_min": 2.0})
+    with pytest.raises(config.ConfigError, match=r"unknown config key 'td3\.delay'.*policy_delay"):
+        config.load(SMOKE, {"td3.delay": 3})
+
+
 def test_bad_config_errors_name_the_key_and_allowed_values(tmp_path):
     with pytest.raises(config.ConfigError, match=r"agent\.actr_lr.*allowed keys in 'agent'.*actor_lr"):
         config.load(SMOKE, {"agent.actr_lr": 0.1})

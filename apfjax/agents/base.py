@@ -38,7 +38,8 @@ class Agent(NamedTuple):
 
     The agent's module exports ``CONFIG``, the dataclass of its own config section
     (fields made with ``fields.setting``; ``vmap=True`` ones go into ``hp``), and
-    ``make(cfg, obs_size, action_size) -> Agent`` with ``cfg`` the whole ``Config``.
+    ``make(cfg, obs_size, action_size) -> Agent`` with ``cfg`` the whole ``Config``;
+    optionally ``check(section) -> str | None``, a one-line problem with its section.
     """
 
     init: Callable

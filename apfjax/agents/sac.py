@@ -53,6 +53,13 @@ class SACConfig:
 CONFIG = SACConfig
 
 
+def check(section: SACConfig) -> str | None:
+    """A problem with the ``sac:`` section, as one line, or None."""
+    if section.log_std_min >= section.log_std_max:
+        return f"sac.log_std_min={section.log_std_min} must be < sac.log_std_max={section.log_std_max}"
+    return None
+
+
 class GaussianActor(nn.Module):
     """obs (..., O) -> (mean (..., A), log σ (..., A)) of the pre-tanh Gaussian."""
 
