@@ -15,6 +15,7 @@ import optax
 
 from apfjax.agents import Agent
 from apfjax.networks import Actor, Critic
+from apfjax.optim import init_with_lr, make_optimizer
 from apfjax.pytrees import select
 
 
@@ -27,23 +28,16 @@ class DDPGState(NamedTuple):
     critic_opt: optax.OptState
 
 
-def make_optimizer() -> optax.GradientTransformation:
-    """Adam whose learning rate lives in the optimizer state (one per run)."""
-    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
-
-
 def make(cfg, obs_size: int, action_size: int) -> Agent:
     """DDPG for ``cfg`` (an AgentConfig): exploration and network sizes are static."""
     actor, critic = Actor(tuple(cfg.actor_hidden), action_size), Critic(tuple(cfg.critic_hidden))
-    tx = make_optimizer()
+    tx = make_optimizer(cfg.adam)
 
     def init(rng, hp) -> DDPGState:
         k_actor, k_critic = jax.random.split(rng)
         obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
         pa, pc = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-        oa, oc = tx.init(pa), tx.init(pc)
-        oa.hyperparams["learning_rate"] = jnp.asarray(hp.actor_lr, jnp.float32)
-        oc.hyperparams["learning_rate"] = jnp.asarray(hp.critic_lr, jnp.float32)
+        oa, oc = init_with_lr(tx, pa, hp.actor_lr), init_with_lr(tx, pc, hp.critic_lr)
         return DDPGState(pa, pc, pa, pc, oa, oc)
 
     def act(state: DDPGState, obs, rng, hp, explore: bool):
