@@ -19,6 +19,7 @@ import optax
 from apfjax import trajectory_queue as tq
 from apfjax.pytrees import select
 from apfjax.networks import Potential
+from apfjax.optim import init_with_lr, make_optimizer
 
 _SENTINEL = jnp.iinfo(jnp.int32).max
 
@@ -35,15 +36,10 @@ def potential_state(obs: jax.Array, dim: int, cell: float) -> jax.Array:
     return jnp.floor(obs[..., :dim] / cell).astype(jnp.int32)
 
 
-def make_optimizer() -> optax.GradientTransformation:
-    """Adam with the learning rate held in the state, so it can differ per run."""
-    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
-
-
-def init(rng: jax.Array, net: Potential, dim: int, lr: jax.Array) -> APFState:
+def init(rng: jax.Array, net: Potential, dim: int, lr: jax.Array, adam: str = "optax") -> APFState:
+    """Φ's parameters and its Adam (``adam``: see ``optim.make_optimizer``) at rate ``lr``."""
     params = net.init(rng, jnp.zeros((dim,), jnp.float32))
-    opt = make_optimizer().init(params)
-    opt.hyperparams["learning_rate"] = jnp.asarray(lr, jnp.float32)
+    opt = init_with_lr(make_optimizer(adam), params, lr)
     return APFState(params, opt, jnp.zeros((), jnp.int32))
 
 
@@ -56,6 +52,19 @@ def shaping(net, params, z, z_next, gamma_f, cell: float) -> jax.Array:
     """F(s, s') = γ_F · Φ(Z(s')) − Φ(Z(s)); z, z_next: (..., dim) -> (...,)."""
     phi = potential(net, params, jnp.stack([z, z_next]), cell)  # one pass for both
     return gamma_f * phi[1] - phi[0]
+
+
+WARMUP_RULES = ("at_least", "more_than")
+
+
+def warmed_up(updates: jax.Array, warmup_updates: jax.Array, rule: str = "at_least") -> jax.Array:
+    """Whether shaping is on after ``updates`` APF updates: updates >= warmup_updates
+    (``rule="at_least"``) or updates > warmup_updates (``"more_than"``)."""
+    if rule == "at_least":
+        return updates >= warmup_updates
+    if rule == "more_than":
+        return updates > warmup_updates
+    raise ValueError(f"warmup_rule={rule!r}; allowed values: {list(WARMUP_RULES)}")
 
 
 def cell_targets(states: jax.Array, valid: jax.Array, is_good: jax.Array):
@@ -106,14 +115,15 @@ def loss_fn(params, net, cells, target, weight, n_unique, cell: float):
 
 
 def update(state: APFState, net, queue: tq.Queue, rng, *, enabled, good_fraction, n_good: int,
-           n_bad: int, min_trajectories: int, cell: float):
+           n_bad: int, min_trajectories: int, cell: float, split: str = "ties_good", adam: str = "optax"):
     """One APF update from the queue, or no change when ``enabled`` is false, the queue
-    is short of ``min_trajectories`` or its best return equals its worst.
+    is short of ``min_trajectories`` or its best return equals its worst. ``split``:
+    the good / bad rule (``trajectory_queue.SPLITS``); ``adam``: as given to ``init``.
     Returns (state, loss (), did_update ())."""
-    idx, valid, is_good = tq.sample(queue, rng, n_good, n_bad, good_fraction)
+    idx, valid, is_good = tq.sample(queue, rng, n_good, n_bad, good_fraction, split)
     cells, target, weight, n_unique = cell_targets(*gather_sample(queue, idx, valid, is_good))
     loss, grads = jax.value_and_grad(loss_fn)(state.params, net, cells, target, weight, n_unique, cell)
-    updates, opt_state = make_optimizer().update(grads, state.opt_state, state.params)
+    updates, opt_state = make_optimizer(adam).update(grads, state.opt_state, state.params)
     params = optax.apply_updates(state.params, updates)
     do = jnp.logical_and(enabled, tq.has_signal(queue, min_trajectories))
     new = APFState(params, opt_state, state.updates + 1)

@@ -56,6 +56,12 @@ class AgentConfig:
     epsilon: float = _f(0.1, vmap=True, low=0.0, high=1.0, doc="epsilon_greedy: P(uniform action)")
     noise_sigma: float = _f(0.1, vmap=True, low=0.0, doc="gaussian: std added to tanh output")
     done_quirk: bool = _f(False, doc="authors: terminal = (shaped reward == 1)")
+    adam: str = _f("optax", choices=("optax", "keras"),
+                   doc="actor and critic Adam: optax's (eps 1e-8 added to the bias-corrected sqrt(v)) or "
+                       "Keras's (eps 1e-7 added to sqrt(v) before the bias correction, as in the authors' code)")
+    replay_sampling: str = _f("with_replacement", choices=("with_replacement", "without_replacement"),
+                              doc="a batch's indices into the filled part: independent uniform draws, or a "
+                                  "uniform subset with no repeats (the authors' code)")
 
 
 @dataclass(frozen=True)
@@ -66,12 +72,21 @@ class APFConfig:
     lr: float = _f(0.02, vmap=True, low=0.0, low_open=True)
     gamma_f: float = _f(1.0, vmap=True, low=0.0, high=1.0)
     warmup_updates: int = _f(0, vmap=True, low=0, doc="APF updates before shaping starts")
+    warmup_rule: str = _f("at_least", choices=("at_least", "more_than"),
+                          doc="shaping is on once APF updates >= warmup_updates (at_least) or "
+                              "> warmup_updates (more_than, the authors' code)")
     queue_capacity: int = _f(2000, low=2)
     good_fraction: float = _f(0.5, vmap=True, low=0.0, high=1.0, low_open=True)
     good_batch: int = _f(32, low=1)
     bad_batch: int = _f(32, low=1)
     min_trajectories: int = _f(64, low=1)
     shaping: str = _f("collection", choices=("collection", "update"))
+    split: str = _f("ties_good", choices=("ties_good", "exact_relabel"),
+                    doc="good / bad: the top good_fraction of the queue (rounded up) plus every entry tied with "
+                        "the last good return are good (ties_good); or exactly that top fraction is good and a "
+                        "drawn bad entry whose return equals the last good one's is relabelled good "
+                        "(exact_relabel, the authors' code)")
+    adam: str = _f("optax", choices=("optax", "keras"), doc="Φ's Adam form, as agent.adam")
 
 
 @dataclass(frozen=True)

@@ -77,10 +77,38 @@ def add(buffer: Replay, item: Transition, mask: jax.Array) -> Replay:
     return Replay(rows, (ptr + step) % capacity(buffer), jnp.minimum(buffer.size + step, capacity(buffer)))
 
 
-def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int) -> Transition:
-    """Uniform batch (with replacement) from the filled part. With an empty buffer the
-    batch is slot 0 (zeros): callers gate learning on ``size >= batch_size``."""
-    idx = jax.random.randint(rng, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+SAMPLINGS = ("with_replacement", "without_replacement")
+
+
+def subset_indices(rng: jax.Array, n: jax.Array, k: int) -> jax.Array:
+    """k distinct indices, a uniform random k-subset of [0, n) (n >= k), by Floyd's
+    algorithm: for j = n−k … n−1 draw t ~ U{0, …, j}; take t, or j if t is taken.
+    O(k²) work and k random draws, whatever the buffer size (a permutation or a
+    top-k over n random keys costs O(n) per batch). Returns (k,) int32; the order
+    within the subset is not random (a batch's losses are means over it)."""
+    j = n - k + jnp.arange(k, dtype=jnp.int32)
+    t = jax.random.randint(rng, (k,), 0, j + 1)
+
+    def take(i, chosen):
+        taken = jnp.any((chosen == t[i]) & (jnp.arange(k) < i))
+        return chosen.at[i].set(jnp.where(taken, j[i], t[i]))
+
+    return jax.lax.fori_loop(0, k, take, jnp.zeros((k,), jnp.int32))
+
+
+def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int,
+           sampling: str = "with_replacement") -> Transition:
+    """Uniform batch from the filled part: ``batch_size`` independent draws
+    (``sampling="with_replacement"``) or a uniform subset with no repeats
+    (``"without_replacement"``, ``subset_indices``). While the buffer holds fewer
+    than ``batch_size`` transitions the batch includes unfilled (zero) slots:
+    callers gate learning on ``size >= batch_size``."""
+    if sampling == "with_replacement":
+        idx = jax.random.randint(rng, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    elif sampling == "without_replacement":
+        idx = subset_indices(rng, jnp.maximum(buffer.size, batch_size), batch_size)
+    else:
+        raise ValueError(f"replay_sampling={sampling!r}; allowed values: {list(SAMPLINGS)}")
     return unpack(buffer.rows[idx], obs_size)
 
 

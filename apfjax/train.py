@@ -112,7 +112,7 @@ def make_train(cfg: Config) -> Train:
         k_agent, k_apf = jax.random.split(jax.random.fold_in(key, 0x1A17))
         return RunState(
             agent=agent.init(k_agent, hp),
-            apf=apf.init(k_apf, pnet, dim, hp.apf_lr),
+            apf=apf.init(k_apf, pnet, dim, hp.apf_lr, p_cfg.adam),
             replay=replay.init(a_cfg.buffer_size, env.observation_size, env.action_size),
             queue=tq.init(p_cfg.queue_capacity, horizon + 1, dim),
             key=key,
@@ -126,7 +126,7 @@ def make_train(cfg: Config) -> Train:
         return apf.potential_state(obs, dim, cell)
 
     def shaping_term(run: RunState, z, z_next):
-        on = run.apf_on & (run.apf.updates >= run.hp.warmup_updates)
+        on = run.apf_on & apf.warmed_up(run.apf.updates, run.hp.warmup_updates, p_cfg.warmup_rule)
         f = apf.shaping(pnet, run.apf.params, z, z_next, run.hp.gamma_f, cell)
         return jnp.where(on, f, 0.0)
 
@@ -145,7 +145,7 @@ def make_train(cfg: Config) -> Train:
         buffer = replay.add(run.replay, item, active)
 
         learn = active & (buffer.size >= a_cfg.batch_size)
-        batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size)
+        batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size, a_cfg.replay_sampling)
         if p_cfg.shaping == "update":
             f = shaping_term(run, z_of(batch.obs), z_of(batch.next_obs))
             batch = batch._replace(reward=batch.env_reward + f)
@@ -206,7 +206,7 @@ def make_train(cfg: Config) -> Train:
             state, loss, _ = apf.update(
                 run.apf, pnet, queue, key, enabled=run.apf_on, good_fraction=run.hp.good_fraction,
                 n_good=p_cfg.good_batch, n_bad=p_cfg.bad_batch,
-                min_trajectories=p_cfg.min_trajectories, cell=cell,
+                min_trajectories=p_cfg.min_trajectories, cell=cell, split=p_cfg.split, adam=p_cfg.adam,
             )
             return run._replace(queue=queue, apf=state, episode=run.episode + 1), loss
 

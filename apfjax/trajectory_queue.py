@@ -55,24 +55,42 @@ def insert(queue: Queue, ret: jax.Array, states: jax.Array, length: jax.Array, m
     )
 
 
-def split(queue: Queue, good_fraction) -> tuple[jax.Array, jax.Array]:
-    """Good / bad masks (K,) bool. The top ``good_fraction`` of stored entries (rounded
-    up) are good; entries tied with the last good return are good too."""
+SPLITS = ("ties_good", "exact_relabel")
+
+
+def _n_good(queue: Queue, good_fraction) -> jax.Array:
+    """ceil(count · good_fraction), at least 1: how many top entries are good."""
+    capacity = queue.returns.shape[0]
+    return jnp.clip(jnp.ceil(queue.count * good_fraction).astype(jnp.int32), 1, capacity)
+
+
+def split(queue: Queue, good_fraction, rule: str = "ties_good") -> tuple[jax.Array, jax.Array]:
+    """Good / bad masks (K,) bool over the stored entries. The top ``good_fraction`` of
+    them (rounded up) are good; with ``rule="ties_good"`` entries tied with the last
+    good return are good too, with ``"exact_relabel"`` exactly that many are (ties
+    below the cut stay bad here; ``sample`` relabels them once drawn)."""
     capacity = queue.returns.shape[0]
     filled = jnp.arange(capacity) < queue.count
-    n_good = jnp.clip(jnp.ceil(queue.count * good_fraction).astype(jnp.int32), 1, capacity)
-    threshold = queue.returns[n_good - 1]
-    good = filled & (queue.returns >= threshold)
+    n_good = _n_good(queue, good_fraction)
+    if rule == "ties_good":
+        good = filled & (queue.returns >= queue.returns[n_good - 1])
+    elif rule == "exact_relabel":
+        good = filled & (jnp.arange(capacity) < n_good)
+    else:
+        raise ValueError(f"split={rule!r}; allowed values: {list(SPLITS)}")
     return good, filled & ~good
 
 
-def sample(queue: Queue, rng: jax.Array, n_good: int, n_bad: int, good_fraction):
-    """Draw ``n_good`` good and ``n_bad`` bad entries without replacement.
+def sample(queue: Queue, rng: jax.Array, n_good: int, n_bad: int, good_fraction, rule: str = "ties_good"):
+    """Draw ``n_good`` good and ``n_bad`` bad entries without replacement (``split``'s
+    groups under ``rule``).
 
     Returns (idx (n,), valid (n,) bool, is_good (n,) bool) with n = n_good + n_bad.
     If a group has fewer members than asked, the extra draws are marked invalid.
+    With ``rule="exact_relabel"`` a drawn bad entry whose return equals the last good
+    entry's is labelled good (``is_good`` true), as the authors' code does.
     """
-    good, bad = split(queue, good_fraction)
+    good, bad = split(queue, good_fraction, rule)
     key_good, key_bad = jax.random.split(rng)
 
     def draw(key, members, k):
@@ -84,7 +102,11 @@ def sample(queue: Queue, rng: jax.Array, n_good: int, n_bad: int, good_fraction)
     idx_b, ok_b = draw(key_bad, bad, n_bad)
     idx = jnp.concatenate([idx_g, idx_b])
     valid = jnp.concatenate([ok_g, ok_b])
-    is_good = jnp.concatenate([jnp.ones(n_good, bool), jnp.zeros(n_bad, bool)])
+    relabel = jnp.zeros(n_bad, bool)
+    if rule == "exact_relabel":
+        threshold = queue.returns[_n_good(queue, good_fraction) - 1]
+        relabel = ok_b & (queue.returns[idx_b] == threshold)
+    is_good = jnp.concatenate([jnp.ones(n_good, bool), relabel])
     return idx, valid, is_good
 
 
