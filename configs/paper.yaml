@@ -23,6 +23,8 @@ agent:
   epsilon: 0.1                # not given in the paper; our documented default
   noise_sigma: 0.1            # unused with epsilon_greedy
   done_quirk: false
+  adam: optax                 # optax.adam: eps 1e-8 added to the bias-corrected sqrt(v)
+  replay_sampling: with_replacement
 apf:
   potential_state: tip
   cell: 0.1
@@ -30,12 +32,15 @@ apf:
   lr: 0.02
   gamma_f: 1.0
   warmup_updates: 0
+  warmup_rule: at_least       # shaping once APF updates >= warmup_updates
   queue_capacity: 2000
   good_fraction: 0.5
   good_batch: 32
   bad_batch: 32
   min_trajectories: 64
   shaping: collection
+  split: ties_good            # the top 50% plus any entry tied with the last good return
+  adam: optax
 train:
   agents: [ddpg, apf_ddpg]
   seeds: 20

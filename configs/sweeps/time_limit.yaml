@@ -1,11 +1,5 @@
 description: The authors' time limit, 101 steps with -1 on the last, vs 100 steps. Static, one call per point.
-base: ../paper.yaml
+base: ../paper_authors_lr.yaml
 seed: 0
-set:
-  # the paper text with the authors' learning rates: the paper's own (0.01 / 0.02)
-  # do not learn in our runs (results/gpu_paper); every other field stays the paper's.
-  agent.actor_lr: 0.001
-  agent.critic_lr: 0.002
-  apf.lr: 0.002
 grid:
   env.time_limit_quirk: [false, true]
