@@ -82,18 +82,27 @@ SAMPLINGS = ("with_replacement", "without_replacement")
 
 def subset_indices(rng: jax.Array, n: jax.Array, k: int) -> jax.Array:
     """k distinct indices, a uniform random k-subset of [0, n) (n >= k), by Floyd's
-    algorithm: for j = n−k … n−1 draw t ~ U{0, …, j}; take t, or j if t is taken.
-    O(k²) work and k random draws, whatever the buffer size (a permutation or a
-    top-k over n random keys costs O(n) per batch). Returns (k,) int32; the order
-    within the subset is not random (a batch's losses are means over it)."""
-    j = n - k + jnp.arange(k, dtype=jnp.int32)
-    t = jax.random.randint(rng, (k,), 0, j + 1)
+    algorithm: for i = 0 … k−1 with j_i = n−k+i draw t_i ~ U{0, …, j_i}; take t_i,
+    or j_i if t_i is taken already. Returns (k,) int32; the order within the subset
+    is not random (a batch's losses are means over it).
 
-    def take(i, chosen):
-        taken = jnp.any((chosen == t[i]) & (jnp.arange(k) < i))
-        return chosen.at[i].set(jnp.where(taken, j[i], t[i]))
-
-    return jax.lax.fori_loop(0, k, take, jnp.zeros((k,), jnp.int32))
+    Floyd's loop is sequential; this computes the same picks with vector steps
+    only (no loop nested in the environment-step loop). t_i is taken iff it equals an earlier t_l, or it is j_m for
+    some m < i and step m took j_m. That last clause follows a chain of strictly
+    earlier steps, resolved by pointer doubling in ceil(log2 k) vector steps.
+    Work O(k²) and k random draws, whatever n (a permutation or a top-k over n
+    random keys costs O(n) per batch)."""
+    base = n - k
+    i = jnp.arange(k, dtype=jnp.int32)
+    t = jax.random.randint(rng, (k,), 0, base + i + 1)
+    seen = jnp.any((t[:, None] == t[None, :]) & (i[None, :] < i[:, None]), axis=1)
+    m = t - base  # t_i == j_m
+    has = (m >= 0) & (m < i)
+    ptr = jnp.where(has, m, 0)
+    taken = seen
+    for _ in range(max(k - 1, 1).bit_length()):  # chains are shorter than k
+        taken, has, ptr = taken | (has & taken[ptr]), has & has[ptr], jnp.where(has, ptr[ptr], ptr)
+    return jnp.where(taken, base + i, t)
 
 
 def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int,

@@ -181,6 +181,23 @@ def test_replay_without_replacement_never_repeats_nor_reads_unfilled_slots_and_i
     assert all(sorted(row) == list(range(6)) for row in full)
 
 
+def _floyd_python(t, n, k):
+    """Floyd's algorithm as written: for j = n−k … n−1, take t, or j if t is taken."""
+    chosen = []
+    for i in range(k):
+        chosen.append(n - k + i if t[i] in chosen else t[i])
+    return chosen
+
+
+@pytest.mark.parametrize("n,k", [(5, 2), (9, 9), (70, 64), (10_000, 64)])
+def test_subset_indices_equal_floyds_sequential_algorithm(n, k):
+    keys = jax.random.split(jax.random.PRNGKey(n), 200)
+    got = np.asarray(jax.jit(jax.vmap(lambda key: replay.subset_indices(key, jnp.int32(n), k)))(keys))
+    draws = np.asarray(jax.vmap(lambda key: jax.random.randint(key, (k,), 0, n - k + jnp.arange(k) + 1))(keys))
+    for row, t in zip(got, draws):
+        assert row.tolist() == _floyd_python(t.tolist(), n, k)
+
+
 def test_replay_with_replacement_is_unchanged():
     buffer = _indexed_buffer(capacity=50, size=20)
     key = jax.random.PRNGKey(3)
