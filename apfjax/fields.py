@@ -16,3 +16,9 @@ def setting(default, *, vmap: bool = False, choices=None, low=None, high=None, l
     (inclusive bounds; ``low_open`` makes the lower one strict), ``doc`` (a short note)."""
     meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "doc": doc}
     return field(default=default, metadata=meta)
+
+
+def type_name(f) -> str:
+    """A dataclass field's type as a name ("float", "int", ...), whether the module
+    declaring it uses string annotations or not."""
+    return f.type if isinstance(f.type, str) else f.type.__name__

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from apfjax.config import SECTIONS, Config
+from apfjax.fields import type_name
 
 
 def vmapped(section: str) -> tuple:
@@ -52,7 +53,7 @@ def stack(configs: Sequence[Config]):
     for section in names:
         cols = {}
         for f in vmapped(section):
-            dtype = jnp.int32 if str(f.type) == "int" else jnp.float32
+            dtype = jnp.int32 if type_name(f) == "int" else jnp.float32
             cols[f.name] = jnp.asarray(np.asarray([getattr(getattr(c, section), f.name) for c in configs]), dtype)
         out[section] = _section_type(section)(**cols)
     return _type(names)(**out)

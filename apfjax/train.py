@@ -140,7 +140,7 @@ def make_train(cfg: Config) -> Train:
         buffer = replay.add(run.replay, item, active)
 
         learn = active & (buffer.size >= a_cfg.batch_size)
-        batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size)
+        batch = replay.sample(buffer, k_sample, a_cfg.batch_size, env.observation_size, a_cfg.replay_sampling)
         batch = shaper.shape_batch(run.apf, run.hp, run.apf_on, batch)
         new_agent, info = agent.update(run.agent, batch, run.hp, learn, k_update)
         run = run._replace(agent=new_agent, replay=buffer)

@@ -8,13 +8,15 @@ and the training loop learn everything else from those two names.
 
 from __future__ import annotations
 
-from apfjax.agents.base import Agent
-from apfjax.agents import ddpg, sac, td3
+from importlib import import_module
 
+from apfjax.agents.base import Agent
+
+# agent.algorithm -> its module: adding an agent is one file and one line here
 REGISTRY = {
-    "ddpg": ddpg,
-    "td3": td3,
-    "sac": sac,
+    "ddpg": import_module("apfjax.agents.ddpg"),
+    "td3": import_module("apfjax.agents.td3"),
+    "sac": import_module("apfjax.agents.sac"),
 }
 
 __all__ = ["Agent", "REGISTRY", "make"]

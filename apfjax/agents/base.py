@@ -6,7 +6,6 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import optax
 
 
 class Agent(NamedTuple):
@@ -45,18 +44,6 @@ class Agent(NamedTuple):
     init: Callable
     act: Callable
     update: Callable
-
-
-def make_optimizer() -> optax.GradientTransformation:
-    """Adam whose learning rate lives in the optimizer state (so it can differ per run)."""
-    return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
-
-
-def init_optimizer(tx: optax.GradientTransformation, params, lr) -> optax.OptState:
-    """``tx.init(params)`` with the learning rate set to the run's ``lr`` (a () array)."""
-    state = tx.init(params)
-    state.hyperparams["learning_rate"] = jnp.asarray(lr, jnp.float32)
-    return state
 
 
 def behaviour_action(cfg, action: jax.Array, rng: jax.Array, hp) -> jax.Array:

@@ -17,8 +17,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, behaviour_action, init_optimizer, make_optimizer
+from apfjax.agents.base import Agent, behaviour_action
 from apfjax.networks import Actor, Critic
+from apfjax.optim import init_with_lr, make_optimizer
 from apfjax.pytrees import select
 
 
@@ -43,13 +44,13 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     """DDPG for ``cfg`` (a Config): exploration and network sizes are static."""
     a_cfg = cfg.agent
     actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer()
+    tx = make_optimizer(a_cfg.adam)
 
     def init(rng, hp) -> DDPGState:
         k_actor, k_critic = jax.random.split(rng)
         obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
         pa, pc = actor.init(k_actor, obs), critic.init(k_critic, obs, act)
-        oa, oc = init_optimizer(tx, pa, hp.agent.actor_lr), init_optimizer(tx, pc, hp.agent.critic_lr)
+        oa, oc = init_with_lr(tx, pa, hp.agent.actor_lr), init_with_lr(tx, pc, hp.agent.critic_lr)
         return DDPGState(pa, pc, pa, pc, oa, oc)
 
     def act(state: DDPGState, obs, rng, hp, explore: bool):

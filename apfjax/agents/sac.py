@@ -35,9 +35,10 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, init_optimizer, make_optimizer
+from apfjax.agents.base import Agent
 from apfjax.fields import setting
 from apfjax.networks import MLP, Critic
+from apfjax.optim import init_with_lr, make_optimizer
 from apfjax.pytrees import select
 
 
@@ -107,7 +108,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     a_cfg, s_cfg = cfg.agent, cfg.sac
     actor = GaussianActor(tuple(a_cfg.actor_hidden), action_size, s_cfg.log_std_min, s_cfg.log_std_max)
     critic = Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer()
+    tx = make_optimizer(a_cfg.adam)
 
     def init(rng, hp) -> SACState:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
@@ -116,8 +117,8 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         pc = (critic.init(k_q1, obs, act), critic.init(k_q2, obs, act))
         log_alpha = jnp.log(jnp.asarray(hp.sac.init_temperature, jnp.float32))
         return SACState(
-            pa, pc, pc, log_alpha, init_optimizer(tx, pa, hp.agent.actor_lr),
-            init_optimizer(tx, pc, hp.agent.critic_lr), init_optimizer(tx, log_alpha, hp.sac.temperature_lr),
+            pa, pc, pc, log_alpha, init_with_lr(tx, pa, hp.agent.actor_lr),
+            init_with_lr(tx, pc, hp.agent.critic_lr), init_with_lr(tx, log_alpha, hp.sac.temperature_lr),
         )
 
     def act(state: SACState, obs, rng, hp, explore: bool):

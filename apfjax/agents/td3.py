@@ -24,9 +24,10 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, behaviour_action, init_optimizer, make_optimizer
+from apfjax.agents.base import Agent, behaviour_action
 from apfjax.fields import setting
 from apfjax.networks import Actor, Critic
+from apfjax.optim import init_with_lr, make_optimizer
 from apfjax.pytrees import select
 
 
@@ -54,14 +55,14 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     """TD3 for ``cfg`` (a Config): exploration and network sizes are static."""
     a_cfg = cfg.agent
     actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer()
+    tx = make_optimizer(a_cfg.adam)
 
     def init(rng, hp) -> TD3State:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
         obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
         pa = actor.init(k_actor, obs)
         pc = (critic.init(k_q1, obs, act), critic.init(k_q2, obs, act))
-        oa, oc = init_optimizer(tx, pa, hp.agent.actor_lr), init_optimizer(tx, pc, hp.agent.critic_lr)
+        oa, oc = init_with_lr(tx, pa, hp.agent.actor_lr), init_with_lr(tx, pc, hp.agent.critic_lr)
         return TD3State(pa, pc, pa, pc, oa, oc, jnp.zeros((), jnp.int32))
 
     def act(state: TD3State, obs, rng, hp, explore: bool):
