@@ -102,7 +102,7 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
 def _cpu_warning(cfg) -> None:
     import jax
 
-    runs = len(cfg.train.agents) * cfg.train.seeds
+    runs = len(cfg.agents) * cfg.train.seeds
     if jax.default_backend() == "cpu" and runs * cfg.train.episodes * cfg.env.max_steps > CPU_WARN_RUN_STEPS:
         _say(f"warning: no GPU found; this protocol ({runs} runs x {cfg.train.episodes} episodes) takes hours on "
              f"the CPU (for a quick check: python run.py --config {SMOKE}); continuing")

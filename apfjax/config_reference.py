@@ -38,7 +38,6 @@ MEANINGS = {
     "apf.bad_batch": "bad trajectories per potential update",
     "apf.min_trajectories": "trajectories in the queue before potential updates start",
     "apf.shaping": "collection: shape rewards when stored; update: re-shape each sampled batch",
-    "train.agents": "agent variants to train (ddpg = APF off, apf_ddpg = APF on)",
     "train.seeds": "seeds per agent",
     "train.episodes": "episodes per run",
     "report.smooth_window": "moving-average window of the learning curves, episodes",

@@ -81,7 +81,7 @@ class Plan:
 
     @property
     def n_runs(self) -> int:
-        return len(self.cfg.train.agents) * self.cfg.train.seeds
+        return len(self.cfg.agents) * self.cfg.train.seeds
 
 
 def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say) -> Plan:
@@ -110,7 +110,7 @@ def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], Non
 
 def _state_like(cfg: config.Config, n_runs: int):
     """ShapeDtypeStructs of the train state of ``n_runs`` runs of ``cfg`` (traces init only)."""
-    layout = make_layout([cfg.replace(**{"train.seeds": n_runs // len(cfg.train.agents)})])
+    layout = make_layout([cfg.replace(**{"train.seeds": n_runs // len(cfg.agents)})])
     init_fn, _ = _programs(cfg, cfg.train.chunk_episodes, None)
     return jax.eval_shape(init_fn, *run_inputs(layout))
 

@@ -11,8 +11,10 @@ Sweep file::
     grid:                        # ... and/or a Cartesian grid (optional)
       apf.gamma_f: [1.0, 0.99]
 
-Points = points × grid. Points whose configs differ only in vmappable fields (see
-``config.vmappable_fields``) train together in one jitted call; others in turn.
+Points = points × grid. Points with the same ``config.batch_key`` (they differ only
+in vmappable fields, see ``config.vmappable_fields``, or in what the program does
+not read) train together in one jitted call; others in turn. Comparing algorithms
+is a grid over ``agent.algorithm``: one call per algorithm.
 
 A sweep directory holds ``sweep.yaml`` (the file made self-contained: its base
 config inline, command-line overrides in ``set``, so it reruns in place or
@@ -146,11 +148,10 @@ def self_contained(path: str, overrides: dict | None = None) -> dict:
 
 
 def groups(points: list[Point]) -> list[list[int]]:
-    """Indices of points that can share one jitted call (same static config)."""
+    """Indices of points that can share one jitted call (same ``config.batch_key``)."""
     out: dict = {}
     for i, p in enumerate(points):
-        key = (config.static_part(p.cfg), p.cfg.train.agents, p.cfg.train.seeds, p.cfg.train.episodes)
-        out.setdefault(key, []).append(i)
+        out.setdefault(config.batch_key(p.cfg), []).append(i)
     return list(out.values())
 
 

@@ -13,7 +13,7 @@ max_steps 100, on the CPU this runs on.
   wall time / env steps (and CPU time, all threads, / env steps: on a shared
   machine the CPU time is the steadier figure). SB3 has one learning rate for both nets (0.01, the paper's
   actor rate) and Gaussian action noise (sigma 0.1); the APF shaping is not in it.
-- ours: ``train.agents = [ddpg]`` (APF off), ``--seeds`` runs in one jitted chunk of
+- ours: ``train.apf = [false]`` (the agent ddpg, APF off), ``--seeds`` runs in one jitted chunk of
   ``--episodes`` episodes on MJX, timed on its second call (compile excluded). Its
   cost per seed-step is wall time / (loop iterations x runs): every run is stepped
   (act, env step, replay write, update) at every iteration, also after its episode
@@ -49,7 +49,7 @@ LEARNING_STARTS = 64
 
 def ours(seeds: int, episodes: int) -> dict:
     cfg = config.load(presets.default_config(), {
-        "train.agents": ["ddpg"], "train.seeds": seeds, "train.episodes": episodes, "train.chunk_episodes": episodes,
+        "train.apf": [False], "train.seeds": seeds, "train.episodes": episodes, "train.chunk_episodes": episodes,
     })
     layout = experiment.make_layout([cfg])
     program = make_train(cfg)

@@ -42,7 +42,7 @@ apf:
   split: ties_good            # the top 50% plus any entry tied with the last good return
   adam: optax
 train:
-  agents: [ddpg, apf_ddpg]
+  apf: [false, true]          # APF off and on: the agents ddpg and apf_ddpg (agent.algorithm, with apf_ when on)
   seeds: 20
   seed: 0
   episodes: 2000

@@ -93,3 +93,30 @@ def test_set_applies_to_every_point_but_not_to_a_varied_key(tmp_path):
     for bad in ("2", "a", "", "-1"):
         with pytest.raises(sweep.UserError, match="--points"):
             sweep.parse_points(bad, 2)
+
+
+def test_one_rule_decides_which_points_share_a_call(tmp_path):
+    """config.batch_key: points share a call when they differ only in vmappable fields,
+    the report, the preset or an unused algorithm's section; an algorithm per call."""
+    from apfjax import config
+
+    path = tmp_path / "mixed.yaml"
+    path.write_text(yaml.safe_dump({
+        "base": os.path.join(ROOT, "configs", "smoke.yaml"),
+        "points": [
+            {"name": "ddpg"},
+            {"name": "ddpg_lr", "agent.actor_lr": 0.001, "report.last_window": 3},
+            {"name": "ddpg_sac_field", "sac.log_std_min": -5.0},  # static for sac, unused by ddpg
+            {"name": "td3", "agent.algorithm": "td3"},
+            {"name": "td3_noise", "agent.algorithm": "td3", "td3.target_noise": 0.1},
+            {"name": "sac", "agent.algorithm": "sac"},
+            {"name": "sac_clip", "agent.algorithm": "sac", "sac.log_std_min": -5.0},
+            {"name": "ddpg_apf_only", "train.apf": [True]},
+            {"name": "ddpg_nets", "agent.actor_hidden": [8]},
+        ],
+    }))
+    points = sweep.load_sweep(str(path))
+    assert sweep.groups(points) == [[0, 1, 2], [3, 4], [5], [6], [7], [8]]
+    assert config.program_key(points[0].cfg) == config.program_key(points[7].cfg)  # the same program...
+    assert config.batch_key(points[0].cfg) != config.batch_key(points[7].cfg)  # ...but other runs
+    assert [p.cfg.agents for p in points[3:8]] == [("td3", "apf_td3")] * 2 + [("sac", "apf_sac")] * 2 + [("apf_ddpg",)]
