@@ -244,8 +244,9 @@ def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) 
 
     actor = policy.load(run_dir, agent, seed)
     meta = actor.meta
-    if meta["algorithm"] != "ddpg":
-        raise policy.PolicyFileError(f"export supports agent.algorithm 'ddpg'; this run has {meta['algorithm']!r}")
+    if meta["algorithm"] not in policy.GREEDY_ALGORITHMS:  # policy.load refuses these already
+        raise policy.PolicyFileError(f"export supports agent.algorithm {list(policy.GREEDY_ALGORITHMS)}; "
+                                     f"this run has {meta['algorithm']!r}")
     model = load_model(meta["env"]["collision"], "kinematic")
     os.makedirs(out_dir, exist_ok=True)
     arrays = {}

@@ -25,6 +25,9 @@ import numpy as np
 
 FILE = "actors.npz"
 FORMAT = 1
+# Algorithms whose actor is the deterministic tanh MLP that ``numpy_act`` computes
+# (sac's actor outputs a mean and a log σ per action, 2 × action_size numbers).
+GREEDY_ALGORITHMS = ("ddpg", "td3")
 
 
 class RunActor(NamedTuple):
@@ -122,6 +125,9 @@ def load(run_dir: str, agent: str | None = None, seed: int = 0) -> RunActor:
     """One run's actor from ``run_dir/actors.npz``; ``agent`` defaults to the last
     agent of the run (``apf_ddpg`` in the paper's experiment)."""
     meta = read_meta(run_dir)
+    if meta["algorithm"] not in GREEDY_ALGORITHMS:
+        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run: render and export take a deterministic "
+                              f"actor; allowed agent.algorithm: {list(GREEDY_ALGORITHMS)}")
     agent = meta["agents"][-1] if agent is None else agent
     if agent not in meta["agents"]:
         raise PolicyFileError(f"--agent {agent!r} is not in {FILE}; allowed: {meta['agents']}")

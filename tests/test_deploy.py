@@ -250,3 +250,14 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     assert cli.main(["report", str(work), "--clips"]) == 0
     out = capsys.readouterr().out
     assert [line for line in out.splitlines() if line.startswith("clips skipped: ")], out
+
+
+def test_a_sac_runs_actors_are_refused_in_one_line(tmp_path):
+    """sac's actor outputs a mean and a log σ per action: render and export refuse it."""
+    cfg = config.load(SMOKE, {"agent.algorithm": "sac"})
+    params = {"params": {"MLP_0": {"Affine_0": {"w": np.zeros((2, 8, 4), np.float32)}}}}
+    policy.write(str(tmp_path), cfg, cfg.agents, 1, params, 4, 5, 2)
+    with pytest.raises(policy.PolicyFileError, match=r"'sac' run.*allowed agent\.algorithm: \['ddpg', 'td3'\]"):
+        policy.load(str(tmp_path))
+    res = _cli("export", str(tmp_path), "--out", str(tmp_path / "exp"))
+    assert res.returncode == 2 and "'sac' run" in res.stderr and "Traceback" not in res.stderr
