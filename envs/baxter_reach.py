@@ -1,4 +1,4 @@
-"""Baxter right-arm reaching task (SPEC §1) as pure, vmappable JAX functions on MJX.
+"""Baxter right-arm reaching task as pure, vmappable JAX functions on MJX.
 
 Positions are in the *origin* frame: the right S0 joint frame at q = 0. The episode
 never resets itself: after ``done`` the caller resets, so ``State.obs`` of the last
@@ -32,7 +32,7 @@ XML_PATH = os.path.join(os.path.dirname(__file__), "assets", "baxter.xml")
 
 # Joints 1, 2 and 4 of the right arm (S0, S1, E1) are the controlled ones.
 CONTROLLED_JOINTS = (0, 1, 3)
-# The scene's default goal (facts §5), origin frame, m.
+# The scene's default goal (the authors' scene), origin frame, m.
 FIXED_GOAL = (0.4714011, -0.67175252, 0.69134952)
 # The authors' random goal: u ~ U(box) in world-aligned axes, rotated +45° about z.
 GOAL_BOX_LOW = (0.136, -0.866, 0.546)

@@ -1,9 +1,9 @@
-"""Tests for envs/ (the Baxter reaching task, SPEC §1).
+"""Tests for envs/ (the Baxter reaching task).
 
 Every check compares the environment with something computed independently of it:
-a numpy forward-kinematics chain written here from the URDF table in
-shared/reference/baxter_facts.md §1, C MuJoCo (``mj_kinematics`` / ``mj_collision``) on
-the env's own model, and the reward rules of SPEC §1 re-implemented in plain Python.
+a numpy forward-kinematics chain written here from the Rethink URDF's numbers,
+C MuJoCo (``mj_kinematics`` / ``mj_collision``) on
+the env's own model, and the task's reward rules re-implemented in plain Python.
 
 JIT compilation dominates the run time, so each environment is built and jitted once
 per module (module-scoped fixtures) and states are edited in place (goal, joint angles,
@@ -30,7 +30,7 @@ from envs import baxter_reach as br
 CTRL = [0, 1, 3]  # S0, S1, E1 in the qpos order S0 S1 E0 E1 W0 W1 W2
 UNCTRL = [2, 4, 5, 6]
 SCALE = math.pi / 16
-TIP_AT_ZERO = np.array([1.03724, 0.0, 0.19135])  # facts §4
+TIP_AT_ZERO = np.array([1.03724, 0.0, 0.19135])  # the URDF's chain at q = 0
 FAR_GOAL = (10.0, 10.0, 10.0)  # no success possible: collision is never masked
 
 # --------------------------------------------------------------------------------------
@@ -83,7 +83,7 @@ def urdf_fk(q):
 
 
 def ref_reward(d, collided, max_steps):
-    """SPEC §1 reward, checks in order."""
+    """The task's reward, checks in order."""
     if d < 0.1:
         return 1.0
     if collided:
@@ -247,7 +247,7 @@ def folded_q(kin, search_grid):
 
 
 def test_reference_chain_reproduces_facts_table():
-    """Guards the test's own URDF chain: joint origins and axes of baxter_facts §4."""
+    """Guards the test's own URDF chain: joint origins and axes of the Rethink URDF."""
     tip, joints = urdf_fk(np.zeros(7))
     origins = [(0, 0, 0), (0.069, 0, 0.27035), (0.171, 0, 0.27035), (0.43342, 0, 0.20135),
                (0.53701, 0, 0.20135), (0.80771, 0, 0.19135), (0.92369, 0, 0.19135)]
@@ -306,7 +306,7 @@ def test_mjcf_joints_match_urdf_at_zero(kin):
 
 def test_origin_frame_placement(kin):
     """The origin site sits at the right S0 frame: (0.064027, -0.259027, 0.129626) from the
-    torso, yaw -45° (facts §4), and to_origin / to_world are inverse."""
+    torso, yaw -45° (the URDF), and to_origin / to_world are inverse."""
     model = kin.env.mj_model
     pos, rot = _c_frame(model)
     data = mujoco.MjData(model)
@@ -608,9 +608,9 @@ def test_vmap_box_reset_and_step(box):
     np.testing.assert_allclose(np.asarray(box.env.to_origin(s.data.mocap_pos[:, 0])), goals, atol=1e-5)
     d0 = np.asarray(s.metrics["distance"])
     np.testing.assert_allclose(d0, np.linalg.norm(goals - TIP_AT_ZERO, axis=-1), atol=1e-4)
-    assert np.all((d0 > 0.60) & (d0 < 0.77))  # facts §5: 0.611-0.761 m
+    assert np.all((d0 > 0.60) & (d0 < 0.77))  # the box's corners lie 0.611-0.761 m from the start tip
 
-    # a few random steps, each re-scored from scratch: numpy FK, C MuJoCo contacts, SPEC rules
+    # a few random steps, each re-scored from scratch: numpy FK, C MuJoCo contacts, the task's rules
     model = box.env.mj_model
     keys = jax.random.split(jax.random.PRNGKey(2), 6)
     checked = 0
