@@ -261,32 +261,47 @@ from apfjax import config, runner
 assert len(jax.devices()) == 4, jax.devices()
 cfg = config.load({smoke!r})
 out = {out!r}
-single = runner.train(cfg, out + '/d1', progress=False, n_devices=1)
+agents, seeds = list(cfg.train.agents), cfg.train.seeds
+
+def alone(agent, first, n, name):
+    one = cfg.replace(**{{"train.agents": [agent], "train.seeds": n, "train.seed": first}})
+    return runner.train(one, out + '/' + name, progress=False, n_devices=1)
+
+def stack(parts):  # parts[agent][block] of (1, n, E) -> (A, S, E)
+    return {{k: np.concatenate([np.concatenate([p[k] for p in row], axis=1) for row in parts], axis=0)
+            for k in parts[0][0]}}
+
+lone = stack([[alone(a, s, 1, f'lone_{{a}}_{{s}}') for s in range(seeds)] for a in agents])
+pairs = stack([[alone(a, 0, seeds, f'pair_{{a}}')] for a in agents])
 full = runner.train(cfg, out + '/d4', progress=False, n_devices=4)
 runner.train(cfg, out + '/d4r', progress=False, n_devices=4, stop_after_chunks=1)
 resumed = runner.train(cfg, out + '/d4r', progress=False, n_devices=4, resume=True)
 padded = runner.train(cfg, out + '/d3', progress=False, n_devices=3)
-runs = [('single', single), ('full', full), ('resumed', resumed), ('padded', padded)]
+runs = [('lone', lone), ('pairs', pairs), ('full', full), ('resumed', resumed), ('padded', padded)]
 np.savez(out + '/sharded.npz', **{{f'{{n}}_{{k}}': v for n, m in runs for k, v in m.items()}})
 """
 
 
 def test_sharded_runs_equal_single_device(tmp_path):
-    """4 fake CPU devices (1 run each), the same interrupted and resumed, and 3 devices
-    (padded to 6 runs) all give the single-device numbers, bitwise. The reference runs
-    in the same process: XLA:CPU compiles for a 4-device client slightly differently
-    from a 1-device one, so numbers are compared within one client configuration."""
+    """Sharding changes nothing but where a run computes. On XLA:CPU a run's last bits
+    can depend on the size of the batch it is stepped in, so each sharded layout is
+    compared, bitwise, with single-device runs of the same per-device batch: 4 fake CPU
+    devices (1 run each), the same interrupted and resumed, against the runs trained
+    alone; 3 devices (4 runs padded to 6, 2 per device: the two seeds of one agent)
+    against each agent's two seeds trained together. The references run in the same
+    process: XLA:CPU compiles for a 4-device client slightly differently from a
+    1-device one, so numbers are compared within one client configuration."""
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env["APFJAX_CACHE_DIR"] = ""  # compile everything in this client, not from 1-device cache entries
     script = SHARDED.format(root=ROOT, smoke=SMOKE, out=str(tmp_path))
-    proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(tmp_path / "sharded.npz") as data:
-        single = {k: data[f"single_{k}"] for k in KEYS}
-        assert single["env_return"].shape == (2, 2, 20)
-        for name in ("full", "resumed", "padded"):
-            try:
-                _same(single, {k: data[f"{name}_{k}"] for k in KEYS})
-            except AssertionError as err:
-                raise AssertionError(f"{name} run differs from the single-device run: {err}") from None
+        got = {n: {k: data[f"{n}_{k}"] for k in KEYS} for n in ("lone", "pairs", "full", "resumed", "padded")}
+    assert got["lone"]["env_return"].shape == (2, 2, 20)
+    for name, reference in (("full", "lone"), ("resumed", "lone"), ("padded", "pairs")):
+        try:
+            _same(got[reference], got[name])
+        except AssertionError as err:
+            raise AssertionError(f"{name} run differs from the {reference} single-device runs: {err}") from None
