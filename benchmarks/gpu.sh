@@ -9,7 +9,8 @@
 # and one timed `run.py` per entry of RUNS, each under `timeout`, all within LIMIT_S
 # seconds. It expects jax with CUDA, numpy, scipy, matplotlib, pyyaml and tqdm in the
 # image. Results land in $OUT (default /tmp/apfjax-gpu): env_*.json, train_*.json,
-# NAME.log and NAME.tgz (the run directory without checkpoints) per run, steps.log.
+# NAME.log, NAME.tgz (the run directory without checkpoints or actors.npz) and
+# NAME_actors.npz (the best, worst and first seed of each agent) per run, steps.log.
 #
 #   RUNS        ';'-separated NAME:RUN.PY-ARGS (default: the paper protocol, "paper:")
 #   ENV_ARGS    bench_env.py arguments (default: --worlds 40)
@@ -66,6 +67,11 @@ for entry in "${runs[@]}"; do
   APFJAX_CACHE_DIR=/tmp/jaxcache_$name step "$name" 600 python3 run.py $args --out "/tmp/runs/$name" --quiet
   [ $? = 99 ] && continue
   cat "/tmp/runs/$name/run_info.json" >> "$out/$name.log" 2>/dev/null
-  tar czf "$out/$name.tgz" --exclude=checkpoints -C /tmp/runs "$name" 2>/dev/null
+  # actors.npz of a 40-run paper protocol is ~43 MB: keep the best, worst and first seed of each agent
+  python3 -c "import numpy as np, sys; d = sys.argv[1]; m = np.load(d + '/metrics.npz'); last = m['env_return'][..., -100:].mean(-1)
+keep = {f'{a}/{s}/' for i, a in enumerate(m['agents']) for s in (0, int(last[i].argmax()), int(last[i].argmin()))}
+z = np.load(d + '/actors.npz'); np.savez_compressed(sys.argv[2], **{k: z[k] for k in z.files if k == 'meta' or k.startswith(tuple(keep))})" \
+    "/tmp/runs/$name" "$out/${name}_actors.npz" 2>/dev/null
+  tar czf "$out/$name.tgz" --exclude=checkpoints --exclude=actors.npz -C /tmp/runs "$name" 2>/dev/null
 done
 cat "$log"
