@@ -17,6 +17,7 @@
 #   TRAIN_ARGS  bench_train.py arguments (default: --config configs/paper.yaml
 #               --replay results/gpu_paper_authors_lr)
 #   LIMIT_S     the whole job's budget in seconds (default 560)
+#   BENCH       0 skips the two benchmarks (runs only)
 # e.g. RUNS="authors_lr:--config configs/paper_authors_lr.yaml;seeds60:--set train.seeds=60" bash benchmarks/gpu.sh
 set -u
 cd "$(dirname "$0")/.."
@@ -56,8 +57,10 @@ fi
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1  # unbuffered: a step cut by timeout keeps its output
 stamp=$(mktemp); python3 -c "import jax; print(jax.devices())" | tee -a "$log"
 
-step bench_env 120 python3 benchmarks/bench_env.py ${ENV_ARGS:---worlds 40}
-step bench_train 150 python3 benchmarks/bench_train.py ${TRAIN_ARGS:---config configs/paper.yaml --replay results/gpu_paper_authors_lr}
+if [ "${BENCH:-1}" = 1 ]; then
+  step bench_env 120 python3 benchmarks/bench_env.py ${ENV_ARGS:---worlds 40}
+  step bench_train 150 python3 benchmarks/bench_train.py ${TRAIN_ARGS:---config configs/paper.yaml --replay results/gpu_paper_authors_lr}
+fi
 find benchmarks/results -name '*.json' -newer "$stamp" -exec cp {} "$out/" \;
 
 IFS=';' read -ra runs <<< "${RUNS:-paper:}"
