@@ -331,10 +331,10 @@ from apfjax import config, runner
 assert len(jax.devices()) == 4, jax.devices()
 cfg = config.load({smoke!r})
 out = {out!r}
-agents, seeds = list(cfg.train.agents), cfg.train.seeds
+agents, seeds = list(cfg.agents), cfg.train.seeds
 
 def alone(agent, first, n, name):
-    one = cfg.replace(**{{"train.agents": [agent], "train.seeds": n, "train.seed": first}})
+    one = cfg.replace(**{{"train.apf": [agent.startswith("apf_")], "train.seeds": n, "train.seed": first}})
     return runner.train(one, out + '/' + name, progress=False, n_devices=1)
 
 def stack(parts):  # parts[agent][block] of (1, n, E) -> (A, S, E)
