@@ -117,7 +117,7 @@ def _devices_note(out: str, n_devices: int) -> None:
              "change its numbers (on the CPU they stay bitwise equal)")
 
 
-@command("train", "train DDPG and APF-DDPG (the default command)", _train_arguments)
+@command("train", "train agent.algorithm without and with APF (the default command)", _train_arguments)
 def cmd_train(args, argv) -> int:
     from apfjax import config, rundir
 
