@@ -503,24 +503,11 @@ def _default(dotted: str):
 
 
 def reference() -> str:
-    """The config reference as a Markdown table: every field's dotted key, default,
-    allowed values or range, whether it may differ between runs of one call, and its
-    meaning. The env options' values and meanings come from ``envs/options.py``."""
-    lines = ["| key | default | allowed | per run | meaning |", "|---|---|---|---|---|"]
-    for name, cls in SECTIONS.items():
-        for f in dataclasses.fields(cls):
-            m = f.metadata
-            if m.get("choices"):
-                allowed = ", ".join(str(c) for c in m["choices"])
-            elif m.get("low") is not None:
-                allowed = (">" if m.get("low_open") else ">=") + f" {m['low']}"
-                allowed += f", <= {m['high']}" if m.get("high") is not None else ""
-            else:
-                allowed = ""
-            default = list(f.default) if isinstance(f.default, tuple) else f.default
-            lines.append(f"| `{name}.{f.name}` | `{default}` | {allowed} | {'yes' if m.get('vmap') else ''} "
-                         f"| {m.get('doc', '')} |")
-    return "\n".join(lines)
+    """The config reference as a Markdown table (``apfjax config --list``; built by
+    ``config_reference.as_text`` from the fields' metadata and ``envs/options.py``)."""
+    from apfjax.config_reference import as_text
+
+    return as_text()
 
 
 if __name__ == "__main__":

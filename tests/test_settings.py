@@ -83,5 +83,5 @@ def test_env_options_are_defined_once():
             config.load(None, {f"env.{option}": "nope"})
     table = config.reference()
     for option, values in options.ENV_OPTIONS.items():
-        row = next(line for line in table.splitlines() if line.startswith(f"| `env.{option}`"))
+        row = next(line for line in table.splitlines() if line.startswith(f"| env.{option} |"))
         assert all(v in row and meaning in row for v, meaning in values.items())
