@@ -64,6 +64,20 @@ def device_label() -> str:
     return f"{d.platform}:{getattr(d, 'device_kind', d)}"
 
 
+def device_slug(n_devices: int = 1) -> str:
+    """``device_label`` as a file-name part: 'cpu', 'nvidia_h100_80gb_hbm3'; '_xN' for N devices."""
+    import re
+
+    from apfjax import settings
+
+    settings.apply_before_jax()
+    import jax
+
+    d = jax.devices()[0]
+    name = "cpu" if d.platform == "cpu" else re.sub(r"[^a-z0-9]+", "_", str(d.device_kind).lower()).strip("_")
+    return name + (f"_x{n_devices}" if n_devices > 1 else "")
+
+
 def command_line(argv) -> str:
     """The command as typed: ``python run.py ...`` (argv[0] as given, relative if it was)."""
     return " ".join([os.path.basename(sys.executable), *map(str, argv)])

@@ -65,26 +65,8 @@ def apply_before_jax() -> None:
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the checkout
 
 
-def device_label() -> str:
-    """``provenance.device_label``, kept under this name for the benchmarks."""
-    from apfjax.provenance import device_label
-
-    return device_label()
-
-
 def source_digest(root: str | None = None) -> str:
-    """``provenance.source_digest``, kept under this name for the benchmarks."""
+    """``provenance.source_digest``: the name that older run directories' command.txt give."""
     from apfjax.provenance import source_digest
 
     return source_digest(root)
-
-
-def device_slug(n_devices: int = 1) -> str:
-    """``device_label`` as a file-name part: 'cpu', 'nvidia_h100_80gb_hbm3'; '_xN' for N devices."""
-    import re
-
-    import jax
-
-    d = jax.devices()[0]
-    name = "cpu" if d.platform == "cpu" else re.sub(r"[^a-z0-9]+", "_", str(d.device_kind).lower()).strip("_")
-    return name + (f"_x{n_devices}" if n_devices > 1 else "")

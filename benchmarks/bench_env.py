@@ -32,7 +32,7 @@ import time
 
 import envs
 from envs.options import STEP_MODES
-from apfjax import io_utils, settings  # first: importing apfjax sets the XLA flags before JAX starts
+from apfjax import io_utils, provenance  # first: importing apfjax sets the XLA flags before JAX starts
 
 import jax
 
@@ -67,7 +67,7 @@ def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> di
         times.append(time.perf_counter() - t0)
     call_s = statistics.median(times)
     return {
-        "device": settings.device_label(),
+        "device": provenance.device_label(),
         "mode": mode,
         "worlds": worlds,
         "steps": steps,
@@ -140,10 +140,10 @@ def main(argv=None) -> None:
             print(f"  cpu flag child (emitters {'on' if on else 'off'}) done", file=sys.stderr, flush=True)
 
     print(table(rows))
-    path = args.json or os.path.join(RESULTS, f"env_{settings.device_slug()}.json")
-    io_utils.write_json(path, {"device": settings.device_label(), "jax": jax.__version__,
+    path = args.json or os.path.join(RESULTS, f"env_{provenance.device_slug()}.json")
+    io_utils.write_json(path, {"device": provenance.device_label(), "jax": jax.__version__,
                                "command": " ".join(["python", "benchmarks/bench_env.py", *(argv or sys.argv[1:])]),
-                               "source_digest": settings.source_digest(), "rows": rows})
+                               "source_digest": provenance.source_digest(), "rows": rows})
     print(f"written: {path}")
 
 

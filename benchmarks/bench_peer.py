@@ -41,7 +41,7 @@ settings.apply_before_jax()
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import config, experiment, io_utils, presets  # noqa: E402
+from apfjax import config, experiment, io_utils, presets, provenance  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 LEARNING_STARTS = 64
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
               f"{rows[0]['us_per_seed_step'] / r['us_per_seed_step']:.2f}x wall, "
               f"{rows[0]['cpu_us_per_seed_step'] / r['cpu_us_per_seed_step']:.2f}x CPU", flush=True)
     io_utils.write_json(args.json, {
-        "device": settings.device_label(), "cpu_count": os.cpu_count(),
+        "device": provenance.device_label(), "cpu_count": os.cpu_count(),
         "load_average_1_5_15": os.getloadavg(),  # other processes share the CPU: read the figures with it "python": platform.python_version(),
         "jax": jax.__version__, "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]), "rows": rows,

@@ -38,7 +38,7 @@ import tempfile
 import time
 from collections import defaultdict
 
-from apfjax import config, settings  # first: applies the XLA flags before JAX starts
+from apfjax import config, provenance  # first: applies the XLA flags before JAX starts
 
 import jax
 import jax.numpy as jnp
@@ -249,10 +249,10 @@ def main(argv=None) -> int:
     loop, program = train_loop(cfg, args.episodes, args.devices, args.repeats, args.profile)
     naive = naive_probe(cfg, loop["runs"], program.env.observation_size, program.env.action_size, args.repeats)
     res = {
-        "device": settings.device_label(), "config": args.config, "sets": args.set, "seeds": cfg.train.seeds,
+        "device": provenance.device_label(), "config": args.config, "sets": args.set, "seeds": cfg.train.seeds,
         "precision": cfg.train.matmul_precision, "compaction": list(cfg.train.compaction),
         "command": " ".join(["python", "benchmarks/bench_train.py", *(argv if argv is not None else sys.argv[1:])]),
-        "source_digest": settings.source_digest(), "jax": jax.__version__,
+        "source_digest": provenance.source_digest(), "jax": jax.__version__,
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "naive": naive, "loop": loop,
         "ratio_loop_step_to_naive": loop["us_per_loop_step"] / naive["us_per_step"],
@@ -262,7 +262,7 @@ def main(argv=None) -> int:
     print(table(res))
     for k in res["loop"].get("profile", {}).get("top_kernels", []):
         print(f"  {k['us_per_loop_step']:8.1f} µs {k['per_loop_step']:6.2f}x  {k['name']}")
-    path = args.json or os.path.join(RESULTS, f"train_{settings.device_slug(args.devices)}.json")
+    path = args.json or os.path.join(RESULTS, f"train_{provenance.device_slug(args.devices)}.json")
     io_utils.write_json(path, res)
     print(f"\nwritten: {path}")
     return 0
