@@ -60,6 +60,17 @@ def put(tree, mesh: Mesh | None):
     return jax.device_put(tree, NamedSharding(mesh, P(AXIS)))
 
 
+def jit_init(init):
+    """jit(init) for the default backend. On a CPU its LLVM optimisation is off:
+    init runs once, and at the default level XLA:CPU spends 10-20 s optimising its
+    unrolled random-number code. The numbers are bitwise the same: the pure
+    ``train.train``, whose init is optimised inside one program, matches the runner's
+    first episodes exactly (``tests/test_training.py``)."""
+    if jax.default_backend() == "cpu":
+        return jax.jit(init, compiler_options={"xla_backend_optimization_level": 0})
+    return jax.jit(init)
+
+
 def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
     """jit(run_chunk) for a fixed number of episodes, over ``mesh``'s devices if given.
 

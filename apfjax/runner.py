@@ -52,7 +52,7 @@ def _programs(cfg: config.Config, n_episodes: int, mesh):
     key = (config.program_key(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
     if key not in _COMPILED:
         train = make_train(cfg)
-        _COMPILED[key] = (jax.jit(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))
+        _COMPILED[key] = (parallel.jit_init(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))
     return _COMPILED[key]
 
 

@@ -41,7 +41,7 @@ settings.apply_before_jax()
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import config, experiment, io_utils, presets, provenance  # noqa: E402
+from apfjax import config, experiment, io_utils, parallel, presets, provenance  # noqa: E402
 from apfjax.train import make_train  # noqa: E402
 
 LEARNING_STARTS = 64
@@ -53,7 +53,7 @@ def ours(seeds: int, episodes: int) -> dict:
     })
     layout = experiment.make_layout([cfg])
     program = make_train(cfg)
-    state = jax.jit(program.init)(*experiment.run_inputs(layout))
+    state = parallel.jit_init(program.init)(*experiment.run_inputs(layout))
     chunk = jax.jit(lambda s: program.run_chunk(s, episodes))
     t0 = time.perf_counter()
     compiled = chunk.lower(state).compile()

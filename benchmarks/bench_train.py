@@ -106,7 +106,7 @@ def train_loop(cfg: config.Config, episodes: int, n_devices: int, repeats: int, 
     program = make_train(cfg)
     mesh = parallel.make_mesh(n_devices)
     n_pad = parallel.padded_size(layout.n_runs, mesh)
-    state = parallel.put(jax.jit(program.init)(*parallel.pad_runs(experiment.run_inputs(layout), n_pad)), mesh)
+    state = parallel.put(parallel.jit_init(program.init)(*parallel.pad_runs(experiment.run_inputs(layout), n_pad)), mesh)
     jax.block_until_ready(state)
     chunk = parallel.jit_chunk(program.run_chunk, episodes, mesh)
 
