@@ -100,6 +100,23 @@ def _origin_frame(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
 
 
+def _start_pose(model: mujoco.MjModel, tip_site: int, origin_pos: np.ndarray, origin_rot: np.ndarray):
+    """The start pose (all joints at 0) as an ``mjx.Data`` whose kinematics and
+    contacts C MuJoCo computed in float64, and its tip (3,) float32 in the origin
+    frame. The goal marker sits at the scene's default goal: ``reset`` moves its
+    ``mocap_pos``, and the first step's kinematics moves the marker's body with it."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    tip = (data.site_xpos[tip_site] - origin_pos) @ origin_rot
+    return mjx.put_data(model, data), jnp.asarray(tip, jnp.float32)
+
+
+# The poses mjx.kinematics writes, all that collision detection reads.
+_POSE_FIELDS = ("xpos", "xquat", "xmat", "xipos", "ximat", "xanchor", "xaxis", "geom_xpos", "geom_xmat",
+                "site_xpos", "site_xmat")
+
+
 def _contact_dist(data) -> jax.Array:
     impl = getattr(data, "_impl", data)
     return impl.contact.dist
@@ -157,11 +174,18 @@ class BaxterReach:
 
         self.mj_model = load_model(collision, step_mode)
         self.mjx_model = mjx.put_model(self.mj_model)
+        if step_mode == "dynamic":
+            # Physics without contact constraints: see ``_dynamic``.
+            physics = load_model(collision, step_mode)
+            physics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+            self._physics_model = mjx.put_model(physics)
+            self._physics_data0 = mjx.make_data(self._physics_model)
         self._data0 = mjx.make_data(self.mjx_model)
         origin_pos, origin_rot = _origin_frame(self.mj_model)
         self.origin_pos = jnp.asarray(origin_pos, jnp.float32)
         self.origin_rot = jnp.asarray(origin_rot, jnp.float32)
         self._tip_site = self.mj_model.site("tip").id
+        self._start, self._start_tip = _start_pose(self.mj_model, self._tip_site, origin_pos, origin_rot)
         self._ctrl = jnp.asarray(CONTROLLED_JOINTS)
         self.joint_low = jnp.asarray(self.mj_model.jnt_range[:, 0], jnp.float32)
         self.joint_high = jnp.asarray(self.mj_model.jnt_range[:, 1], jnp.float32)
@@ -201,9 +225,11 @@ class BaxterReach:
     def reset(self, rng: jax.Array) -> State:
         """Start pose (all seven joints at 0) and a goal drawn with ``rng``."""
         goal = self.sample_goal(rng)
-        data = self._data0.replace(mocap_pos=self.to_world(goal)[None])
-        data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
-        tip = self.tip(data)
+        # Every episode starts in the same pose, so its kinematics and contacts are
+        # constants (``_start_pose``); only the goal marker moves. Keeping MJX's
+        # kinematics out of reset halves the kinematics code a training program compiles.
+        data = self._start.replace(mocap_pos=self.to_world(goal)[None])
+        tip = self._start_tip
         distance = jnp.linalg.norm(tip - goal)
         zero = jnp.zeros((), jnp.float32)
         return State(
@@ -285,26 +311,45 @@ class BaxterReach:
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, self._collided(data)
 
+    # Fields of mjx.Data that carry over from one physics step to the next.
+    _CARRIED = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat")
+
     def _dynamic(self, data, target):
+        """Position servos track ``target`` for ``substeps`` physics steps.
+
+        Contacts are detected at every substep but not resolved: the physics runs
+        without contact constraints, and the scene's contacts are computed from the
+        poses it produces. Until the arm first penetrates an obstacle, MuJoCo's contact
+        constraints exert no force, so the motion is the same; from then on the episode
+        ends anyway, and only the rest of that RL step's motion differs (the arm moves
+        on through the obstacle). The contact rows (120 potential contacts, about 480
+        constraint rows against 7 for the joint limits) were nearly all of the cost of
+        a physics step."""
         dt = float(self.mj_model.opt.timestep)
         max_move = self.joint_speed_limit * dt
         goal_ctrl = jnp.zeros(self.mj_model.nu, jnp.float32).at[self._ctrl].set(
             target, indices_are_sorted=True, unique_indices=True)
+        carried = {k: getattr(data, k) for k in self._CARRIED}
 
         def substep(carry, _):
-            data, setpoint, collided = carry
+            physics, setpoint, collided = carry
             # The setpoint walks toward the target at the joint speed limit, as
             # CoppeliaSim's position loop with a max velocity does.
             setpoint = setpoint + jnp.clip(goal_ctrl - setpoint, -max_move, max_move)
-            data = mjx.step(self.mjx_model, data.replace(ctrl=setpoint))
-            return (data, setpoint, collided | self._collided(data)), None
+            physics = mjx.step(self._physics_model, physics.replace(ctrl=setpoint))
+            # mjx.step computes the kinematics before it integrates: its poses are the
+            # ones this substep started from, where the contacts are checked.
+            posed = data.replace(**{k: getattr(physics, k) for k in _POSE_FIELDS})
+            hit = self._collided(mjx.collision(self.mjx_model, posed))
+            return (physics, setpoint, collided | hit), None
 
         start = data.qpos[: self.mj_model.nu]
-        (data, _, collided), _ = jax.lax.scan(
-            substep, (data, start, jnp.zeros((), bool)), None, length=self.substeps
+        physics = self._physics_data0.replace(**carried)
+        (physics, _, collided), _ = jax.lax.scan(
+            substep, (physics, start, jnp.zeros((), bool)), None, length=self.substeps
         )
-        # mjx.step runs kinematics and collision before it integrates, so the data
-        # still describes the pose one substep back: bring it up to the new qpos.
+        # Bring the poses and contacts up to the final qpos, and check that pose too.
+        data = data.replace(**{k: getattr(physics, k) for k in self._CARRIED})
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, collided | self._collided(data)
 

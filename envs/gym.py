@@ -28,6 +28,10 @@ from envs.baxter_reach import (
 )
 
 
+# MjData arrays that carry over from one physics step to the next (and ``time``).
+_CARRIED = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat")
+
+
 class BaxterReachEnv(gymnasium.Env):
     """Options as ``envs.baxter_reach.BaxterReach``. ``reset(options={"goal": xyz})``
     sets the episode's goal (origin frame, m); otherwise goal="fixed" uses the scene's
@@ -60,6 +64,12 @@ class BaxterReachEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.model = load_model(collision, step_mode)
         self.data = mujoco.MjData(self.model)
+        if step_mode == "dynamic":
+            # as the MJX env: physics without contact constraints, contacts detected
+            # at every substep on the scene model (``BaxterReach._dynamic``)
+            self._physics = load_model(collision, step_mode)
+            self._physics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+            self._physics_data = mujoco.MjData(self._physics)
         origin_pos, origin_rot = _origin_frame(self.model)
         self._origin_pos, self._origin_rot = origin_pos, origin_rot
         self._tip = self.model.site("tip").id
@@ -151,12 +161,21 @@ class BaxterReachEnv(gymnasium.Env):
         goal_ctrl = np.zeros(self.model.nu)
         goal_ctrl[self._ctrl] = target
         setpoint = self.data.qpos[: self.model.nu].copy()
+        physics = self._physics_data
+        for name in _CARRIED:
+            getattr(physics, name)[...] = getattr(self.data, name)
+        physics.time = self.data.time
         collided = False
         for _ in range(self.substeps):
             setpoint = setpoint + np.clip(goal_ctrl - setpoint, -max_move, max_move)
-            self.data.ctrl[:] = setpoint
-            mujoco.mj_step(self.model, self.data)
+            physics.ctrl[:] = setpoint
+            mujoco.mj_step(self._physics, physics)
+            self.data.qpos[:] = physics.qpos
+            self._pose()
             collided |= self._collided()
+        for name in _CARRIED:
+            getattr(self.data, name)[...] = getattr(physics, name)
+        self.data.time = physics.time
         self._pose()
         self._q = self.data.qpos.astype(np.float32)
         return collided or self._collided()

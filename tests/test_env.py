@@ -27,6 +27,8 @@ import pytest
 
 from envs import baxter_reach as br
 
+mjx = br.mjx
+
 CTRL = [0, 1, 3]  # S0, S1, E1 in the qpos order S0 S1 E0 E1 W0 W1 W2
 UNCTRL = [2, 4, 5, 6]
 SCALE = math.pi / 16
@@ -408,6 +410,35 @@ def test_start_pose_is_collision_free(kin):
     s1 = kin.step(s0, ZERO)
     assert float(s1.reward) == -1.0  # d ~ 1.01 from the fixed goal, not -100
     assert float(s1.metrics["collision"]) == 0.0 and not bool(s1.info["terminated"])
+
+
+def test_reset_start_pose_is_mjx_kinematics_of_the_start(kin, box):
+    """reset() takes the start pose's kinematics and contacts from C MuJoCo (float64)
+    instead of running MJX: they agree with MJX's float32 kinematics, every goal
+    included, and a step from either state is bitwise the same."""
+    env = box.env
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    s0 = box.reset(keys)
+    full = jax.jit(jax.vmap(lambda d: mjx.collision(env.mjx_model, mjx.kinematics(env.mjx_model, d))))(s0.data)
+    marker = env.mj_model.body("goal").id  # the mocap goal marker
+    for name in ("site_xpos", "geom_xpos", "xpos", "xmat"):
+        a, b = np.asarray(getattr(s0.data, name)), np.asarray(getattr(full, name))
+        if name in ("xpos", "xmat"):
+            a, b = np.delete(a, marker, axis=1), np.delete(b, marker, axis=1)
+        if name == "geom_xpos":  # the goal marker's geoms move with the first step
+            arm = [g for g in range(env.mj_model.ngeom) if env.mj_model.geom_bodyid[g] != marker]
+            a, b = a[:, arm], b[:, arm]
+        np.testing.assert_allclose(a, b, atol=3e-7, err_msg=name)
+    tip = np.asarray(s0.info["tip"])
+    np.testing.assert_allclose(tip, np.asarray(jax.vmap(env.tip)(full)), atol=3e-7)
+    np.testing.assert_allclose(np.asarray(s0.obs[:, :3]), tip)
+    np.testing.assert_allclose(np.asarray(s0.metrics["distance"]), np.linalg.norm(tip - np.asarray(s0.info["goal"]), axis=-1), rtol=1e-6)
+    assert np.all(np.asarray(s0.metrics["collision"]) == 0.0)
+    action = jnp.asarray(np.random.default_rng(0).uniform(-1, 1, (4, 3)), jnp.float32)
+    a, b = box.step(s0, action), box.step(s0.replace(data=full), action)
+    for x, y in zip(jax.tree.leaves((a.obs, a.reward, a.data.qpos, a.data.site_xpos, a.metrics)),
+                    jax.tree.leaves((b.obs, b.reward, b.data.qpos, b.data.site_xpos, b.metrics))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_collision_folded_into_torso(kin, folded_q):

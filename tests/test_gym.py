@@ -86,6 +86,46 @@ def test_dynamic_mode_follows_the_mjx_env_closely():
         np.testing.assert_allclose(o, obs[0, t + 1], atol=2e-3, err_msg=f"step {t}")
 
 
+def test_dynamic_collision_detected_without_resolving_contacts():
+    """The dynamic step runs the physics without contact constraints and detects
+    contacts at every substep (both envs do). Against C MuJoCo with the scene's contact
+    constraints on: the same motion up to the collision, and the collision ends the
+    episode at the same step with the same penalty."""
+    kw = dict(step_mode="dynamic", max_steps=10)
+    gym_env, contact_env = BaxterReachEnv(**kw), BaxterReachEnv(**kw)
+    contact_env._dynamic = _contact_resolving_dynamic.__get__(contact_env)
+    action = np.ones(3, np.float32)  # S0, S1, E1 all forward: into the torso
+    gym_env.reset(seed=0)
+    contact_env.reset(seed=0)
+    for t in range(10):
+        o, r, te, tr, info = gym_env.step(action)
+        oc, rc, tc, trc, _ = contact_env.step(action)
+        assert (te, tr, r) == (tc, trc, rc), t
+        if te or tr:
+            break
+        np.testing.assert_array_equal(o, oc, err_msg=f"step {t}")
+    assert te and info["collision"] and r == -10.0, (t, info)
+
+
+def _contact_resolving_dynamic(self, target) -> bool:
+    """The dynamic step with the scene's own contact constraints (MuJoCo's default)."""
+    import mujoco
+
+    max_move = self.joint_speed_limit * self.model.opt.timestep
+    goal_ctrl = np.zeros(self.model.nu)
+    goal_ctrl[self._ctrl] = target
+    setpoint = self.data.qpos[: self.model.nu].copy()
+    collided = False
+    for _ in range(self.substeps):
+        setpoint = setpoint + np.clip(goal_ctrl - setpoint, -max_move, max_move)
+        self.data.ctrl[:] = setpoint
+        mujoco.mj_step(self.model, self.data)
+        collided |= self._collided()
+    self._pose()
+    self._q = self.data.qpos.astype(np.float32)
+    return collided or self._collided()
+
+
 def test_gymnasium_env_checker_passes():
     from gymnasium.utils.env_checker import check_env
 
