@@ -581,3 +581,30 @@ def test_compaction_work_hand_count(tmp_path, capsys):
     assert work.main([str(tmp_path), "--fractions", "0.5"]) == 0
     assert "computed 0.762" in capsys.readouterr().out
     assert work.main([str(tmp_path / "missing")]) == 2
+    # per-run episodes, one chunk of both episodes: the runs take 4, 2 and 6 steps, so
+    # the loop lasts 6 steps against 3 + 4 = 7 for the synchronous loop
+    assert w["chunk_episodes"] == 2 and w["per_run_episodes"] == pytest.approx(6 / 7)
+    # chunks of one episode: per-run episodes are the synchronous loop
+    assert work.per_run_episodes_work(length[0], 1) == pytest.approx(1.0)
+
+
+def test_per_run_episodes_work_against_a_step_by_step_model():
+    """A per-run-episode loop simulated step by step: every run resets when its own
+    episode ends; a chunk ends when every run has done its episodes."""
+    from apfjax.analysis import work
+
+    rng = np.random.default_rng(5)
+    lengths = rng.integers(1, 9, size=(6, 10))
+    for chunk in (1, 3, 10):
+        loop_steps = 0
+        for start in range(0, 10, chunk):
+            todo = [list(lengths[r, start:start + chunk]) for r in range(6)]
+            left = [t.pop(0) for t in todo]
+            while any(x > 0 for x in left):
+                loop_steps += 1
+                for r in range(6):
+                    if left[r] > 0:
+                        left[r] -= 1
+                        if left[r] == 0 and todo[r]:
+                            left[r] = todo[r].pop(0)
+        assert work.per_run_episodes_work(lengths, chunk) == pytest.approx(loop_steps / lengths.max(axis=0).sum())

@@ -1,6 +1,7 @@
 """How much stepping ``train.compaction`` would save on a finished run's episodes.
 
     python -m apfjax.analysis.work RUN_DIR [RUN_DIR ...] [--fractions 0.5,0.25 ...]
+        [--chunk-episodes N]
 
 Reads the episode lengths in ``metrics.npz`` and, per list of fractions, gives the
 run-steps computed (``compaction.rows_stepped``: a masked run in the batch counts)
@@ -8,6 +9,12 @@ relative to no compaction, next to the run-steps actually taken (the floor). Thi
 counts work, not time: what a run-step costs at a smaller batch is for a benchmark
 on the device to say. The lengths are those of the run as it ran; a run trained with
 other compaction rounds differently and its trajectories differ.
+
+It also replays a loop that this trainer does not use, *per-run episodes*: each run
+resets as soon as its own episode ends, so a chunk of N episodes lasts as long as the
+run whose N episodes take the most steps (``per_run_episodes_work``). A run that never
+learns takes the whole time limit in every episode, so that loop computes nearly as
+many steps as the episode-synchronous one.
 
 Unlike the rest of apfjax.analysis this module imports jax, through apfjax.compaction,
 whose schedule it replays.
@@ -22,7 +29,7 @@ import numpy as np
 
 from apfjax import io_utils
 
-__all__ = ["DEFAULT_FRACTIONS", "compaction_work", "run_work", "main"]
+__all__ = ["DEFAULT_FRACTIONS", "compaction_work", "per_run_episodes_work", "run_work", "main"]
 
 DEFAULT_FRACTIONS = ((0.5,), (0.5, 0.25), (0.5, 0.25, 0.125), (0.75, 0.5, 0.25))
 
@@ -50,11 +57,48 @@ def compaction_work(lengths, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS
     return out
 
 
-def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS) -> dict:
+def per_run_episodes_work(lengths, chunk_episodes: int) -> float:
+    """Run-steps a per-run-episode loop computes, relative to the episode-synchronous
+    loop without compaction. lengths: (runs, episodes). Per chunk of
+    ``chunk_episodes`` episodes, that loop takes max over runs of the chunk's summed
+    lengths loop steps, each computing every run; the synchronous loop takes the sum
+    over episodes of the longest run's length."""
+    lengths = np.asarray(lengths).astype(np.int64)
+    if chunk_episodes < 1:
+        raise ValueError(f"chunk_episodes={chunk_episodes} must be a positive integer")
+    episodes = lengths.shape[1]
+    per_run = sum(int(lengths[:, s:s + chunk_episodes].sum(axis=1).max()) for s in range(0, episodes, chunk_episodes))
+    synchronous = int(lengths.max(axis=0).sum())
+    return per_run / synchronous
+
+
+def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS, chunk_episodes: int | None = None) -> dict:
     """compaction_work() of the ``length`` array of RUN_DIR/metrics.npz, all its
-    agents and seeds taken as one batch (as the trainer runs them)."""
+    agents and seeds taken as one batch (as the trainer runs them), plus
+    ``per_run_episodes``: per_run_episodes_work() with the run's ``train.chunk_episodes``
+    (or ``chunk_episodes``, or all episodes in one chunk when the run has no config)."""
     lengths = io_utils.load_metrics(str(run_dir))["length"]
-    return compaction_work(lengths.reshape(-1, lengths.shape[-1]), fraction_lists)
+    lengths = lengths.reshape(-1, lengths.shape[-1])
+    out = compaction_work(lengths, fraction_lists)
+    if chunk_episodes is None:
+        chunk_episodes = _chunk_episodes(run_dir) or lengths.shape[1]
+    out["chunk_episodes"] = int(chunk_episodes)
+    out["per_run_episodes"] = per_run_episodes_work(lengths, chunk_episodes)
+    return out
+
+
+def _chunk_episodes(run_dir) -> int | None:
+    import os
+
+    import yaml
+
+    path = os.path.join(str(run_dir), "config.yaml")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        cfg = yaml.safe_load(f) or {}
+    value = (cfg.get("train") or {}).get("chunk_episodes")
+    return int(value) if value else None
 
 
 def _fractions(text: str) -> tuple:
@@ -74,10 +118,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fractions", nargs="+", type=_fractions, default=list(DEFAULT_FRACTIONS),
                         metavar="F1,F2,...", help="compaction schedules to replay "
                         "(default: 0.5  0.5,0.25  0.5,0.25,0.125  0.75,0.5,0.25)")
+    parser.add_argument("--chunk-episodes", type=int, default=None, metavar="N",
+                        help="chunk length for the per-run-episode replay (default: the run's train.chunk_episodes)")
     args = parser.parse_args(argv)
+    if args.chunk_episodes is not None and args.chunk_episodes < 1:
+        parser.error(f"--chunk-episodes={args.chunk_episodes}: allowed values are integers >= 1")
     for run in args.runs:
         try:
-            w = run_work(run, args.fractions)
+            w = run_work(run, args.fractions, args.chunk_episodes)
         except (OSError, KeyError, ValueError) as err:
             print(f"work: {run}: {err}", file=sys.stderr)
             return 2
@@ -86,6 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for s in w["schedules"]:
             print(f"  compaction {s['fractions']} (sub-batches {s['sub_batches']}): "
                   f"computed {s['computed']:.3f}")
+        print(f"  per-run episodes (chunks of {w['chunk_episodes']}): computed {w['per_run_episodes']:.3f}")
     return 0
 
 
