@@ -84,25 +84,34 @@ def subset_indices(rng: jax.Array, n: jax.Array, k: int) -> jax.Array:
     """k distinct indices, a uniform random k-subset of [0, n) (n >= k), by Floyd's
     algorithm: for i = 0 … k−1 with j_i = n−k+i draw t_i ~ U{0, …, j_i}; take t_i,
     or j_i if t_i is taken already. Returns (k,) int32; the order within the subset
-    is not random (a batch's losses are means over it).
+    is not random (a batch's losses are means over it). Work O(k²) and k random
+    draws, whatever n (a permutation or a top-k over n random keys costs O(n) per
+    batch)."""
+    t = jax.random.randint(rng, (k,), 0, n - k + jnp.arange(k, dtype=jnp.int32) + 1)
+    return floyd_picks(t, n)
 
-    Floyd's loop is sequential; this computes the same picks with vector steps
-    only (no loop nested in the environment-step loop). t_i is taken iff it equals an earlier t_l, or it is j_m for
-    some m < i and step m took j_m. That last clause follows a chain of strictly
-    earlier steps, resolved by pointer doubling in ceil(log2 k) vector steps.
-    Work O(k²) and k random draws, whatever n (a permutation or a top-k over n
-    random keys costs O(n) per batch)."""
+
+def floyd_picks(t: jax.Array, n: jax.Array) -> jax.Array:
+    """Floyd's picks (k,) int32 for the draws t (k,) int32, t_i in [0, n−k+i].
+
+    Floyd's loop is sequential; this computes the same picks with vector steps only
+    (no loop nested in the environment-step loop). t_i is taken iff it equals an
+    earlier t_l, or it is j_m for some m < i and step m took j_m. That last clause
+    follows a chain of strictly earlier steps i → m → …, resolved by pointer jumping
+    in ceil(log2 k) steps: a step's pointer (to itself at a chain's end) and its taken
+    bit are packed in one int32, so each jump is one (k,) gather (on a CPU such small
+    ops cost per operation, not per element)."""
+    k = t.shape[0]
     base = n - k
     i = jnp.arange(k, dtype=jnp.int32)
-    t = jax.random.randint(rng, (k,), 0, base + i + 1)
-    seen = jnp.any((t[:, None] == t[None, :]) & (i[None, :] < i[:, None]), axis=1)
+    first = jnp.min(jnp.where(t[:, None] == t[None, :], i[:, None], k), axis=0)  # first l with t_l == t_i
     m = t - base  # t_i == j_m
-    has = (m >= 0) & (m < i)
-    ptr = jnp.where(has, m, 0)
-    taken = seen
+    ptr = jnp.where((m >= 0) & (m < i), m, i)
+    code = ptr * 2 + (first < i).astype(jnp.int32)  # (pointer, taken bit)
     for _ in range(max(k - 1, 1).bit_length()):  # chains are shorter than k
-        taken, has, ptr = taken | (has & taken[ptr]), has & has[ptr], jnp.where(has, ptr[ptr], ptr)
-    return jnp.where(taken, base + i, t)
+        hop = code.at[code >> 1].get(mode="promise_in_bounds")  # the pointed-at step's (pointer, bit)
+        code = (hop & ~1) | ((code | hop) & 1)
+    return jnp.where((code & 1) == 1, base + i, t)
 
 
 def sample(buffer: Replay, rng: jax.Array, batch_size: int, obs_size: int,

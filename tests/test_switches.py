@@ -198,6 +198,27 @@ def test_subset_indices_equal_floyds_sequential_algorithm(n, k):
         assert row.tolist() == _floyd_python(t.tolist(), n, k)
 
 
+def test_floyd_picks_resolve_chains_as_long_as_the_batch():
+    # t_i = j_{i-1}: step i is taken iff step i-1 took j_{i-1}, a chain of k-1 steps
+    # (random draws rarely chain more than 8): the taken bit must travel all of it
+    n, k = 70, 64
+    base = n - k
+    chain = base + np.maximum(np.arange(k) - 1, 0)  # t_0 = t_1 = j_0: step 1 is taken, so every later step
+    broken = chain.copy()
+    broken[0] = 0  # step 0 takes 0, not j_0: no step is taken
+    mid = chain.copy()
+    mid[31] = 0  # breaks the chain at step 31; 0 is free then, so steps 32.. take their t again
+    rng = np.random.default_rng(0)
+    high = base + np.array([rng.integers(0, i + 1, size=20) for i in range(k)]).T  # every t_i >= n-k
+    rows = np.concatenate([np.stack([chain, broken, mid]), high]).astype(np.int32)
+    got = np.asarray(jax.jit(jax.vmap(lambda t: replay.floyd_picks(t, jnp.int32(n))))(jnp.asarray(rows)))
+    for row, t in zip(got, rows):
+        assert row.tolist() == _floyd_python(t.tolist(), n, k)
+        assert len(set(row.tolist())) == k
+    assert got[0].tolist() == [base] + list(range(base + 1, n))
+    assert got[1].tolist() == [0] + list(range(base, n - 1))
+
+
 def test_replay_with_replacement_is_unchanged():
     buffer = _indexed_buffer(capacity=50, size=20)
     key = jax.random.PRNGKey(3)
