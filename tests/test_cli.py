@@ -1,11 +1,15 @@
-"""The command line as a user meets it, each case in a subprocess: refusals write
-nothing (the directory's bytes are hashed before and after) and say one line with
-exit status 2; --resume continues only the same run (extending a finished one gives
-the longer run's numbers, bitwise); damaged checkpoints, Ctrl-C, progress, run info,
-sweeps with --set and --points, and pooling of run directories.
+"""The command line as a user meets it: refusals write nothing (the directory's bytes
+are hashed before and after) and say one line with exit status 2; --resume continues
+only the same run (extending a finished one gives the longer run's numbers, bitwise);
+damaged checkpoints, Ctrl-C, progress, run info, sweeps with --set and --points, and
+pooling of run directories.
 
 Runs are tiny (1 seed, 6 episodes in chunks of 2) and share the persistent compile
-cache set up in conftest.py, so each program compiles once per test session.
+cache set up in conftest.py, so each program compiles once per test session. A run
+whose first compile or signals are checked has a process of its own; commands whose
+process start is not what is checked (the refusals, a resume after a resume, the
+steps of a sweep or a pooling) run one after another in one process (``cli_steps``),
+each with its own exit status, stdout and stderr, so they trace each program once.
 """
 
 from __future__ import annotations
@@ -19,7 +23,6 @@ import signal
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -37,6 +40,68 @@ KEYS = io_utils.METRIC_NAMES
 def cli(*args, env=None, timeout=900) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, RUN, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
                           timeout=timeout, env=env)
+
+
+# Runs commands one after another in one interpreter as run.py would (sys.argv set,
+# main's status), with file descriptors 1 and 2 redirected per command, so whatever a
+# command prints (C libraries included) is its own; an uncaught exception prints its
+# traceback there, as the interpreter would. ("copy", SRC, DST) keeps a directory as it
+# is between two commands.
+STEPS = r"""
+import json, os, shutil, sys, traceback
+steps, work = json.loads(sys.argv[1]), sys.argv[2]
+results = []
+for i, step in enumerate(steps):
+    if step[0] == "copy":
+        shutil.copytree(step[1], step[2])
+        continue
+    out, err = os.path.join(work, f"{i}.out"), os.path.join(work, f"{i}.err")
+    sys.stdout.flush(); sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(out, "w") as fo, open(err, "w") as fe:
+        os.dup2(fo.fileno(), 1); os.dup2(fe.fileno(), 2)
+        sys.argv = [step[1], *step[2]]
+        try:
+            from apfjax.cli import main
+            status = main()
+        except SystemExit as stop:
+            status = stop.code
+            if isinstance(status, str):
+                print(status, file=sys.stderr)
+                status = 1
+        except BaseException:
+            traceback.print_exc()
+            status = 1
+        sys.stdout.flush(); sys.stderr.flush()
+        os.dup2(saved[0], 1); os.dup2(saved[1], 2)
+    os.close(saved[0]); os.close(saved[1])
+    results.append({"argv": step[2], "status": 0 if status is None else status, "out": out, "err": err})
+    with open(os.path.join(work, "results.json"), "w") as fh:  # after each: a crash still shows the last
+        json.dump(results, fh)
+"""
+
+
+def cli_steps(work, *steps, env=None, timeout=1800) -> list[subprocess.CompletedProcess]:
+    """Run ``steps`` in one process: each an argv list for run.py, or ("copy", SRC, DST).
+    Returns one CompletedProcess per command, in order. ``work``: a new folder for the
+    captured output."""
+    os.makedirs(work)
+    plan = [("copy", str(s[1]), str(s[2])) if s[0] == "copy" else ("argv", RUN, list(map(str, s))) for s in steps]
+    driver = subprocess.run([sys.executable, "-c", STEPS, json.dumps(plan), str(work)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=timeout, env=env)
+    results = []
+    if os.path.exists(os.path.join(work, "results.json")):
+        with open(os.path.join(work, "results.json")) as fh:
+            results = json.load(fh)
+    last = open(results[-1]["err"]).read()[-2000:] if results else ""
+    assert driver.returncode == 0 and not driver.stdout and not driver.stderr, (
+        driver.returncode, driver.stdout[-2000:], driver.stderr[-3000:], "last command's stderr:", last)
+    procs = []
+    for r in results:
+        with open(r["out"]) as out, open(r["err"]) as err:
+            procs.append(subprocess.CompletedProcess([sys.executable, RUN, *r["argv"]], r["status"], out.read(),
+                                                     err.read()))
+    return procs
 
 
 def ok(proc: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
@@ -177,11 +242,12 @@ def test_ctrl_c_finishes_the_save_under_way_then_says_how_to_resume(interrupted)
 @pytest.fixture(scope="module")
 def extended(base, interrupted, root):
     """The interrupted run resumed to its 4 episodes (kept as ``four``), then
-    extended to 6 episodes."""
+    extended to 6 episodes (two commands, one process)."""
     out, _ = interrupted
-    resumed = ok(cli("--out", out, "--resume", "--quiet", "--no-report"))
-    shutil.copytree(out, root / "four")
-    proc = ok(cli("--out", out, "--resume", "--set", "train.episodes=6", "--quiet", "--no-report"))
+    resumed, proc = map(ok, cli_steps(root / "extended_output",
+                                      ["--out", out, "--resume", "--quiet", "--no-report"],
+                                      ("copy", out, root / "four"),
+                                      ["--out", out, "--resume", "--set", "train.episodes=6", "--quiet", "--no-report"]))
     return out, root / "four", resumed, proc
 
 
@@ -305,14 +371,13 @@ def _refusal_cases(root, base_dir):
 
 @pytest.fixture(scope="module")
 def refusals(root, base):
-    """Every refusal, run concurrently (they only start Python and read), with the
-    hashes of the directories each may touch before and after."""
+    """Every refusal, one after another in one process (they only read), with the
+    hashes of the directories each may touch before and after all of them."""
     cases = _refusal_cases(root, base[0])
     if os.geteuid() == 0:  # root may write into a read-only directory: that case would train
         del cases["out_is_read_only"]
     before = {name: [tree(d) for d in dirs] for name, (_, _, dirs) in cases.items()}
-    with ThreadPoolExecutor(4) as pool:
-        procs = dict(zip(cases, pool.map(lambda c: cli(*c[0], timeout=300), cases.values())))
+    procs = dict(zip(cases, cli_steps(root / "refusals_output", *(argv for argv, _, _ in cases.values()))))
     after = {name: [tree(d) for d in dirs] for name, (_, _, dirs) in cases.items()}
     os.chmod(root / "read_only", 0o755)
     return cases, procs, before, after
@@ -367,35 +432,48 @@ def test_no_gpu_warns_in_one_line_then_continues(root):
 def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
     sweep = root / "gamma.yaml"
     sweep.write_text(f"base: {SMOKE}\nseed: 0\ngrid:\n  apf.gamma_f: [1.0, 0.5]\n")
-    out = root / "sweep"
-    sets = [*TINY, "--set", "train.episodes=6"]
-    ok(cli("sweep", sweep, *sets, "--points", "0", "--out", out, "--quiet"))
-    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["gamma_f=1.0"]
-    same(metrics(out / "gamma_f=1.0"), metrics(base[0]))  # --set reached the point: it is the base run
-    for d in (out, out / "gamma_f=1.0"):
-        assert (d / "command.txt").read_text().count("command: ") == 1
-    assert [r["point"] for r in json.loads((out / "comparison.json").read_text())] == ["gamma_f=1.0"] * 2
-
-    # the directory's own sweep.yaml, run in place, adds the other point
-    ok(cli("sweep", out / "sweep.yaml", "--points", "1", "--out", out, "--quiet"))
-    half = metrics(out / "gamma_f=0.5")
-    np.testing.assert_array_equal(half["env_return"][0], metrics(base[0])["env_return"][0])  # DDPG ignores γ_F
-    rows = json.loads((out / "comparison.json").read_text())
-    assert [(r["point"], r["agent"]) for r in rows] == [
-        ("gamma_f=1.0", "ddpg"), ("gamma_f=1.0", "apf_ddpg"), ("gamma_f=0.5", "ddpg"), ("gamma_f=0.5", "apf_ddpg")]
-    assert (out / "command.txt").read_text().count("command: ") == 2
-
-    before = tree(out)
     other = root / "gamma2.yaml"
     other.write_text(f"base: {SMOKE}\nseed: 0\ngrid:\n  apf.gamma_f: [1.0, 0.9]\n")
-    assert_refused(cli("sweep", sweep, *sets, "--points", "0", "--out", out), "already has results", "--resume")
-    assert_refused(cli("sweep", other, *sets, "--out", out, "--resume"), "another sweep")
-    assert_refused(cli("sweep", sweep, *sets, "--set", "agent.tau=0.5", "--out", out, "--resume"),
-                   "point 0 (gamma_f=1.0)", "agent.tau: 0.005 -> 0.5")
-    assert tree(out) == before
-    ok(cli("sweep", out / "sweep.yaml", "--out", out, "--resume", "--quiet"))  # all done: checks pass, no training
-    assert {k: v for k, v in tree(out).items() if "/checkpoints" in k or k.endswith("metrics.npz")} == {
-        k: v for k, v in before.items() if "/checkpoints" in k or k.endswith("metrics.npz")}
+    out = root / "sweep"
+    first, before, after = root / "sweep_point_0", root / "sweep_before_refusals", root / "sweep_after_refusals"
+    sets = [*TINY, "--set", "train.episodes=6"]
+    procs = cli_steps(
+        root / "sweep_output",
+        ["sweep", sweep, *sets, "--points", "0", "--out", out, "--quiet"],
+        ("copy", out, first),  # the directory after point 0 alone
+        # the directory's own sweep.yaml, run in place, adds the other point
+        ["sweep", out / "sweep.yaml", "--points", "1", "--out", out, "--quiet"],
+        ("copy", out, before),
+        ["sweep", sweep, *sets, "--points", "0", "--out", out],
+        ["sweep", other, *sets, "--out", out, "--resume"],
+        ["sweep", sweep, *sets, "--set", "agent.tau=0.5", "--out", out, "--resume"],
+        ("copy", out, after),
+        ["sweep", out / "sweep.yaml", "--out", out, "--resume", "--quiet"],  # all done: checks pass, no training
+    )
+    run0, run1, refused_done, refused_other, refused_tau, resumed = procs
+
+    ok(run0)
+    assert sorted(p.name for p in first.iterdir() if p.is_dir()) == ["gamma_f=1.0"]
+    same(metrics(first / "gamma_f=1.0"), metrics(base[0]))  # --set reached the point: it is the base run
+    for d in (first, first / "gamma_f=1.0"):
+        assert (d / "command.txt").read_text().count("command: ") == 1
+    assert [r["point"] for r in json.loads((first / "comparison.json").read_text())] == ["gamma_f=1.0"] * 2
+
+    ok(run1)
+    half = metrics(before / "gamma_f=0.5")
+    np.testing.assert_array_equal(half["env_return"][0], metrics(base[0])["env_return"][0])  # DDPG ignores γ_F
+    rows = json.loads((before / "comparison.json").read_text())
+    assert [(r["point"], r["agent"]) for r in rows] == [
+        ("gamma_f=1.0", "ddpg"), ("gamma_f=1.0", "apf_ddpg"), ("gamma_f=0.5", "ddpg"), ("gamma_f=0.5", "apf_ddpg")]
+    assert (before / "command.txt").read_text().count("command: ") == 2
+
+    assert_refused(refused_done, "already has results", "--resume")
+    assert_refused(refused_other, "another sweep")
+    assert_refused(refused_tau, "point 0 (gamma_f=1.0)", "agent.tau: 0.005 -> 0.5")
+    assert tree(after) == tree(before)
+    ok(resumed)
+    kept = lambda t: {k: v for k, v in t.items() if "/checkpoints" in k or k.endswith("metrics.npz")}
+    assert kept(tree(out)) == kept(tree(before))
 
 
 # ------------------------------------------------------------------------ pooling
@@ -409,12 +487,19 @@ def test_pooling_two_runs_equals_one_run_of_their_seeds(base, root):
     common = ["--config", exp, "--quiet", "--no-report"]
     env = dict(os.environ, XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"))
     a, b, four = root / "seeds0-1", root / "seeds2-3", root / "seeds0-3"
-    ok(cli(*common, "--devices", "1", "--out", a, env=env))
-    ok(cli(*common, "--devices", "1", "--set", "train.seed=2", "--out", b, env=env))
-    ok(cli(*common, "--devices", "2", "--set", "train.seeds=4", "--out", four, env=env))
-    pooled = root / "pooled"
-    ok(cli("report", a, b, "--out", pooled))
-    ok(cli("report", four))
+    pooled, dest = root / "pooled", root / "pool_refused"
+    procs = cli_steps(
+        root / "pooling_output",
+        [*common, "--devices", "1", "--out", a],
+        [*common, "--devices", "1", "--set", "train.seed=2", "--out", b],
+        [*common, "--devices", "2", "--set", "train.seeds=4", "--out", four],
+        ["report", a, b, "--out", pooled],
+        ["report", four],
+        ["report", a, four, "--out", dest],
+        ["report", a, base[0], "--out", dest],
+        env=env)
+    for proc in procs[:5]:
+        ok(proc)
     got = metrics(pooled)
     for k in KEYS:
         np.testing.assert_array_equal(got[k], np.concatenate([metrics(a)[k], metrics(b)[k]], axis=1), err_msg=k)
@@ -427,7 +512,6 @@ def test_pooling_two_runs_equals_one_run_of_their_seeds(base, root):
     for f in ("report.md", "fig_returns.png"):
         assert (pooled / f).exists()
 
-    dest = root / "pool_refused"
-    assert_refused(cli("report", a, four, "--out", dest), "overlaps", "disjoint seed ranges")
-    assert_refused(cli("report", a, base[0], "--out", dest), "differ in", "agent.actor_lr: 0.01 -> 0.001")
+    assert_refused(procs[5], "overlaps", "disjoint seed ranges")
+    assert_refused(procs[6], "differ in", "agent.actor_lr: 0.01 -> 0.001")
     assert not dest.exists()

@@ -363,7 +363,10 @@ def test_sharded_runs_equal_single_device(tmp_path):
     1-device one, so numbers are compared within one client configuration."""
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
-    env["APFJAX_CACHE_DIR"] = ""  # compile everything in this client, not from 1-device cache entries
+    # A compile cache of its own: every entry comes from this 4-device client (never a
+    # 1-device client's), and a program compiled here once (device 0's 1-run and 2-run
+    # chunks, the 4-run init) is read back for the next layout instead of compiled again.
+    env["APFJAX_CACHE_DIR"] = str(tmp_path / "cache")
     script = SHARDED.format(root=ROOT, smoke=SMOKE, out=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
