@@ -1,8 +1,9 @@
 """Shared test setup.
 
-Tests that start subprocesses share a persistent compile cache with this process
-through APFJAX_CACHE_DIR, so the same program compiles once per test run. It must be
-set before apfjax is imported: ``import apfjax`` applies it (and the XLA flags).
+pytest's worker processes and the subprocesses their tests start share one persistent
+compile cache through APFJAX_CACHE_DIR, so the same program compiles once per test
+run. It must be set before apfjax is imported: ``import apfjax`` applies it (and the
+XLA flags).
 """
 
 import os

@@ -364,8 +364,8 @@ def test_sharded_runs_equal_single_device(tmp_path):
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     # A compile cache of its own: every entry comes from this 4-device client (never a
-    # 1-device client's), and a program compiled here once (device 0's 1-run and 2-run
-    # chunks, the 4-run init) is read back for the next layout instead of compiled again.
+    # 1-device client's), and a program compiled here once is read back, not compiled
+    # again, by the next layout that runs it (the 4-run init of the 4- and 3-device runs).
     env["APFJAX_CACHE_DIR"] = str(tmp_path / "cache")
     script = SHARDED.format(root=ROOT, smoke=SMOKE, out=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
