@@ -117,7 +117,8 @@ def main(argv=None) -> int:
         if (what, replay.SAMPLINGS[0]) not in variants:
             continue
         rows[what] = {s: {"us_per_step_wall": min(walls[(what, s)]), "us_per_step_cpu": min(cpus[(what, s)]),
-                          "wall_us": walls[(what, s)], "cpu_us": cpus[(what, s)], "steps_per_call": variants[(what, s)][1]}
+                          "wall_us": walls[(what, s)], "cpu_us": cpus[(what, s)],
+                          "steps_per_call": variants[(what, s)][1]}
                       for s in replay.SAMPLINGS}
     res = {
         "device": provenance.device_label(), "config": args.config, "sets": args.set,
@@ -136,7 +137,8 @@ def main(argv=None) -> int:
     for what, r in rows.items():
         for clock in ("wall", "cpu"):
             a, b = r[with_][f"us_per_step_{clock}"], r[without][f"us_per_step_{clock}"]
-            lines.append(f"| {label[what]} | {clock} | {a:,.1f} | {b:,.1f} | {b - a:+,.1f} ({100 * (b / a - 1):+.1f}%) |")
+            diff = f"{b - a:+,.1f} ({100 * (b / a - 1):+.1f}%)"
+            lines.append(f"| {label[what]} | {clock} | {a:,.1f} | {b:,.1f} | {diff} |")
     print("\n".join(lines))
     path = args.json or os.path.join(RESULTS, f"replay_{provenance.device_slug(1)}.json")
     io_utils.write_json(path, res)
