@@ -90,15 +90,11 @@ def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS, chunk
 def _chunk_episodes(run_dir) -> int | None:
     import os
 
-    import yaml
+    from apfjax import rundir
 
-    path = os.path.join(str(run_dir), "config.yaml")
-    if not os.path.exists(path):
+    if not os.path.exists(os.path.join(str(run_dir), "config.yaml")):
         return None
-    with open(path) as f:
-        cfg = yaml.safe_load(f) or {}
-    value = (cfg.get("train") or {}).get("chunk_episodes")
-    return int(value) if value else None
+    return rundir.read_run_config(str(run_dir)).train.chunk_episodes
 
 
 def _fractions(text: str) -> tuple:
