@@ -112,6 +112,9 @@ def _start_pose(model: mujoco.MjModel, tip_site: int, origin_pos: np.ndarray, or
     return mjx.put_data(model, data), jnp.asarray(tip, jnp.float32)
 
 
+# Data arrays that carry over from one physics step to the next (with ``time``).
+CARRIED_FIELDS = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat")
+
 # The poses mjx.kinematics writes, all that collision detection reads.
 _POSE_FIELDS = ("xpos", "xquat", "xmat", "xipos", "ximat", "xanchor", "xaxis", "geom_xpos", "geom_xmat",
                 "site_xpos", "site_xmat")
@@ -311,9 +314,6 @@ class BaxterReach:
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, self._collided(data)
 
-    # Fields of mjx.Data that carry over from one physics step to the next.
-    _CARRIED = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat")
-
     def _dynamic(self, data, target):
         """Position servos track ``target`` for ``substeps`` physics steps.
 
@@ -329,7 +329,7 @@ class BaxterReach:
         max_move = self.joint_speed_limit * dt
         goal_ctrl = jnp.zeros(self.mj_model.nu, jnp.float32).at[self._ctrl].set(
             target, indices_are_sorted=True, unique_indices=True)
-        carried = {k: getattr(data, k) for k in self._CARRIED}
+        carried = {k: getattr(data, k) for k in ("time",) + CARRIED_FIELDS}
 
         def substep(carry, _):
             physics, setpoint, collided = carry
@@ -349,7 +349,7 @@ class BaxterReach:
             substep, (physics, start, jnp.zeros((), bool)), None, length=self.substeps
         )
         # Bring the poses and contacts up to the final qpos, and check that pose too.
-        data = data.replace(**{k: getattr(physics, k) for k in self._CARRIED})
+        data = data.replace(**{k: getattr(physics, k) for k in ("time",) + CARRIED_FIELDS})
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, collided | self._collided(data)
 

@@ -23,13 +23,11 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.baxter_reach import (
-    CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, GOALS, OBSERVATIONS, STEP_MODES, SUCCESS_RADIUS,
+    CARRIED_FIELDS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, GOALS, OBSERVATIONS, STEP_MODES,
+    SUCCESS_RADIUS,
     _choice, _origin_frame, _positive, load_model,
 )
 
-
-# MjData arrays that carry over from one physics step to the next (and ``time``).
-_CARRIED = ("qpos", "qvel", "act", "qacc_warmstart", "ctrl", "mocap_pos", "mocap_quat")
 
 
 class BaxterReachEnv(gymnasium.Env):
@@ -162,7 +160,7 @@ class BaxterReachEnv(gymnasium.Env):
         goal_ctrl[self._ctrl] = target
         setpoint = self.data.qpos[: self.model.nu].copy()
         physics = self._physics_data
-        for name in _CARRIED:
+        for name in CARRIED_FIELDS:
             getattr(physics, name)[...] = getattr(self.data, name)
         physics.time = self.data.time
         collided = False
@@ -173,7 +171,7 @@ class BaxterReachEnv(gymnasium.Env):
             self.data.qpos[:] = physics.qpos
             self._pose()
             collided |= self._collided()
-        for name in _CARRIED:
+        for name in CARRIED_FIELDS:
             getattr(self.data, name)[...] = getattr(physics, name)
         self.data.time = physics.time
         self._pose()
