@@ -341,6 +341,20 @@ class _NumpyAdam:
                      params, self.m, self.v)
 
 
+def _two_updates(agent, state, hp, seed, first_key, batch_size, obs_size, act_size):
+    """Two jitted updates in float32-exact matmuls on random batches from ``seed``, with
+    keys PRNGKey(first_key) and PRNGKey(first_key + 1). Returns (the jitted update,
+    batches, keys, (state, info) after the first, (state, info) after the second)."""
+    rng = np.random.default_rng(seed)
+    batches = [_batch(rng, batch_size, obs_size, act_size) for _ in range(2)]
+    keys = [jax.random.PRNGKey(first_key), jax.random.PRNGKey(first_key + 1)]
+    update = jax.jit(agent.update)
+    with jax.default_matmul_precision("highest"):
+        first = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, True, keys[0])
+        second = update(first[0], jax.tree.map(jnp.asarray, batches[1]), hp, True, keys[1])
+    return update, batches, keys, first, second
+
+
 def _batch(rng, batch_size, obs_size, act_size):
     return replay.Transition(
         obs=rng.normal(size=(batch_size, obs_size)).astype(np.float32),
@@ -400,13 +414,8 @@ def test_two_td3_updates_match_hand_computed_reference_with_the_delayed_actor_st
                         _tree(lambda x: x - 0.05, state.target_critics[1])),
     )
     assert not np.allclose(_np(state.critics[0])["Affine_0"]["w"], _np(state.critics[1])["Affine_0"]["w"])
-    rng = np.random.default_rng(0)
-    batches = [_batch(rng, batch_size, obs_size, act_size) for _ in range(2)]
-    keys = [jax.random.PRNGKey(10), jax.random.PRNGKey(11)]
-    update = jax.jit(agent.update)
-    with jax.default_matmul_precision("highest"):
-        s1, info1 = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, True, keys[0])
-        s2, info2 = update(s1, jax.tree.map(jnp.asarray, batches[1]), hp, True, keys[1])
+    update, batches, keys, (s1, info1), (s2, info2) = _two_updates(
+        agent, state, hp, 0, 10, batch_size, obs_size, act_size)
 
     a, tau, gamma = cfg.agent, cfg.agent.tau, cfg.agent.gamma
     actor, critics = _np(state.actor), _np(state.critics)
@@ -500,13 +509,8 @@ def test_two_sac_updates_match_hand_computed_reference_with_the_temperature_loss
     state = state._replace(target_critics=(_tree(lambda x: x + 0.05, state.target_critics[0]),
                                            _tree(lambda x: x - 0.05, state.target_critics[1])))
     assert float(jnp.exp(state.log_alpha)) == pytest.approx(0.5)
-    rng = np.random.default_rng(1)
-    batches = [_batch(rng, batch_size, obs_size, act_size) for _ in range(2)]
-    keys = [jax.random.PRNGKey(20), jax.random.PRNGKey(21)]
-    update = jax.jit(agent.update)
-    with jax.default_matmul_precision("highest"):
-        s1, info1 = update(state, jax.tree.map(jnp.asarray, batches[0]), hp, True, keys[0])
-        s2, info2 = update(s1, jax.tree.map(jnp.asarray, batches[1]), hp, True, keys[1])
+    update, batches, keys, (s1, info1), (s2, info2) = _two_updates(
+        agent, state, hp, 1, 20, batch_size, obs_size, act_size)
 
     a, tau, gamma = cfg.agent, cfg.agent.tau, cfg.agent.gamma
     actor, critics, t_critics = _np(state.actor), _np(state.critics), _np(state.target_critics)
