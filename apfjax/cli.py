@@ -3,7 +3,8 @@
   python run.py [train] [--config FILE] [--set key=value ...] [--out DIR] [--resume]
   python run.py report RUN_DIR [--clips]
   python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
-  python run.py sweep FILE [--set key=value ...] [--points 0,3] [--out DIR] [--resume]
+  python run.py sweep FILE [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K] [--out DIR] [--resume]
+  python run.py report SWEEP_DIR
   python run.py render RUN_DIR [--agent NAME] [--seed N] [--episodes K] [--out FILE]
   python run.py export RUN_DIR [--agent NAME] [--seed N] --out DIR
   python run.py config --list
@@ -216,8 +217,18 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clips", action="store_true", help="add a clip of the best and the worst seed of each agent")
 
 
-@command("report", "figures, stats.json and report.md for a run directory, or several pooled", _report_arguments)
+@command("report", "figures, stats.json and report.md for a run directory, or several pooled, or a sweep "
+                   "directory's points and comparison", _report_arguments)
 def cmd_report(args, argv) -> int:
+    from apfjax import sweep
+
+    if len(args.run_dirs) == 1 and not args.out and sweep.is_sweep_dir(args.run_dirs[0]):
+        if args.clips:
+            raise UserError(f"report --clips {args.run_dirs[0]}: a sweep directory; allowed: --clips with a run "
+                            "directory (one of its points)")
+        rows, notes = sweep.report_sweep(args.run_dirs[0], argv)
+        _sweep_summary(args.run_dirs[0], rows, notes)
+        return 0
     if len(args.run_dirs) == 1 and not args.out:
         _report_one(args.run_dirs[0])
         if args.clips:
@@ -239,7 +250,11 @@ def cmd_report(args, argv) -> int:
 # ---------------------------------------------------------------------------- sweep
 def _sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file")
-    p.add_argument("--points", default=None, help="run only these points (comma-separated numbers, e.g. 0,3)")
+    p.add_argument("--points", default=None,
+                   help="run only these points: comma-separated numbers or names, e.g. 0,3 or paper,td3")
+    p.add_argument("--part", type=int, default=None, metavar="K",
+                   help="train only part K of each of --points (points with 'parts:' in the sweep file); once "
+                        "every part of a point has finished, the parts are pooled into DIR/<point>/")
     _run_flags(p)
 
 
@@ -257,14 +272,29 @@ def cmd_sweep(args, argv) -> int:
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
-                         overrides=overrides, points=args.points, argv=argv)
+                         overrides=overrides, points=args.points, part=args.part, argv=argv)
     except Interrupted:
-        _say(f"interrupted; points keep their last checkpoints. Resume with: python run.py sweep {out}/sweep.yaml "
-             f"--out {out} --resume")
+        again = " ".join(["python run.py sweep", args.file, *(f"--set {s}" for s in args.set),
+                          *(["--points", args.points] if args.points else []),
+                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out, "--resume"])
+        _say(f"interrupted; run directories keep their last checkpoints. Resume with: {again}")
         return 130
+    _sweep_summary(out, rows, _incomplete(args.file, overrides, out))
+    return 0
+
+
+def _incomplete(file: str, overrides: dict, out: str) -> list[str]:
+    """One line per point of the sweep without a complete result in ``out``."""
+    from apfjax import sweep
+
+    return [n for n in (sweep.incomplete(p, out) for p in sweep.load_sweep(file, overrides)) if n]
+
+
+def _sweep_summary(out: str, rows: list, notes: list) -> None:
+    for note in notes:
+        print(f"incomplete: {note}")
     points = len({r["point"] for r in rows})
     print(f"done: {points} point(s) with results; comparison in {os.path.join(out, 'comparison.md')}")
-    return 0
 
 
 # ---------------------------------------------------------------------------- render, export, config

@@ -1,7 +1,7 @@
 """Pool run directories of one config that differ only in their seeds into one.
 
 ``pool([A, B], OUT)`` writes OUT/metrics.npz with the parts' seeds concatenated in
-the order given (arrays (agents, seeds_A + seeds_B, episodes)), OUT/config.yaml
+the order given (arrays (agents, seeds_A + seeds_B, episodes), compressed), OUT/config.yaml
 (the parts' config with ``train.seeds`` summed, and ``pooled_from`` naming each part
 and its seed ids), OUT/command.txt, and then the report of OUT. A run with
 ``train.seed=s, seeds=n`` holds seed ids s..s+n-1 (see ``experiment``), so parts
@@ -19,6 +19,7 @@ import yaml
 
 from apfjax import config, io_utils, provenance, rundir
 from apfjax.errors import UserError
+from apfjax.metric_names import AGENTS
 
 SEED_FIELDS = ("train.seed", "train.seeds")  # the fields pooled parts may differ in
 
@@ -81,9 +82,13 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
     return cfgs, parts
 
 
-def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -> dict:
+def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *, csv: bool = True,
+         recorded: Sequence[str] | None = None) -> dict:
     """Pool ``run_dirs`` into ``out`` (a new or empty directory) and write its report.
-    Every check runs before anything is written. Returns the report's statistics."""
+    Every check runs before anything is written. Returns the report's statistics.
+
+    ``csv``: also write metrics.csv; ``recorded``: how ``pooled_from`` names the parts
+    (default: their absolute paths; a sweep gives them relative to ``out``)."""
     import sys
 
     run_dirs = list(run_dirs)
@@ -91,16 +96,22 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -
     if os.path.isdir(out) and os.listdir(out):
         raise UserError(f"--out {out} is not empty; allowed: a new or empty directory for the pooled report")
     cfgs, parts = check_parts(run_dirs)
-    agents = parts[0]["agents"]
-    pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in io_utils.METRIC_NAMES}
+    agents = [str(a) for a in parts[0][AGENTS]]
+    # every array with a seed axis, e.g. a greedy evaluation's (agents, seeds, goals) too
+    shared = [k for k in parts[0] if k != AGENTS and all(k in m for m in parts[1:])]
+    pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in shared}
     cfg = cfgs[0].replace(**{"train.seeds": sum(c.train.seeds for c in cfgs)})
-    raw = {"pooled_from": [{"dir": os.path.abspath(d), "train.seed": c.train.seed, "train.seeds": c.train.seeds}
-                           for d, c in zip(run_dirs, cfgs)], **config.to_dict(cfg)}
+    names = [os.path.abspath(d) for d in run_dirs] if recorded is None else list(recorded)
+    raw = {"pooled_from": [{"dir": name, "train.seed": c.train.seed, "train.seeds": c.train.seeds}
+                           for name, c in zip(names, cfgs)], **config.to_dict(cfg)}
     head = (f"# {len(run_dirs)} run directories pooled, seeds concatenated in this order (pooled_from); "
             "train.seeds is their total\n")
 
     os.makedirs(out, exist_ok=True)
-    io_utils.write_metrics(out, [str(a) for a in agents], pooled, cfg.train.episodes)
+    if csv:
+        io_utils.write_metrics(out, agents, pooled, cfg.train.episodes)  # metrics.csv (and a first npz)
+    with io_utils.atomic_path(os.path.join(out, "metrics.npz")) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **{AGENTS: np.asarray(agents)}, **pooled)
     io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
     provenance.record_command(out, list(sys.argv if argv is None else argv),
                               rerun="python run.py report " + " ".join(run_dirs) + " --out NEW_DIR")

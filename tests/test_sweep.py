@@ -58,7 +58,9 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     np.testing.assert_array_equal(one["env_return"][0], half["env_return"][0])
     assert not np.array_equal(one["shaped_return"][1], half["shaped_return"][1])
 
-    assert rows == again
+    timing = ("wall_s", "devices")  # each call's own
+    assert [{k: v for k, v in r.items() if k not in timing} for r in rows] == [
+        {k: v for k, v in r.items() if k not in timing} for r in again]
     with open(tmp_path / "a" / "comparison.csv") as fh:
         table = list(csv.DictReader(fh))
     assert [(r["point"], r["agent"]) for r in table] == [
@@ -72,15 +74,17 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
 def test_the_copy_a_sweep_directory_keeps_expands_to_the_same_points(tmp_path):
     """sweep.yaml in a sweep directory has its base inline and --set merged: it gives
     the same points from anywhere, for every shipped sweep and with overrides."""
-    over = {"train.seeds": 1, "train.episodes": 4, "train.chunk_episodes": 2}
     for name in sorted(os.listdir(os.path.join(ROOT, "configs", "sweeps"))):
         path = os.path.join(ROOT, "configs", "sweeps", name)
+        over = {"train.seeds": 1, "train.episodes": 4, "train.chunk_episodes": 2}
+        over = {k: v for k, v in over.items() if k not in sweep._varied(sweep.read_sweep(path))}
         copy = tmp_path / "elsewhere" / name
         copy.parent.mkdir(exist_ok=True)
         copy.write_text(yaml.safe_dump(sweep.self_contained(path, over), sort_keys=False))
-        want = [(p.name, p.cfg) for p in sweep.load_sweep(path, over)]
-        assert [(p.name, p.cfg) for p in sweep.load_sweep(str(copy))] == want, name
-        assert all(cfg.train.seeds == 1 and cfg.train.episodes == 4 for _, cfg in want)
+        want = [(p.name, p.cfg, p.parts) for p in sweep.load_sweep(path, over)]
+        assert [(p.name, p.cfg, p.parts) for p in sweep.load_sweep(str(copy))] == want, name
+        assert all(cfg.train.episodes == 4 and cfg.train.seeds == over.get("train.seeds", cfg.train.seeds)
+                   for _, cfg, _ in want)
 
 
 def test_set_applies_to_every_point_but_not_to_a_varied_key(tmp_path):
@@ -89,8 +93,8 @@ def test_set_applies_to_every_point_but_not_to_a_varied_key(tmp_path):
     assert [(p.cfg.agent.actor_lr, p.cfg.train.seed) for p in points] == [(1e-3, 3), (1e-3, 3)]
     with pytest.raises(sweep.config.ConfigError, match=r"--set apf\.gamma_f: the sweep .* varies this key"):
         sweep.load_sweep(path, {"apf.gamma_f": 0.9})
-    assert sweep.parse_points("1,0,1", 2) == [0, 1] and sweep.parse_points(None, 2) is None
-    for bad in ("2", "a", "", "-1"):
+    assert sweep.parse_points("1,0", 2) == [0, 1] and sweep.parse_points(None, 2) is None
+    for bad in ("2", "a", "", "-1", "1,0,1"):
         with pytest.raises(sweep.UserError, match="--points"):
             sweep.parse_points(bad, 2)
 

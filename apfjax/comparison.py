@@ -1,0 +1,348 @@
+"""The comparison across a sweep's points, written into the sweep directory.
+
+- ``comparison.md``: the endpoint table (one row per point and agent pair X /
+  APF-X, in the sweep's order: the primary and secondary endpoints with their tests
+  and intervals, the failures split into never learned and collapsed, greedy
+  success, the paper's t-test, wall time and device), the final performance per
+  agent, and the points without a complete result (e.g. parts still missing);
+- ``comparison.csv`` and ``comparison.json``: one row per point and agent with the
+  same numbers;
+- ``fig_sweep.png``: each point's last-window return per agent.
+
+Every number comes from a point's ``stats.json`` (the report) and ``run_info.json``
+(timing); ``endpoint_values`` is the one place that reads the endpoint keys.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from apfjax import io_utils
+
+NA = "n/a"  # a statistic the point's report does not hold
+
+
+class PointResult(NamedTuple):
+    """A point with a complete result."""
+
+    name: str
+    overrides: dict  # the point's own settings, one column each in the CSV
+    run_dir: str  # metrics.npz and stats.json: the point's run, or its pooled parts
+    timed_dirs: list  # the run directories whose run_info.json time it (the parts, or run_dir)
+    last_window: int  # report.last_window
+    stats: dict | None  # its stats.json (None: no report)
+
+
+# ------------------------------------------------------------------------ reading the report
+def _pair_of(stats: dict, agent: str) -> tuple[int, list] | None:
+    """(index, [X, APF-X]) of the pair that ``agent`` belongs to, from stats["pairs"]."""
+    for i, pair in enumerate(stats.get("pairs") or []):
+        if agent in pair:
+            return i, list(pair)
+    return None
+
+
+def _pair_section(stats: dict, agent: str, key: str) -> dict:
+    """The pair-level entry ``key`` for the pair of ``agent``: comparisons[i][key], or the
+    top-level stats[key], which holds the first pair's; {} when neither has it."""
+    found = _pair_of(stats, agent)
+    if found is None:
+        return {}
+    i, _ = found
+    comps = stats.get("comparisons") or []
+    if i < len(comps) and isinstance(comps[i].get(key), dict):
+        return comps[i][key]
+    return stats.get(key) if i == 0 and isinstance(stats.get(key), dict) else {}
+
+
+def _get(mapping, *path):
+    for key in path:
+        if not isinstance(mapping, dict) or key not in mapping:
+            return None
+        mapping = mapping[key]
+    return mapping
+
+
+def endpoint_values(stats: dict | None, agent: str) -> dict:
+    """One agent's endpoint numbers from its point's stats.json, flat (a CSV row's
+    worth; the pair's tests repeat on both agents' rows). None where the report does
+    not hold the statistic. The keys read, each optional:
+
+    - ``primary``: ``{<agent>: {failed, out_of, rate[, ci_low, ci_high]}, fisher_p,
+      boschloo_p[, difference, ci_low, ci_high][, criterion]}``: the primary endpoint,
+      seeds failed by their success rate over the last 100 exploratory episodes
+      (< 50%), with Fisher's and Boschloo's exact tests; ``difference`` is the failure
+      rate of APF-X minus X. The pair's entries may instead be in
+      ``comparisons[i].primary``.
+    - ``log_rank``: ``{p[, <agent>: {median, ci_low, ci_high}][, criterion]}``: the
+      secondary endpoint, episodes until the 100-episode success rate first reaches
+      50% (right-censored), log-rank test (or ``comparisons[i].log_rank``).
+    - ``never_learned``, ``collapsed``: ``{<agent>: count}``: failed seeds that never
+      reached the success threshold, and that reached it and fell back.
+    - ``greedy``: ``{<agent>: {success_mean}}``: the greedy evaluation of the final
+      policies.
+    - ``ttest`` (``comparisons[i].ttest``): ``{t, p, p_n_eff}``: the paper's t-test
+      on the seed-averaged per-episode curves, and its p with the curves' effective
+      sample sizes.
+    """
+    stats = stats or {}
+    found = _pair_of(stats, agent)
+    primary = _pair_section(stats, agent, "primary")
+    log_rank = _pair_section(stats, agent, "log_rank")
+    ttest = _pair_section(stats, agent, "ttest")
+    mine = _get(stats, "primary", agent) or _get(primary, agent) or {}
+    to_50 = _get(stats, "log_rank", agent) or _get(log_rank, agent) or {}
+    return {
+        "pair": None if found is None else "/".join(found[1]),
+        "primary_failed": mine.get("failed"),
+        "primary_out_of": mine.get("out_of"),
+        "primary_rate": mine.get("rate"),
+        "primary_rate_lo": mine.get("ci_low"),
+        "primary_rate_hi": mine.get("ci_high"),
+        "fisher_p": primary.get("fisher_p"),
+        "boschloo_p": primary.get("boschloo_p"),
+        "failure_rate_diff": primary.get("difference"),
+        "failure_rate_diff_lo": primary.get("ci_low"),
+        "failure_rate_diff_hi": primary.get("ci_high"),
+        "episodes_to_50_median": to_50.get("median"),
+        "episodes_to_50_lo": to_50.get("ci_low"),
+        "episodes_to_50_hi": to_50.get("ci_high"),
+        "log_rank_p": log_rank.get("p"),
+        "never_learned": _get(stats, "never_learned", agent),
+        "collapsed": _get(stats, "collapsed", agent),
+        "greedy_success": _get(stats, "greedy", agent, "success_mean"),
+        "paper_t": ttest.get("t"),
+        "paper_p": ttest.get("p"),
+        "paper_p_n_eff": ttest.get("p_n_eff"),
+    }
+
+
+def criteria(results: list[PointResult]) -> dict:
+    """The endpoints' definitions as the reports state them (``criterion``), else the
+    study's plan."""
+    out = {
+        "primary": "a seed fails when its success rate over its last 100 exploratory episodes is below 50%; "
+                   "Fisher's and Boschloo's exact tests, two-sided",
+        "log_rank": "episodes until the 100-episode success rate first reaches 50%, right-censored at the "
+                    "run's end; log-rank test",
+    }
+    for key in out:
+        for r in results:
+            said = _get(r.stats or {}, key, "criterion")
+            if isinstance(said, str):
+                out[key] = said
+                break
+    return out
+
+
+def run_time(run_dirs) -> tuple[float | None, list[str]]:
+    """(wall seconds summed over ``run_dirs``' run_info.json, None if one lacks it; the
+    devices that ran them, each named once)."""
+    total, devices = 0.0, []
+    for d in run_dirs:
+        try:
+            with open(os.path.join(d, "run_info.json")) as fh:
+                info = json.load(fh)
+        except (OSError, ValueError):
+            total = None
+            continue
+        if total is not None:
+            total = total + float(info.get("wall_s") or 0.0) if "wall_s" in info else None
+        kinds = [s.get("device_kind") for s in info.get("segments") or []] or [info.get("device_kind")]
+        devices += [k for k in kinds if k and k not in devices]
+    return total, devices
+
+
+# ------------------------------------------------------------------------ rows
+def agent_rows(result: PointResult) -> list[dict]:
+    """One comparison row per agent of the point: last-window figures from metrics.npz,
+    the report's IQM and failures, the endpoint values, time and devices, and the
+    point's own settings."""
+    from apfjax.analysis.stats import last_window_mean
+
+    metrics = io_utils.load_metrics(result.run_dir)
+    wall, devices = run_time(result.timed_dirs)
+    out = []
+    for a, agent in enumerate(metrics["agents"]):
+        agent = str(agent)
+        last = last_window_mean(metrics["env_return"][a], result.last_window)  # (seeds,)
+        row = {
+            "point": result.name, "agent": agent, "episodes": int(metrics["env_return"].shape[-1]),
+            "seeds": int(metrics["env_return"].shape[1]),
+            "last_mean": float(last.mean()), "last_std": float(last.std()),
+            "success_last": float(last_window_mean(metrics["success"][a].astype(np.float32),
+                                                   result.last_window).mean()),
+        }
+        if result.stats is not None:
+            iqm = result.stats.get("iqm", {}).get(agent) or {}
+            row.update(iqm=iqm.get("iqm"), iqm_lo=iqm.get("ci_low"), iqm_hi=iqm.get("ci_high"),
+                       failures=result.stats.get("failures", {}).get(agent))
+            row.update(endpoint_values(result.stats, agent))
+        row.update(wall_s=wall, devices="; ".join(devices))
+        row.update(dict(result.overrides))
+        out.append(row)
+    return out
+
+
+# ------------------------------------------------------------------------ the endpoint table
+def _num(v, spec: str = ".3g") -> str:
+    return NA if v is None else format(v, spec)
+
+
+def _both(a: dict, b: dict | None, cell: Callable[[dict], str]) -> str:
+    """A per-agent cell: "X · APF-X", or one value for an agent without a pair (or n/a for both)."""
+    if b is None:
+        return cell(a)
+    x, y = cell(a), cell(b)
+    return NA if x == y == NA else f"{x} · {y}"
+
+
+def _failed(r: dict) -> str:
+    if r.get("primary_failed") is None:
+        return NA
+    text = f"{r['primary_failed']}/{r['primary_out_of'] if r.get('primary_out_of') is not None else r['seeds']}"
+    if r.get("primary_rate_lo") is not None:
+        text += f" [{100 * r['primary_rate_lo']:.0f}–{100 * r['primary_rate_hi']:.0f}%]"
+    return text
+
+
+def _interval(v, lo, hi, spec: str) -> str:
+    if v is None:
+        return NA
+    return format(v, spec) + ("" if lo is None else f" [{format(lo, spec)}, {format(hi, spec)}]")
+
+
+def _split(r: dict) -> str:
+    nl, col = r.get("never_learned"), r.get("collapsed")
+    return NA if nl is None and col is None else f"{_num(nl, 'd')}/{_num(col, 'd')}"
+
+
+def _percent(v) -> str:
+    return NA if v is None else f"{100 * v:.0f}%"
+
+
+def _paper(r: dict) -> str:
+    if r.get("paper_t") is None:
+        return NA
+    eff = "" if r.get("paper_p_n_eff") is None else f"; with n_eff p = {r['paper_p_n_eff']:.2g}"
+    return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}{eff}"
+
+
+def _wall(r: dict) -> str:
+    return NA if r.get("wall_s") is None else f"{r['wall_s']:.0f} s"
+
+
+# (header, cell(row of X, row of APF-X or None)): the endpoint table's columns, in order
+ENDPOINT_COLUMNS: list[tuple[str, Callable[[dict, dict | None], str]]] = [
+    ("point", lambda a, b: a["point"]),
+    ("agents", lambda a, b: _both(a, b, lambda r: r["agent"])),
+    ("seeds per agent", lambda a, b: str(a["seeds"])),
+    ("failed seeds (primary) [95% CI]", lambda a, b: _both(a, b, _failed)),
+    ("Fisher p", lambda a, b: _num(a.get("fisher_p"), ".2g")),
+    ("Boschloo p", lambda a, b: _num(a.get("boschloo_p"), ".2g")),
+    ("failure rate APF − X [95% CI]",
+     lambda a, b: _interval(a.get("failure_rate_diff"), a.get("failure_rate_diff_lo"), a.get("failure_rate_diff_hi"),
+                            "+.2f")),
+    ("episodes to 50% success, median [95% CI] (secondary)",
+     lambda a, b: _both(a, b, lambda r: _interval(r.get("episodes_to_50_median"), r.get("episodes_to_50_lo"),
+                                                  r.get("episodes_to_50_hi"), ".0f"))),
+    ("log-rank p", lambda a, b: _num(a.get("log_rank_p"), ".2g")),
+    ("never learned / collapsed", lambda a, b: _both(a, b, _split)),
+    ("greedy success", lambda a, b: _both(a, b, lambda r: _percent(r.get("greedy_success")))),
+    ("the paper's t-test (per-episode curves)", lambda a, b: _paper(a)),
+    ("wall time", lambda a, b: _wall(a)),
+    ("device", lambda a, b: a.get("devices") or NA),
+]
+
+
+def _pairs(rows: list[dict]) -> list[tuple[dict, dict | None]]:
+    """Each point's rows as (X, APF-X) pairs, in order; an agent without a pair alone."""
+    out, used = [], set()
+    for i, r in enumerate(rows):
+        if i in used:
+            continue
+        partner = None
+        names = (r.get("pair") or "").split("/")
+        if len(names) == 2 and r["agent"] == names[0]:
+            for j in range(i + 1, len(rows)):
+                if rows[j]["point"] == r["point"] and rows[j]["agent"] == names[1]:
+                    partner = j
+                    break
+        used.add(i)
+        if partner is not None:
+            used.add(partner)
+        out.append((r, None if partner is None else rows[partner]))
+    return out
+
+
+def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
+    """The endpoint table's markdown lines."""
+    md = ["## Endpoints", "",
+          "Cells with two values give X · APF-X. Primary endpoint: " + definitions["primary"] + ". "
+          "Secondary endpoint: " + definitions["log_rank"] + ". Never learned / collapsed: failed seeds "
+          "that never reached the threshold / reached it and fell back. Greedy success: the final policies "
+          "without exploration. The paper's t-test compares the seed-averaged per-episode curves, as the paper "
+          f"does; it is not an endpoint here. {NA}: the point's report holds no such statistic. Wall time: "
+          "training, compile included (run_info.json), summed over a point's parts; points that trained in one "
+          "call each show that call's time.", "",
+          "| " + " | ".join(h for h, _ in ENDPOINT_COLUMNS) + " |", "|" + "---|" * len(ENDPOINT_COLUMNS)]
+    for a, b in _pairs(rows):
+        md.append("| " + " | ".join(cell(a, b) for _, cell in ENDPOINT_COLUMNS) + " |")
+    return md
+
+
+# ------------------------------------------------------------------------ files
+def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict | None = None) -> None:
+    """comparison.md, .csv and .json over ``rows`` (``agent_rows`` of each point), and
+    fig_sweep.png; ``notes``: one line per point without a complete result."""
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    csv_lines = [",".join(keys)] + [",".join("" if r.get(k) is None else str(r.get(k)) for k in keys) for r in rows]
+    io_utils.write_text(os.path.join(out_dir, "comparison.csv"), "\n".join(csv_lines) + "\n")
+
+    def fmt(v):
+        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+    md = ["# Sweep comparison", ""]
+    md += endpoint_table(rows, definitions or criteria([]))
+    head = ["point", "agent", "last-window return (mean ± std)", "IQM [95% CI]", "success", "failures"]
+    md += ["", "## Final performance per agent", "",
+           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        iqm = "—" if r.get("iqm") is None else f"{r['iqm']:.2f} [{fmt(r.get('iqm_lo'))}, {fmt(r.get('iqm_hi'))}]"
+        md.append(f"| {r['point']} | {r['agent']} | {r['last_mean']:.2f} ± {r['last_std']:.2f} | {iqm} | "
+                  f"{100 * r['success_last']:.0f}% | {fmt(r.get('failures'))} |")
+    if notes:
+        md += ["", "## Points without a complete result", ""] + [f"- {n}" for n in notes]
+    md += ["", "![last-window return per point](fig_sweep.png)", ""]
+    io_utils.write_text(os.path.join(out_dir, "comparison.md"), "\n".join(md))
+    io_utils.write_json(os.path.join(out_dir, "comparison.json"), rows, default=str)
+    _plot(out_dir, rows)
+
+
+def _plot(out_dir: str, rows: list[dict]) -> None:
+    from matplotlib.figure import Figure
+
+    points = list(dict.fromkeys(r["point"] for r in rows))
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    fig = Figure(figsize=(max(5, 1.2 * len(points) + 2), 3.6), layout="constrained")
+    ax = fig.add_subplot()
+    width = 0.8 / max(len(agents), 1)
+    for j, agent in enumerate(agents):
+        sel = {r["point"]: r for r in rows if r["agent"] == agent}
+        x = np.arange(len(points)) + (j - (len(agents) - 1) / 2) * width
+        y = [sel[p]["last_mean"] if p in sel else np.nan for p in points]
+        e = [sel[p]["last_std"] if p in sel else 0 for p in points]
+        ax.errorbar(x, y, yerr=e, fmt="o", capsize=3, label=agent, color=f"C{j}")
+    ax.set_xticks(np.arange(len(points)), points, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("mean env return, last window")
+    if agents:
+        ax.legend()
+    ax.grid(alpha=0.3)
+    with io_utils.atomic_path(os.path.join(out_dir, "fig_sweep.png")) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
