@@ -326,6 +326,10 @@ def _refusal_cases(root, base_dir):
     sweep_unknown.write_text(f"base: {SMOKE}\npoints: [{{agent.gamma: 0.9}}]\ngird: {{}}\n")
     sweep_value = root / "sweep_value.yaml"
     sweep_value.write_text(f"base: {SMOKE}\npoints: [{{name: hot, agent.gamma: 1.5}}, {{}}]\n")
+    split = root / "sweep_split.yaml"
+    split.write_text(f"base: {SMOKE}\npoints:\n  - {{name: split, train.seeds: 4, parts: 2}}\n  - {{name: whole}}\n")
+    split_empty = root / "sweep_split_empty.yaml"  # 4 seeds in 3 parts: 2, 2 and none
+    split_empty.write_text(f"base: {SMOKE}\npoints: [{{name: split, train.seeds: 4, parts: 3}}]\n")
     new = root / "never_written"
     cfg = ["--config", SMOKE, *TINY, "--set", "train.episodes=6"]
     return {
@@ -366,6 +370,17 @@ def _refusal_cases(root, base_dir):
                                       ["--set apf.gamma_f", "varies"], [new]),
         "sweep_bad_points": (["sweep", sweep, "--points", "0,7", "--out", new], ["--points 0,7", "0..1"], [new]),
         "sweep_resume_nothing": (["sweep", sweep, "--out", empty, "--resume"], ["no sweep.yaml"], [empty]),
+        "sweep_unknown_point_name": (["sweep", split, "--points", "split,nope", "--out", new],
+                                     ["'nope' is not a point", "names: split, whole"], [new]),
+        "sweep_point_twice": (["sweep", split, "--points", "split,0", "--part", "0", "--out", new],
+                              ["point 0 (split) is given twice"], [new]),
+        "sweep_part_of_a_whole_point": (["sweep", split, "--points", "split,whole", "--part", "0", "--out", new],
+                                        ["--part 0: sweep point 1 (whole) is not split", "points with parts: split"],
+                                        [new]),
+        "sweep_part_out_of_range": (["sweep", split, "--points", "split", "--part", "2", "--out", new],
+                                    ["has 2 parts; allowed: --part 0..1"], [new]),
+        "sweep_part_without_seeds": (["sweep", split_empty, "--out", new],
+                                     ["point 0 (split): parts: 3 leaves the last part without seeds"], [new]),
     }
 
 
@@ -390,7 +405,8 @@ def refusals(root, base):
     "config_missing", "bad_value", "unknown_key", "set_without_equals", "unknown_flag", "out_is_a_file",
     "out_is_read_only", "report_without_metrics", "report_corrupt_metrics", "pool_without_out",
     "sweep_missing_file", "sweep_malformed", "sweep_unknown_key", "sweep_bad_point_value",
-    "sweep_set_of_a_varied_key", "sweep_bad_points", "sweep_resume_nothing"])
+    "sweep_set_of_a_varied_key", "sweep_bad_points", "sweep_resume_nothing", "sweep_unknown_point_name",
+    "sweep_point_twice", "sweep_part_of_a_whole_point", "sweep_part_out_of_range", "sweep_part_without_seeds"])
 def test_refusal_is_one_line_and_writes_nothing(refusals, name):
     cases, procs, before, after = refusals
     if name not in cases:
@@ -477,27 +493,51 @@ def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
 
 
 # ------------------------------------------------------------------------ pooling
-def test_pooling_two_runs_equals_one_run_of_their_seeds(base, root):
-    """Two 2-seed runs (seed ids 0-1 and 2-3) pooled give the 4-seed run's numbers and
-    statistics. XLA:CPU may round an 8-run batch differently in the last bit from a
-    4-run one, so the 4-seed run is spread over 2 (host) devices: every run computes
-    in a batch of 4, as in the parts."""
+@pytest.fixture(scope="module")
+def seed_ranges(base, root):
+    """Runs of one config over seed ids 0-1, 2-3 and 0-3, the first two pooled by hand,
+    and a sweep whose point ``split`` has those 4 seeds in 2 parts, one command each,
+    plus a point ``own`` with its own config file; all in one process with two host
+    devices. XLA:CPU may round an 8-run batch differently in the last bit from a 4-run
+    one, so the 4-seed run is spread over the 2 devices and the rest runs on one:
+    every run computes in a batch of 4, as in the parts."""
     exp = root / "ten.yaml"
     exp.write_text(f"extends: {SMOKE}\ntrain:\n  episodes: 1e+1\n")  # a number, also in a YAML file
+    (root / "ten_lr.yaml").write_text(f"extends: {exp}\nagent:\n  actor_lr: 0.001\n")  # vmappable: same program
+    study = root / "study.yaml"
+    study.write_text(f"base: {exp}\nseed: 0\npoints:\n  - {{name: split, train.seeds: 4, parts: 2}}\n"
+                     "  - {name: own, config: ten_lr.yaml}\n")
     common = ["--config", exp, "--quiet", "--no-report"]
     env = dict(os.environ, XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"))
-    a, b, four = root / "seeds0-1", root / "seeds2-3", root / "seeds0-3"
-    pooled, dest = root / "pooled", root / "pool_refused"
+    d = {name: root / name for name in ("seeds0-1", "seeds2-3", "seeds0-3", "pooled", "pool_refused", "study",
+                                        "study_part0", "study_refused", "study_part1")}
+    part = lambda k: ["sweep", study, "--points", "split", "--part", k, "--devices", "1", "--out", d["study"], "--quiet"]
     procs = cli_steps(
         root / "pooling_output",
-        [*common, "--devices", "1", "--out", a],
-        [*common, "--devices", "1", "--set", "train.seed=2", "--out", b],
-        [*common, "--devices", "2", "--set", "train.seeds=4", "--out", four],
-        ["report", a, b, "--out", pooled],
-        ["report", four],
-        ["report", a, four, "--out", dest],
-        ["report", a, base[0], "--out", dest],
+        [*common, "--devices", "1", "--out", d["seeds0-1"]],
+        [*common, "--devices", "1", "--set", "train.seed=2", "--out", d["seeds2-3"]],
+        [*common, "--devices", "2", "--set", "train.seeds=4", "--out", d["seeds0-3"]],
+        ["report", d["seeds0-1"], d["seeds2-3"], "--out", d["pooled"]],
+        ["report", d["seeds0-3"]],
+        ["report", d["seeds0-1"], d["seeds0-3"], "--out", d["pool_refused"]],
+        ["report", d["seeds0-1"], base[0], "--out", d["pool_refused"]],
+        part(0),
+        ("copy", d["study"], d["study_part0"]),
+        part(0),  # refused: it has results
+        ("copy", d["study"], d["study_refused"]),
+        part(1),  # the last part: pooled
+        ("copy", d["study"], d["study_part1"]),
+        ["sweep", study, "--points", "own", "--devices", "1", "--out", d["study"], "--quiet"],
+        ["report", d["study"]],
         env=env)
+    return d, procs
+
+
+def test_pooling_two_runs_equals_one_run_of_their_seeds(seed_ranges):
+    """Two 2-seed runs (seed ids 0-1 and 2-3) pooled give the 4-seed run's numbers and
+    statistics."""
+    d, procs = seed_ranges
+    a, b, four, pooled, dest = d["seeds0-1"], d["seeds2-3"], d["seeds0-3"], d["pooled"], d["pool_refused"]
     for proc in procs[:5]:
         ok(proc)
     got = metrics(pooled)
@@ -509,9 +549,61 @@ def test_pooling_two_runs_equals_one_run_of_their_seeds(base, root):
     assert [(p["dir"], p["train.seed"], p["train.seeds"]) for p in cfg.pop("pooled_from")] == [
         (str(a), 0, 2), (str(b), 2, 2)]
     assert cfg == yaml.safe_load((four / "config.yaml").read_text())
-    for f in ("report.md", "fig_returns.png"):
+    for f in ("report.md", "fig_returns.png", "metrics.csv"):
         assert (pooled / f).exists()
 
     assert_refused(procs[5], "overlaps", "disjoint seed ranges")
     assert_refused(procs[6], "differ in", "agent.actor_lr: 0.01 -> 0.001")
     assert not dest.exists()
+
+
+def test_sweep_parts_hold_their_seeds_and_pool_when_the_last_one_ends(seed_ranges):
+    """`sweep --points split --part K`: part K holds seed ids 2K, 2K+1 (the runs of those
+    seeds, bitwise), the comparison names the missing part until the last one ends,
+    that command pools the parts into split/ (as pooling by hand does), and `report` on
+    the sweep directory keeps a current pooling. A point named by name trains its own
+    config file."""
+    d, procs = seed_ranges
+    first, again, last, own, report = procs[7:]
+    after0, after1 = d["study_part0"], d["study_part1"]
+
+    ok(first)
+    assert sorted(p.name for p in after0.iterdir() if p.is_dir()) == ["split_part0"]
+    same(metrics(after0 / "split_part0"), metrics(d["seeds0-1"]))
+    train = yaml.safe_load((after0 / "split_part0" / "config.yaml").read_text())["train"]
+    assert (train["seed"], train["seeds"]) == (0, 2)
+    assert "--part 0" in (after0 / "split_part0" / "command.txt").read_text()
+    note = "split: part 1 of 2 missing; part 0 alone is not reported as the point"
+    assert f"- {note}" in (after0 / "comparison.md").read_text() and "- own: not run" in (after0 / "comparison.md").read_text()
+    assert f"incomplete: {note}" in first.stdout
+    assert json.loads((after0 / "comparison.json").read_text()) == []
+
+    assert_refused(again, "sweep point 0 (split) part 0 already has results")
+    assert tree(d["study_refused"]) == tree(after0)
+
+    ok(last)
+    assert "pooled the 2 parts of split" in last.stderr
+    same(metrics(after1 / "split_part1"), metrics(d["seeds2-3"]))
+    pooled = after1 / "split"
+    same(metrics(pooled), metrics(d["pooled"]))
+    assert json.loads((pooled / "stats.json").read_text()) == json.loads((d["pooled"] / "stats.json").read_text())
+    cfg = yaml.safe_load((pooled / "config.yaml").read_text())
+    assert [(p["dir"], p["train.seed"], p["train.seeds"]) for p in cfg.pop("pooled_from")] == [
+        ("../split_part0", 0, 2), ("../split_part1", 2, 2)]
+    by_hand = yaml.safe_load((d["pooled"] / "config.yaml").read_text())
+    assert cfg == {k: v for k, v in by_hand.items() if k != "pooled_from"}
+    assert not (pooled / "metrics.csv").exists()
+    rows = json.loads((after1 / "comparison.json").read_text())
+    assert [(r["point"], r["agent"], r["seeds"]) for r in rows] == [("split", "ddpg", 4), ("split", "apf_ddpg", 4)]
+    parts_wall = sum(run_info(after1 / f"split_part{k}")["wall_s"] for k in (0, 1))
+    assert rows[0]["wall_s"] == pytest.approx(parts_wall)
+
+    ok(own)
+    assert yaml.safe_load((d["study"] / "own" / "config.yaml").read_text())["agent"]["actor_lr"] == 0.001
+    assert yaml.safe_load((d["study"] / "split_part0" / "config.yaml").read_text())["agent"]["actor_lr"] == 0.01
+    ok(report)
+    assert tree(d["study"] / "split")["metrics.npz"] == tree(pooled)["metrics.npz"]  # current: not pooled again
+    rows = json.loads((d["study"] / "comparison.json").read_text())
+    assert [(r["point"], r["agent"]) for r in rows] == [
+        ("split", "ddpg"), ("split", "apf_ddpg"), ("own", "ddpg"), ("own", "apf_ddpg")]
+    assert "Points without a complete result" not in (d["study"] / "comparison.md").read_text()

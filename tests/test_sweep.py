@@ -124,3 +124,210 @@ def test_one_rule_decides_which_points_share_a_call(tmp_path):
     assert config.program_key(points[0].cfg) == config.program_key(points[7].cfg)  # the same program...
     assert config.batch_key(points[0].cfg) != config.batch_key(points[7].cfg)  # ...but other runs
     assert [p.cfg.agents for p in points[3:8]] == [("td3", "apf_td3")] * 2 + [("sac", "apf_sac")] * 2 + [("apf_ddpg",)]
+
+
+# ------------------------------------------------------------------------ parts, own configs, names
+def _parts_sweep(tmp_path, seeds=3, parts=2) -> str:
+    (tmp_path / "own.yaml").write_text(f"extends: {os.path.join(ROOT, 'configs', 'smoke.yaml')}\n"
+                                       "agent:\n  actor_lr: 0.001\n")
+    (tmp_path / "other.yaml").write_text(f"extends: {os.path.join(ROOT, 'configs', 'smoke.yaml')}\n"
+                                         "agent:\n  batch_size: 8\n")
+    path = tmp_path / "parts.yaml"
+    path.write_text(yaml.safe_dump({
+        "base": os.path.join(ROOT, "configs", "smoke.yaml"),
+        "seed": 5,
+        "set": {"train.episodes": 4, "train.chunk_episodes": 2},
+        "points": [{"name": "split", "train.seeds": seeds, "parts": parts},
+                   {"name": "own", "config": "own.yaml"},
+                   {"name": "other", "config": "other.yaml"},
+                   {"name": "plain"}],
+    }))
+    return str(path)
+
+
+def test_parts_hold_consecutive_seed_ids_and_points_may_name_their_config(tmp_path):
+    """Part K of S seeds in N parts: seed ids seed + K·ceil(S/N) onwards, the last the
+    rest; a point's own config file replaces base; a vmappable difference between two
+    config files still shares a call."""
+    points = sweep.load_sweep(_parts_sweep(tmp_path))
+    assert [(p.name, p.parts) for p in points] == [("split", 2), ("own", 1), ("other", 1), ("plain", 1)]
+    ids = [(c.train.seed, c.train.seeds) for c in (sweep.part_config(points[0], k) for k in range(2))]
+    assert ids == [(5, 2), (7, 1)]  # seed ids 5, 6 and 7
+    for seeds, parts, sizes in ((100, 3, [34, 34, 32]), (70, 2, [35, 35]), (7, 7, [1] * 7), (5, 1, [5])):
+        got = [sweep.part_range(seeds, parts, k) for k in range(parts)]
+        assert [n for _, n in got] == sizes and [f for f, _ in got] == list(np.cumsum([0] + sizes[:-1]))
+    assert points[1].cfg.agent.actor_lr == 0.001 and points[0].cfg.agent.actor_lr == 0.01
+    assert points[2].cfg.agent.batch_size == 8 and points[1].cfg.train.episodes == 4  # `set` reaches them
+    assert sweep.groups(points) == [[0], [1, 3], [2]]  # own.yaml and base differ in a learning rate only
+    units = sweep.units(points, [0, 1], None, "D")
+    assert [(u.point, u.part, u.dir, u.cfg.train.seed) for u in units] == [
+        (0, 0, os.path.join("D", "split_part0"), 5), (0, 1, os.path.join("D", "split_part1"), 7),
+        (1, None, os.path.join("D", "own"), 5)]
+    # the parts of one point train in turn, never in one call
+    assert [[(u.point, u.part) for u in b] for b in sweep._batches(units)] == [[(0, 0)], [(0, 1)], [(1, None)]]
+    assert sweep.parse_points("own,split", [p.name for p in points]) == [0, 1]
+
+    (tmp_path / "empty_part").mkdir()
+    with pytest.raises(sweep.config.ConfigError, match=r"point 0 \(split\): parts: 3 leaves the last part"):
+        sweep.load_sweep(_parts_sweep(tmp_path / "empty_part", seeds=4, parts=3))  # 2, 2 and none
+    no_base = tmp_path / "no_base.yaml"
+    no_base.write_text(yaml.safe_dump({"points": [{"name": "own", "config": "own.yaml"}]}))
+    assert sweep.load_sweep(str(no_base))[0].cfg == points[1].cfg.replace(**{"train.seed": 0, "train.episodes": 20,
+                                                                              "train.chunk_episodes": 10})
+    no_base.write_text(yaml.safe_dump({"points": [{"name": "own", "config": "own.yaml"}, {"name": "b"}]}))
+    with pytest.raises(sweep.config.ConfigError, match="unless every point names its own 'config:'"):
+        sweep.load_sweep(str(no_base))
+    clash = tmp_path / "clash.yaml"
+    clash.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"),
+                                     "points": [{"name": "a", "parts": 2}, {"name": "a_part1"}]}))
+    with pytest.raises(sweep.config.ConfigError, match="would both write the directory 'a_part1'"):
+        sweep.load_sweep(str(clash))
+
+
+def test_part_refusals_write_nothing(tmp_path):
+    path = _parts_sweep(tmp_path)
+    out = tmp_path / "out"
+    cases = {
+        r"--part 0: sweep point 1 \(own\) is not split": dict(points="split,own", part=0),
+        r"--part 2: sweep point 0 \(split\) has 2 parts; allowed: --part 0..1": dict(points="split", part=2),
+        r"--part -1": dict(points="split", part=-1),
+        r"point 0 \(split\) is given twice": dict(points="split,0", part=0),
+        "'nope' is not a point of the sweep": dict(points="nope"),
+    }
+    for message, kwargs in cases.items():
+        with pytest.raises(sweep.UserError, match=message):
+            sweep.run_sweep(path, str(out), progress=False, **kwargs)
+        assert not out.exists()
+    # a later split of a point that a sweep directory holds
+    out.mkdir()
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep.self_contained(path)))
+    other = tmp_path / "parts3.yaml"
+    other.write_text(open(path).read().replace("parts: 2", "parts: 3"))
+    before = sorted(os.listdir(out))
+    with pytest.raises(sweep.UserError, match=r"point 0 \(split\) has parts: 2 there and 3 here"):
+        sweep.run_sweep(str(other), str(out), progress=False, points="split", part=0)
+    assert sorted(os.listdir(out)) == before
+
+
+def test_the_study_file_states_its_plan_and_order():
+    path = os.path.join(ROOT, "configs", "sweeps", "study.yaml")
+    points = sweep.load_sweep(path)
+    names = [p.name for p in points]
+    assert names[:5] == ["authors_kinematic", "paper_authors_lr", "paper", "td3", "sac"]
+    assert names[-1] == "authors_dynamic" and all(n.startswith("factor_") for n in names[5:-1])
+    seeds = {p.name: (p.cfg.train.seeds, p.parts) for p in points}
+    assert seeds["authors_kinematic"] == (100, 3) and seeds["paper_authors_lr"] == (70, 2)
+    assert all(seeds[n] == (20, 1) for n in names[2:])
+    assert points[0].cfg.preset == "authors_code_kinematic_fixed" and points[-1].cfg.env.step_mode == "dynamic"
+    # each one-factor point is paper_authors_lr with some of authors_kinematic's values
+    base, authors = points[1].cfg, points[0].cfg
+    for p in points[5:-1]:
+        changed = [(k, b) for k, a, b in sweep.config.differences(base, p.cfg) if k != "train.seeds"]
+        assert changed and all(getattr(getattr(authors, k.split(".")[0]), k.split(".")[1]) == v for k, v in changed), p.name
+    plan = " ".join(sweep.read_sweep(path)["description"].split())
+    for needle in ("below 50%", "Fisher's exact test, two-sided", "Boschloo", "log-rank", "right-censored",
+                   "Significance level 0.05", "30% without APF, 10% with it", "power 0.93 at 100",
+                   "0.81 at 70", "Only the primary test of authors_kinematic is confirmatory"):
+        assert needle in plan, needle
+
+
+# ------------------------------------------------------------------------ the comparison, without training
+def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA H100 80GB HBM3") -> None:
+    """A finished run directory of ``cfg`` with random metrics, as the runner leaves it."""
+    from apfjax import config, provenance
+
+    rng = np.random.default_rng(seed)
+    shape = (len(cfg.agents), cfg.train.seeds, cfg.train.episodes)
+    arrays = {k: rng.normal(size=shape).cumsum(-1) for k in io_utils.METRIC_NAMES}  # curves that wander
+    arrays.update(success=rng.random(shape) < 0.5, collision=rng.random(shape) < 0.1,
+                  length=rng.integers(1, 30, shape), apf_updates=np.zeros(shape, int))
+    os.makedirs(run_dir)
+    io_utils.write_metrics(str(run_dir), list(cfg.agents), arrays, cfg.train.episodes)
+    io_utils.write_text(os.path.join(run_dir, "config.yaml"), config.dump(cfg))
+    segment = {"episodes": [0, cfg.train.episodes], "wall_s": wall_s, "device_kind": device}
+    provenance.write_run_info(str(run_dir), [segment], len(cfg.agents) * cfg.train.seeds, cfg.train.episodes)
+
+
+def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
+    from apfjax import comparison
+
+    cfg = sweep.config.load(os.path.join(ROOT, "configs", "smoke.yaml"), {"train.seeds": 4, "train.episodes": 6, "train.chunk_episodes": 3})
+    for k, wall in ((0, 500.0), (1, 700.0)):
+        _fake_run(tmp_path / f"p_part{k}", cfg.replace(**{"train.seeds": 2, "train.seed": 2 * k}), k, wall,
+                  "gpu:NVIDIA H100 80GB HBM3" if k == 0 else "gpu:NVIDIA H200")
+    _fake_run(tmp_path / "p", cfg, 2, 0.0)
+    stats = {
+        "pairs": [["ddpg", "apf_ddpg"]],
+        "primary": {"ddpg": {"failed": 30, "out_of": 100, "rate": 0.3}, "apf_ddpg": {"failed": 10, "out_of": 100,
+                                                                                    "rate": 0.1},
+                    "fisher_p": 0.00071, "boschloo_p": 0.00043},
+        "log_rank": {"p": 0.012},
+        "never_learned": {"ddpg": 27, "apf_ddpg": 8}, "collapsed": {"ddpg": 3, "apf_ddpg": 2},
+        "greedy": {"ddpg": {"success_mean": 0.85}, "apf_ddpg": {"success_mean": 0.9}},
+        "ttest": {"t": -19.1, "p": 5.8e-78, "p_n_eff": 0.22},
+    }
+    full = comparison.PointResult("p", {"train.seeds": 4}, str(tmp_path / "p"),
+                                  [str(tmp_path / "p_part0"), str(tmp_path / "p_part1")], 5, stats)
+    # the pair's tests may sit in comparisons[] instead of the top level
+    moved = {"pairs": stats["pairs"], "comparisons": [{"a": "ddpg", "b": "apf_ddpg",
+                                                       "primary": {"fisher_p": 0.5, "boschloo_p": 0.4}}]}
+    bare = comparison.PointResult("q", {}, str(tmp_path / "p"), [str(tmp_path / "missing")], 5, moved)
+    rows = comparison.agent_rows(full) + comparison.agent_rows(bare)
+    comparison.write_comparison(str(tmp_path), rows, ["r: part 1 of 2 missing"], comparison.criteria([full]))
+    md = (tmp_path / "comparison.md").read_text().splitlines()
+    p_row = next(line for line in md if line.startswith("| p |"))
+    assert p_row == ("| p | ddpg · apf_ddpg | 4 | 30/100 · 10/100 | 0.00071 | 0.00043 | n/a | n/a | 0.012 | "
+                     "27/3 · 8/2 | 85% · 90% | t = -19.1, p = 5.8e-78; with n_eff p = 0.22 | 1200 s | "
+                     "gpu:NVIDIA H100 80GB HBM3; gpu:NVIDIA H200 |")
+    q_row = next(line for line in md if line.startswith("| q |"))
+    assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | 0.5 | 0.4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
+    assert "- r: part 1 of 2 missing" in md
+    with open(tmp_path / "comparison.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert [(r["point"], r["agent"], r["primary_failed"], r["greedy_success"], r["fisher_p"]) for r in table] == [
+        ("p", "ddpg", "30", "0.85", "0.00071"), ("p", "apf_ddpg", "10", "0.9", "0.00071"),
+        ("q", "ddpg", "", "", "0.5"), ("q", "apf_ddpg", "", "", "0.5")]
+
+
+def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_changes(tmp_path):
+    """The pooled directory is pooling.pool of the parts (the same arrays and report as
+    pooling by hand); a current one is kept, one whose part changed is replaced."""
+    from apfjax import pooling
+
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,
+                                    "set": {"train.episodes": 6, "train.chunk_episodes": 3},
+                                    "points": [{"name": "split", "train.seeds": 3, "parts": 2}, {"name": "idle"}]}))
+    points = sweep.load_sweep(str(path))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep.self_contained(str(path))))
+    _fake_run(out / "split_part0", sweep.part_config(points[0], 0), 0, 10.0)
+    rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+    assert rows == [] and notes == ["split: part 1 of 2 missing; part 0 alone is not reported as the point",
+                                    "idle: not run"]
+    assert not (out / "split").exists()
+
+    _fake_run(out / "split_part1", sweep.part_config(points[0], 1), 1, 20.0)
+    rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+    assert notes == ["idle: not run"] and [(r["point"], r["seeds"], r["wall_s"]) for r in rows] == [
+        ("split", 3, 30.0)] * 2
+    by_hand = tmp_path / "by_hand"
+    pooling.pool([str(out / "split_part0"), str(out / "split_part1")], str(by_hand))
+    for k, v in io_utils.load_metrics(str(by_hand)).items():
+        np.testing.assert_array_equal(io_utils.load_metrics(str(out / "split"))[k], v, err_msg=k)
+    assert (out / "split" / "stats.json").read_text() == (by_hand / "stats.json").read_text()
+    assert sweep.rundir.read_run_config(str(out / "split")) == points[0].cfg
+
+    kept = (out / "split" / "metrics.npz").stat().st_mtime_ns
+    sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+    assert (out / "split" / "metrics.npz").stat().st_mtime_ns == kept  # current: not pooled again
+    import shutil
+
+    shutil.rmtree(out / "split_part1")
+    _fake_run(out / "split_part1", sweep.part_config(points[0], 1), 7, 20.0)  # the part trained again
+    sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+    pooled = io_utils.load_metrics(str(out / "split"))
+    np.testing.assert_array_equal(pooled["env_return"][:, 2:], io_utils.load_metrics(str(out / "split_part1"))["env_return"])
+    assert not [n for n in os.listdir(out) if n.startswith(".")]  # no staging directory left behind
+    assert (out / "command.txt").read_text().count("command: ") == 4
