@@ -273,11 +273,14 @@ def cmd_sweep(args, argv) -> int:
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
                          overrides=overrides, points=args.points, part=args.part, argv=argv)
-    except Interrupted:
+    except Interrupted as stop:
         again = " ".join(["python run.py sweep", args.file, *(f"--set {s}" for s in args.set),
                           *(["--points", args.points] if args.points else []),
-                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out, "--resume"])
-        _say(f"interrupted; run directories keep their last checkpoints. Resume with: {again}")
+                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out])
+        if stop.episodes_saved is None and not args.resume:
+            _say(f"interrupted before the first checkpoint of these runs. Start again with: {again}")
+        else:
+            _say(f"interrupted; run directories keep their last checkpoints. Resume with: {again} --resume")
         return 130
     _sweep_summary(out, rows, _incomplete(args.file, overrides, out))
     return 0

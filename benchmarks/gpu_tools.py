@@ -1,0 +1,234 @@
+"""Helpers of benchmarks/gpu.sh: what travels to a GPU machine and what comes back.
+
+  python benchmarks/gpu_tools.py size [--limit-mib 60]   # tracked + untracked files + .whl/: one line, exit 1 above
+  python benchmarks/gpu_tools.py probe                  # import what a study run imports; the distributions it loads
+  python benchmarks/gpu_tools.py image                  # on the GPU image, before installing: the wheels it has
+  python benchmarks/gpu_tools.py trim [--image-has A,B] # delete the wheels in .whl/ that the probe does not load
+                                                        # (and those the image has)
+  python benchmarks/gpu_tools.py state RUN_DIR          # done, unfinished or missing
+  python benchmarks/gpu_tools.py pack RUN_DIR [--best-actors]   # shrink a run directory for the trip back
+
+``pack`` leaves what a study keeps: ``metrics.npz`` compressed (every array kept),
+no ``metrics.csv`` (``metrics.npz`` holds the same numbers), and ``actors.npz`` only
+with ``--best-actors``, then holding the seed with the best last-window mean return
+of each agent (``meta.kept_seeds`` names them). Checkpoints stay; gpu.sh leaves them
+out of the archive.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MIB = 2 ** 20
+
+
+# ------------------------------------------------------------------------ size
+def _git_files(*flags: str) -> list[str]:
+    out = subprocess.run(["git", "-C", ROOT, "ls-files", "-z", *flags], capture_output=True, check=True).stdout
+    return [f for f in out.decode().split("\0") if f]
+
+
+def _bytes(paths) -> int:
+    return sum(os.path.getsize(os.path.join(ROOT, p)) for p in paths if os.path.isfile(os.path.join(ROOT, p)))
+
+
+def travel_size() -> dict:
+    """Bytes of what travels to the device: tracked files, untracked files git does
+    not ignore, and the wheels in .whl/ (carried)."""
+    wheels = os.path.join(ROOT, ".whl")
+    return {
+        "tracked": _bytes(_git_files()),
+        "untracked": _bytes(_git_files("--others", "--exclude-standard")),
+        ".whl": _bytes(os.path.relpath(os.path.join(wheels, n), ROOT) for n in os.listdir(wheels))
+        if os.path.isdir(wheels) else 0,
+    }
+
+
+def cmd_size(args) -> int:
+    sizes = travel_size()
+    total = sum(sizes.values())
+    parts = ", ".join(f"{k} {v / MIB:.1f}" for k, v in sizes.items())
+    verdict = "ok" if total <= args.limit_mib * MIB else "REFUSED: over the limit"
+    print(f"travel size {total / MIB:.1f} MiB ({parts}), limit {args.limit_mib} MiB: {verdict}")
+    return 0 if total <= args.limit_mib * MIB else 1
+
+
+# ------------------------------------------------------------------------ the import probe
+def study_distributions() -> set[str]:
+    """Normalised names of the installed distributions whose modules a study run loads:
+    the command line, the sweep, training (the env and the train step built), checkpoints,
+    pooling and the report."""
+    import importlib.metadata as md
+
+    sys.path.insert(0, ROOT)
+    import apfjax.analysis.report  # noqa: F401
+    import apfjax.checkpoint  # noqa: F401
+    import apfjax.cli  # noqa: F401
+    import apfjax.policy  # noqa: F401
+    import apfjax.pooling  # noqa: F401
+    import apfjax.runner  # noqa: F401
+    import apfjax.sweep  # noqa: F401
+    from apfjax import config, train
+
+    train.make_train(config.load(os.path.join(ROOT, "configs", "smoke.yaml")))  # imports the env and agents
+    owners = md.packages_distributions()
+    return {_norm(d) for name in list(sys.modules) for d in owners.get(name.split(".")[0], [])}
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[-_.]+", "_", name).lower()
+
+
+def cmd_probe(args) -> int:
+    try:
+        used = study_distributions()
+    except ImportError as err:
+        print(f"import probe failed: {err}", file=sys.stderr)
+        return 1
+    import jax
+
+    print(f"import probe ok on {jax.devices()}: {' '.join(sorted(used))}")
+    return 0
+
+
+def _wheels() -> list[str]:
+    folder = os.path.join(ROOT, ".whl")
+    return sorted(n for n in os.listdir(folder) if n.endswith(".whl")) if os.path.isdir(folder) else []
+
+
+def cmd_image(args) -> int:
+    """Which wheels of .whl/ the running Python has already (run it on the GPU image
+    before the wheels are installed)."""
+    import importlib.metadata as md
+
+    have = []
+    for name in _wheels():
+        try:
+            have.append(f"{_norm(name.split('-')[0])}=={md.version(name.split('-')[0])}")
+        except md.PackageNotFoundError:
+            pass
+    print("image has: " + (" ".join(have) or "none of the wheels"))
+    return 0
+
+
+def cmd_trim(args) -> int:
+    """Delete the wheels of .whl/ whose distribution the probe does not load or the
+    GPU image has (they come back with `bash benchmarks/gpu.sh wheels`)."""
+    wheels = os.path.join(ROOT, ".whl")
+    used = study_distributions() - {_norm(n.split("==")[0]) for n in (args.image_has or "").split(",") if n}
+    dropped = []
+    for name in _wheels():
+        if _norm(name.split("-")[0]) not in used:
+            dropped.append(name)
+            os.remove(os.path.join(wheels, name))
+    kept = _wheels()
+    print(f"deleted {len(dropped)} wheel(s) a study run does not import or the image has: "
+          f"{' '.join(dropped) or 'none'}")
+    print(f"kept {len(kept)}: {' '.join(n.split('-')[0] for n in kept)}")
+    return 0
+
+
+# ------------------------------------------------------------------------ run directories
+def run_state(run_dir: str) -> str:
+    """"done" (every configured episode), "unfinished" or "missing" (no metrics)."""
+    import numpy as np
+    import yaml
+
+    path = os.path.join(run_dir, "metrics.npz")
+    if not os.path.exists(path):
+        return "missing"
+    with open(os.path.join(run_dir, "config.yaml")) as fh:
+        episodes = yaml.safe_load(fh)["train"]["episodes"]
+    with np.load(path) as npz:
+        return "done" if npz["env_return"].shape[-1] >= episodes else "unfinished"
+
+
+def cmd_state(args) -> int:
+    print(run_state(args.run_dir))
+    return 0
+
+
+def pack(run_dir: str, best_actors: bool) -> list[str]:
+    """Shrink ``run_dir`` in place as the module docstring says; returns what it did."""
+    import numpy as np
+
+    sys.path.insert(0, ROOT)
+    from apfjax import io_utils
+
+    done, best = [], {}
+    path = os.path.join(run_dir, "metrics.npz")
+    if os.path.exists(path):
+        with np.load(path) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        with io_utils.atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        done.append(f"metrics.npz compressed ({os.path.getsize(path) / MIB:.2f} MiB)")
+        window = _window(run_dir)
+        last = arrays["env_return"][..., -window:].mean(-1)  # (agents, seeds)
+        best = {str(a): int(last[i].argmax()) for i, a in enumerate(arrays["agents"])}
+    csv = os.path.join(run_dir, "metrics.csv")
+    if os.path.exists(csv):
+        os.remove(csv)
+        done.append("metrics.csv removed")
+    actors = os.path.join(run_dir, "actors.npz")
+    if os.path.exists(actors) and not best_actors:
+        os.remove(actors)
+        done.append("actors.npz removed")
+    elif os.path.exists(actors) and best:
+        with np.load(actors) as npz:
+            meta = json.loads(str(npz["meta"]))
+            keep = tuple(f"{a}/{s}/" for a, s in best.items())
+            kept = {k: npz[k] for k in npz.files if k.startswith(keep)}
+        meta["kept_seeds"] = {a: [s] for a, s in best.items()}
+        with io_utils.atomic_path(actors) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, meta=np.asarray(json.dumps(meta)), **kept)
+        done.append(f"actors.npz: the best seed of each agent ({best})")
+    return done
+
+
+def _window(run_dir: str) -> int:
+    """The run's report.last_window (100 unless its config.yaml says otherwise)."""
+    import yaml
+
+    try:
+        with open(os.path.join(run_dir, "config.yaml")) as fh:
+            return int(((yaml.safe_load(fh) or {}).get("report") or {}).get("last_window", 100))
+    except OSError:
+        return 100
+
+
+def cmd_pack(args) -> int:
+    print(f"{args.run_dir}: " + "; ".join(pack(args.run_dir, args.best_actors) or ["nothing to do"]))
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="gpu_tools.py", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("size")
+    s.add_argument("--limit-mib", type=float, default=60.0)
+    s.set_defaults(run=cmd_size)
+    sub.add_parser("probe").set_defaults(run=cmd_probe)
+    sub.add_parser("image").set_defaults(run=cmd_image)
+    s = sub.add_parser("trim")
+    s.add_argument("--image-has", default="", help="comma-separated distributions the GPU image has (from `image`)")
+    s.set_defaults(run=cmd_trim)
+    s = sub.add_parser("state")
+    s.add_argument("run_dir")
+    s.set_defaults(run=cmd_state)
+    s = sub.add_parser("pack")
+    s.add_argument("run_dir")
+    s.add_argument("--best-actors", action="store_true", help="keep the best seed of each agent in actors.npz")
+    s.set_defaults(run=cmd_pack)
+    args = p.parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
