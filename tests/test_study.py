@@ -1,0 +1,91 @@
+"""What a study part brings back from the GPU machine (benchmarks/gpu_tools.py):
+compressed metrics with every array, no metrics.csv, the best actor of each agent
+only where asked, and the size check of what travels. No training: the run
+directory is written by hand."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import zipfile
+
+import numpy as np
+
+from apfjax import config, io_utils, policy
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "gpu_tools.py"))
+gpu_tools = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(gpu_tools)
+
+
+def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
+    """A finished 2-agent, 3-seed, 5-episode run with metrics.npz, metrics.csv and actors.npz."""
+    cfg = config.load(os.path.join(ROOT, "configs", "smoke.yaml"),
+                      {"train.seeds": 3, "train.episodes": 5, "train.chunk_episodes": 5,
+                       "report.last_window": last_window})
+    rng = np.random.default_rng(0)
+    shape = (2, 3, 5)
+    arrays = {k: rng.normal(size=shape) for k in io_utils.METRIC_NAMES}
+    arrays["env_return"][0, 2, -last_window:] += 50.0  # ddpg: seed 2 best over the last window only
+    arrays["env_return"][1, 1, :2] += 500.0  # apf_ddpg: seed 1 best early, ...
+    arrays["env_return"][1, 0, -last_window:] += 50.0  # ... seed 0 over the last window
+    os.makedirs(path)
+    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5)
+    io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
+    actor = {"Dense_0": {"kernel": rng.normal(size=(6, 6, 4)).astype(np.float32),
+                         "bias": rng.normal(size=(6, 4)).astype(np.float32)}}
+    policy.write(str(path), cfg, list(cfg.agents), 3, actor, 5, 6, 3)
+    with np.load(os.path.join(path, "metrics.npz")) as npz:
+        saved = {k: npz[k] for k in npz.files}
+    with np.load(os.path.join(path, "actors.npz")) as npz:
+        actors = {k: npz[k] for k in npz.files}
+    return saved, actors
+
+
+def test_pack_compresses_metrics_drops_the_csv_and_keeps_the_best_actors(tmp_path):
+    saved, actors = _run_dir(tmp_path / "run")
+    gpu_tools.pack(str(tmp_path / "run"), best_actors=True)
+    with zipfile.ZipFile(tmp_path / "run" / "metrics.npz") as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+    with np.load(tmp_path / "run" / "metrics.npz") as npz:
+        assert sorted(npz.files) == sorted(saved)
+        for k in saved:
+            np.testing.assert_array_equal(npz[k], saved[k])
+            assert npz[k].dtype == saved[k].dtype
+    assert not (tmp_path / "run" / "metrics.csv").exists()
+    with np.load(tmp_path / "run" / "actors.npz") as npz:
+        kept = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(kept.pop("meta")))
+    assert meta["kept_seeds"] == {"ddpg": [2], "apf_ddpg": [0]}  # by the last-window mean return
+    assert sorted(kept) == sorted(k for k in actors if k.startswith(("ddpg/2/", "apf_ddpg/0/")))
+    for k in kept:
+        np.testing.assert_array_equal(kept[k], actors[k])
+    np.testing.assert_array_equal(policy.load(str(tmp_path / "run"), "ddpg", 2).params["Dense_0"]["kernel"],
+                                  actors["ddpg/2/Dense_0/kernel"])
+    assert gpu_tools.run_state(str(tmp_path / "run")) == "done"
+
+    _run_dir(tmp_path / "other")
+    gpu_tools.pack(str(tmp_path / "other"), best_actors=False)
+    assert sorted(os.listdir(tmp_path / "other")) == ["config.yaml", "metrics.npz"]
+    assert gpu_tools.run_state(str(tmp_path / "missing")) == "missing"
+
+
+def test_the_size_check_counts_what_travels_and_refuses_above_the_limit(tmp_path, monkeypatch, capsys):
+    """Tracked files, untracked files git does not ignore, and .whl/ (ignored, carried)."""
+    import subprocess
+
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    files = {".gitignore": b"/.whl/\nignored.txt\n", "tracked.txt": b"t" * 1000, "untracked.txt": b"u" * 500,
+             "ignored.txt": b"i" * 300, ".whl/x-1.0-py3-none-any.whl": b"w" * 200}
+    for name, data in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_bytes(data)
+    subprocess.run(["git", "-C", str(tmp_path), "add", ".gitignore", "tracked.txt"], check=True)
+    monkeypatch.setattr(gpu_tools, "ROOT", str(tmp_path))
+    assert gpu_tools.travel_size() == {"tracked": 1000 + len(files[".gitignore"]), "untracked": 500, ".whl": 200}
+    assert gpu_tools.main(["size", "--limit-mib", "0.01"]) == 0  # 1,719 bytes
+    assert gpu_tools.main(["size", "--limit-mib", "0.001"]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[0].endswith(": ok") and "REFUSED" in lines[1]
