@@ -6,9 +6,11 @@ is always the last one. Every window is clipped to the episodes available, so a
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
+from scipy import special as _special
 from scipy import stats as _sps
 
 __all__ = [
@@ -20,8 +22,19 @@ __all__ = [
     "welch_ttest",
     "iqm",
     "iqm_bootstrap_ci",
+    "mean_bootstrap_ci",
     "count_failures",
     "fisher_failures",
+    "boschloo_failures",
+    "rate_difference_ci",
+    "first_reach",
+    "failure_anatomy",
+    "log_rank",
+    "kaplan_meier",
+    "kaplan_meier_median",
+    "fisher_pvalues_equal_n",
+    "fisher_exact_power",
+    "seeds_for_power_fisher",
     "learning_curve_auc",
     "paired_bootstrap_ci",
     "autocorrelation",
@@ -158,6 +171,21 @@ def iqm_bootstrap_ci(
     return iqm(arr), lo, hi
 
 
+def mean_bootstrap_ci(
+    x, samples: int = 2000, ci: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
+    """Mean with a percentile-bootstrap confidence interval over seeds.
+
+    x: (seeds,) per-seed scores. The same resampling as iqm_bootstrap_ci (the same
+    draws for the same seed and size). Returns (mean, lo, hi).
+    """
+    arr = check_finite("x", x).ravel()
+    _check_ci(ci)
+    boot = arr[_bootstrap_indices(arr.size, samples, seed)].mean(axis=1)
+    lo, hi = _percentile_interval(boot, ci)
+    return float(arr.mean()), lo, hi
+
+
 def _check_ci(ci) -> None:
     if not 0.0 < ci <= 1.0:
         raise ValueError(f"ci must lie in (0, 1], got {ci!r}")
@@ -195,14 +223,216 @@ def fisher_failures(failed_a: int, n_a: int, failed_b: int, n_b: int) -> dict:
     the odds ratio is scipy's sample odds ratio (failed_a·ok_b)/(ok_a·failed_b), inf
     or NaN when a cell is zero.
     """
+    _check_counts(failed_a, n_a, failed_b, n_b)
+    table = [[int(failed_a), int(n_a - failed_a)], [int(failed_b), int(n_b - failed_b)]]
+    res = _sps.fisher_exact(table, alternative="two-sided")
+    return {"odds_ratio": float(res.statistic), "p": float(res.pvalue), "table": table}
+
+
+def _check_counts(failed_a, n_a, failed_b, n_b) -> None:
     for name, v in (("failed_a", failed_a), ("n_a", n_a), ("failed_b", failed_b), ("n_b", n_b)):
         if int(v) != v or v < 0:
             raise ValueError(f"{name} must be a count >= 0, got {v!r}")
     if failed_a > n_a or failed_b > n_b:
         raise ValueError("failures cannot exceed the number of seeds")
+
+
+def boschloo_failures(failed_a: int, n_a: int, failed_b: int, n_b: int,
+                      sampling_points: int = 32) -> dict:
+    """Boschloo's exact test (two-sided) that two agents fail equally often.
+
+    Each agent's failures are a binomial draw from its n seeds; the test's statistic
+    is Fisher's one-sided p-value, and its p-value the largest probability, over the
+    common failure rate, of a statistic at least as extreme. scipy.stats.boschloo_exact
+    computes it (its two-sided p is twice the smaller one-sided p, at most 1); scipy
+    takes the binomial samples as the table's columns, so it gets the transpose of
+    ``table``. ``sampling_points`` sets the resolution of scipy's search over the
+    common rate. Returns {"p", "statistic", "table"} with ``table`` as in
+    fisher_failures (rows: agents).
+    """
+    _check_counts(failed_a, n_a, failed_b, n_b)
     table = [[int(failed_a), int(n_a - failed_a)], [int(failed_b), int(n_b - failed_b)]]
-    res = _sps.fisher_exact(table, alternative="two-sided")
-    return {"odds_ratio": float(res.statistic), "p": float(res.pvalue), "table": table}
+    res = _sps.boschloo_exact(np.array(table).T, alternative="two-sided", n=sampling_points)
+    return {"p": float(res.pvalue), "statistic": float(res.statistic), "table": table}
+
+
+def rate_difference_ci(failed_a: int, n_a: int, failed_b: int, n_b: int,
+                       ci: float = 0.95) -> tuple[float, float, float]:
+    """Difference of failure rates b - a with Newcombe's hybrid score interval.
+
+    Newcombe (1998, Statistics in Medicine 17:873, method 10) combines each rate's
+    Wilson score interval [l, u] (scipy.stats.binomtest(...).proportion_ci):
+    lo = d - sqrt((p_b - l_b)² + (u_a - p_a)²), hi = d + sqrt((u_b - p_b)² + (p_a - l_a)²),
+    d = p_b - p_a. It keeps its coverage at 20 seeds and at rates of 0 or 1, where
+    the normal (Wald) interval does not. Returns (d, lo, hi).
+    """
+    _check_counts(failed_a, n_a, failed_b, n_b)
+    _check_ci(ci)
+    if n_a < 1 or n_b < 1:
+        raise ValueError("each agent needs at least one seed")
+
+    def wilson(k, n):
+        interval = _sps.binomtest(int(k), int(n)).proportion_ci(ci, method="wilson")
+        return k / n, interval.low, interval.high
+    pa, la, ua = wilson(failed_a, n_a)
+    pb, lb, ub = wilson(failed_b, n_b)
+    d = pb - pa
+    return (float(d), float(d - math.hypot(pb - lb, ua - pa)),
+            float(d + math.hypot(ub - pb, pa - la)))
+
+
+def first_reach(x, window: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """When each seed's trailing mean first reaches `threshold`.
+
+    x: (seeds, episodes), e.g. per-episode success (0/1). The trailing mean at episode
+    t (1-based) averages episodes t - window + 1 .. t and counts only once a full
+    window exists (t >= window), so one lucky early success is not a 100% rate; the
+    window is clipped to the episodes available. Returns (episodes, reached), each
+    (seeds,): the first t whose full-window mean is >= threshold, or the run's
+    episode count where it never is (reached False: right-censored there).
+    """
+    arr = check_finite("x", x)
+    if arr.ndim != 2:
+        raise ValueError(f"x must be (seeds, episodes), got shape {arr.shape}")
+    w = min(_check_window(window), arr.shape[-1])
+    full = moving_average(arr, w)[:, w - 1:] >= threshold  # (seeds, episodes - w + 1)
+    reached = full.any(axis=1)
+    episodes = np.where(reached, full.argmax(axis=1) + w, arr.shape[-1])
+    return episodes.astype(np.int64), reached
+
+
+def failure_anatomy(x, threshold: float, last_window: int,
+                    smooth_window: int) -> dict[str, list[int]]:
+    """Seeds that fail, split into those that never learned and those that collapsed.
+
+    x: (seeds, episodes), e.g. per-episode success. A seed fails when its mean over the
+    last `last_window` episodes is strictly below `threshold` (count_failures); it
+    never learned when, in addition, no full `smooth_window` trailing mean ever
+    reached the threshold (first_reach), and collapsed when one did. Returns
+    {"failed", "never_learned", "collapsed"}: sorted seed indices, the last two
+    partitioning the first.
+    """
+    arr = check_finite("x", x)
+    _, failed = count_failures(last_window_mean(arr, last_window), threshold)
+    _, reached = first_reach(arr, smooth_window, threshold)
+    return {"failed": failed,
+            "never_learned": [i for i in failed if not reached[i]],
+            "collapsed": [i for i in failed if reached[i]]}
+
+
+def _censored(name: str, episodes, reached):
+    t = check_finite(name, episodes).ravel()
+    r = np.asarray(reached, dtype=bool).ravel()
+    if t.shape != r.shape:
+        raise ValueError(f"{name}: {t.size} times but {r.size} event flags")
+    return _sps.CensoredData.right_censored(t, ~r), int(r.sum())
+
+
+def log_rank(episodes_a, reached_a, episodes_b, reached_b) -> dict:
+    """Log-rank test (two-sided) that two agents reach the threshold equally fast.
+
+    episodes_*, reached_*: (seeds,) from first_reach (reached False = right-censored).
+    scipy.stats.logrank; its statistic z is signed: z < 0 when agent a has fewer
+    events than expected under equal curves, i.e. agent b reaches it sooner.
+    Returns {"statistic": z, "chi2": z², "p"}; all None when neither agent has an event.
+    """
+    xa, ea = _censored("episodes_a", episodes_a, reached_a)
+    xb, eb = _censored("episodes_b", episodes_b, reached_b)
+    if ea + eb == 0:
+        return {"statistic": None, "chi2": None, "p": None}
+    res = _sps.logrank(xa, xb, alternative="two-sided")
+    z = float(res.statistic)
+    return {"statistic": z, "chi2": z * z, "p": float(res.pvalue)}
+
+
+def kaplan_meier(episodes, reached) -> tuple[np.ndarray, np.ndarray]:
+    """Kaplan–Meier estimate of the fraction of seeds still short of the threshold.
+
+    episodes, reached: (seeds,) from first_reach. scipy.stats.ecdf on the right-censored
+    data. Returns (t, s): the distinct observed times (k,) and the survival function
+    just after each (k,), a step function that is 1 before t[0].
+    """
+    data, _ = _censored("episodes", episodes, reached)
+    sf = _sps.ecdf(data).sf
+    return np.asarray(sf.quantiles, dtype=np.float64), np.asarray(sf.probabilities, dtype=np.float64)
+
+
+def kaplan_meier_median(episodes, reached) -> float | None:
+    """The Kaplan–Meier median time: the first t at which the estimated fraction still
+    short of the threshold is <= 0.5; None when it stays above (not reached)."""
+    t, s = kaplan_meier(episodes, reached)
+    below = np.flatnonzero(s <= 0.5 + 1e-12)
+    return float(t[below[0]]) if below.size else None
+
+
+def _log_comb(n, k):
+    return _special.gammaln(n + 1) - _special.gammaln(k + 1) - _special.gammaln(n - k + 1)
+
+
+@functools.lru_cache(maxsize=512)
+def fisher_pvalues_equal_n(n: int) -> np.ndarray:
+    """Two-sided Fisher exact p-values of every table with n seeds per agent.
+
+    Returns an (n+1, n+1) array, read-only: entry [x_a, x_b] is scipy.stats.fisher_exact's
+    p for [[x_a, n - x_a], [x_b, n - x_b]]. Given the total k = x_a + x_b, x_a follows
+    the hypergeometric law; its p is the total probability of the x at most as likely
+    (within a relative 1e-7, as scipy). All tables of one k are done at once: the
+    log-probabilities of column k are shifted by k times a span larger than their
+    range, so one searchsorted over the flattened columns serves every k.
+    """
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    n = int(n)
+    x = np.arange(n + 1)[:, None]                     # x_a
+    k = np.arange(2 * n + 1)[None, :]                 # x_a + x_b
+    valid = (x <= k) & (k - x <= n)
+    logp = np.where(valid, _log_comb(n, x) + _log_comb(n, np.clip(k - x, 0, n))
+                    - _log_comb(2 * n, k), -np.inf)   # (n+1, 2n+1)
+    order = np.sort(logp, axis=0)
+    cum = np.vstack([np.zeros((1, 2 * n + 1)), np.cumsum(np.exp(order), axis=0)])
+    span = 4.0 * (n * math.log(4.0) + 10.0)           # log C(2n, n) <= n log 4
+    def key(v):
+        return np.maximum(v, -span / 2) + k * span
+    flat = key(order).T.ravel()
+    pos = np.searchsorted(flat, key(logp + 1e-7).T.ravel(), side="right")
+    pos = pos.reshape(2 * n + 1, n + 1).T - k * (n + 1)  # entries <= each, per column
+    p_given_k = np.take_along_axis(cum, pos, axis=0)  # (n+1, 2n+1)
+    xb = np.arange(n + 1)[None, :]
+    out = np.minimum(p_given_k[x, x + xb], 1.0)
+    out.setflags(write=False)
+    return out
+
+
+def fisher_exact_power(p_a: float, p_b: float, n: int, alpha: float = 0.05) -> float:
+    """Power of the two-sided Fisher exact test at level alpha, n seeds per agent.
+
+    Exact: the sum over every (x_a, x_b) of Binom(x_a; n, p_a)·Binom(x_b; n, p_b) where
+    Fisher's p (fisher_pvalues_equal_n) is <= alpha.
+    """
+    for name, p in (("p_a", p_a), ("p_b", p_b)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must lie in [0, 1], got {p!r}")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie in (0, 1), got {alpha!r}")
+    reject = fisher_pvalues_equal_n(n) <= alpha
+    x = np.arange(n + 1)
+    return float(_sps.binom.pmf(x, n, p_a) @ reject @ _sps.binom.pmf(x, n, p_b))
+
+
+def seeds_for_power_fisher(p_a: float, p_b: float, alpha: float = 0.05, power: float = 0.8,
+                           n_max: int = 200) -> int | None:
+    """Smallest seeds per agent n at which fisher_exact_power reaches `power`.
+
+    The exact power saw-tooths in n (the test's discreteness), so every n from 2 up
+    is tried, not a bisection. None when p_a == p_b or no n <= n_max suffices.
+    """
+    _check_power(alpha, power)
+    if p_a == p_b:
+        return None
+    for n in range(2, int(n_max) + 1):
+        if fisher_exact_power(p_a, p_b, n, alpha) >= power:
+            return n
+    return None
 
 
 def learning_curve_auc(x, episodes: int | None = None) -> tuple[np.ndarray, int]:
