@@ -203,10 +203,10 @@ def _report_one(out: str, cfg=None) -> dict:
 
 
 def _print_stats(stats: dict) -> None:
-    tt, fails = stats.get("ttest") or {}, stats.get("failures") or {}
-    print(f"t-test ({tt.get('on')}): t={tt.get('t')}, p={tt.get('p')}" if tt else "t-test: unavailable")
-    print("failures: " + ", ".join(f"{a}={fails.get(a)}" for a in stats.get("agents", []) if a in fails))
-    print(f"criterion: {fails.get('criterion')}")
+    from apfjax.analysis.markdown import summary_lines
+
+    for line in summary_lines(stats):
+        print(line)
 
 
 # ---------------------------------------------------------------------------- report

@@ -163,6 +163,12 @@ class ReportConfig:
     auc_episodes: int = _f(500, low=1, doc="the early area under the learning curve averages episodes 0..auc_episodes-1")
     alpha: float = _f(0.05, low=0.0, high=1.0, low_open=True, doc="two-sided significance level of the power calculations")
     power: float = _f(0.8, low=0.0, high=1.0, low_open=True, doc="target power of the seeds-needed calculations")
+    primary_endpoint: str = _f("failure_success", choices=("failure_success", "failure_return"),
+                               doc="the report's lead statistic: failure_success, a seed fails when its last-window "
+                                   "success rate is below success_threshold (pre-registered); failure_return, when its "
+                                   "last-window mean return is below failure_threshold")
+    success_threshold: float = _f(0.5, low=0.0, high=1.0, doc="success rate a seed must reach: below it over the last "
+                                  "window is a failure; its first full smooth window at or above it ends the time to success")
 
 
 SECTIONS = {

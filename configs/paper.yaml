@@ -55,6 +55,8 @@ report:
   smooth_window: 100
   last_window: 100
   failure_threshold: -20.0    # optimum is about -3; a stuck or colliding run is below -50
+  primary_endpoint: failure_success   # our choice, fixed before the study: failures by last-100 success rate
+  success_threshold: 0.5      # our choice: a seed that succeeds in under half its last 100 episodes fails
   ttest_on: raw
   bootstrap_samples: 2000
   ci: 0.95

@@ -11,6 +11,7 @@ from scipy import stats as sps
 from apfjax import config as config_lib
 from apfjax import io_utils, metric_names
 from apfjax.analysis import plots, stats
+from apfjax.analysis.markdown import summary_lines
 from apfjax.analysis.report import (agent_pairs, compute_stats, main, render_markdown,
                                     report_settings, write_report)
 
@@ -476,6 +477,10 @@ def test_report_settings_come_from_report_config():
         report_settings({"report": {"ttest_on": "median"}})
     with pytest.raises(config_lib.ConfigError, match="report.power"):
         report_settings({"report": {"power": 1.0}})
+    with pytest.raises(config_lib.ConfigError, match="report.primary_endpoint"):
+        report_settings({"report": {"primary_endpoint": "auc"}})
+    with pytest.raises(config_lib.ConfigError, match="report.success_threshold"):
+        report_settings({"report": {"success_threshold": 1.5}})
 
 
 def test_metrics_npz_holds_the_named_arrays(tmp_path):
@@ -525,9 +530,13 @@ def test_report_pair_statistics_end_to_end(synthetic_report):
     assert p["auc_all"]["seeds_per_agent"] == stats.seeds_for_power_ttest(d)
 
     md = (tmp_path / "report.md").read_text()
-    for needle in ("Fisher's exact test", "initial positive sequence", "min(500, episodes)",
+    for needle in ("Fisher's exact test", "min(500, episodes)", "exploratory",
                    "seed index", "80% power", "noncentral t", "episodes 0–29"):
         assert needle in md, needle
+    # the per-episode n_eff p-value stays in stats.json only; IQM likewise
+    assert "n_eff" not in md and "initial positive sequence" not in md and "IQM" not in md
+    assert {"n_eff_a", "n_eff_b", "p_n_eff", "t_n_eff"} <= set(comp["ttest"])
+    assert set(st["iqm"]) == set(AGENTS)
 
 
 def test_report_generic_agents(tmp_path):
@@ -546,6 +555,10 @@ def test_report_generic_agents(tmp_path):
     alone = compute_stats(["td3", "apf_td3"], {"env_return": env[2:4]}, settings)
     assert alone["comparisons"][0] == st["comparisons"][1]
     md = (tmp_path / "report.md").read_text()
+    # no success array: the primary and secondary endpoints say why they are missing
+    assert not st["primary"]["available"] and not st["time_to_success"]["available"]
+    assert st["primary"]["pairs"][0]["boschloo"] is None and st["log_rank"]["p"] is None
+    assert "Unavailable: metrics.npz has no 'success' array." in md
     assert "APF-TD3" in md and "| SAC |" in md
     assert md.startswith("# APF-DDPG vs DDPG, APF-TD3 vs TD3, SAC: run report")
     assert "Comparison with the paper" in md  # the DDPG pair is the paper's
@@ -558,6 +571,121 @@ def test_report_cli_user_error(tmp_path, capsys):
     assert main([str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "report.last_window" in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ endpoints end to end
+
+def test_report_primary_and_secondary_endpoints(synthetic_report):
+    """The synthetic run's success flags (return above -3): DDPG seeds 0 and 2 never
+    succeed, seed 1 does; every APF-DDPG seed does. Every number is recomputed here
+    from the arrays with scipy and the stats functions."""
+    tmp_path, env_return, success, st = synthetic_report
+    pr = st["primary"]
+    assert pr["endpoint"] == "failure_success" and pr["metric"] == "success"
+    assert pr["threshold"] == 0.5 and pr["window"] == LAST and pr["out_of"] == S
+    assert pr["failed"] == {"ddpg": 2, "apf_ddpg": 0}
+    assert pr["seeds"] == {"ddpg": [0, 2], "apf_ddpg": []}
+    for i, a in enumerate(AGENTS):
+        parts = stats.failure_anatomy(success[i].astype(float), 0.5, LAST, 5)
+        assert st["never_learned"]["seeds"][a] == parts["never_learned"]
+        assert st["collapsed"]["seeds"][a] == parts["collapsed"]
+        assert st["never_learned"]["count"][a] + st["collapsed"]["count"][a] == pr["failed"][a]
+    assert st["never_learned"]["seeds"]["ddpg"] == [0, 2]
+
+    table = np.array([[2, 1], [0, 3]])
+    test = pr["pairs"][0]
+    assert test == st["comparisons"][0]["primary"]
+    assert test["fisher"]["p"] == pytest.approx(sps.fisher_exact(table).pvalue)
+    assert test["boschloo"]["p"] == pytest.approx(sps.boschloo_exact(table.T).pvalue)
+    assert st["boschloo"] == st["comparisons"][0]["boschloo"] == test["boschloo"]
+    d, lo, hi = stats.rate_difference_ci(2, S, 0, S, 0.9)
+    assert test["rate_difference"]["difference"] == pytest.approx(-2 / 3)
+    assert (test["rate_difference"]["ci_low"], test["rate_difference"]["ci_high"]) == \
+        (pytest.approx(lo), pytest.approx(hi))
+
+    # secondary: episodes to a 50% success rate over a full 5-episode window
+    tts = st["time_to_success"]
+    censored = []
+    for i, a in enumerate(AGENTS):
+        ma = np.array([[success[i, s, t - 4: t + 1].mean() for t in range(4, E)] for s in range(S)])
+        hit = ma >= 0.5
+        expect = [int(np.argmax(h)) + 5 if h.any() else E for h in hit]
+        assert tts["agents"][a]["episodes"] == expect
+        assert tts["agents"][a]["reached"] == hit.any(axis=1).tolist()
+        censored.append(sps.CensoredData.right_censored(np.array(expect), ~hit.any(axis=1)))
+    ref = sps.logrank(censored[0], censored[1])
+    lr = st["log_rank"]
+    assert lr == st["comparisons"][0]["log_rank"]
+    assert lr["statistic"] == pytest.approx(ref.statistic) and lr["p"] == pytest.approx(ref.pvalue)
+    assert lr["events"] == {"ddpg": 1, "apf_ddpg": 3} and lr["censored"] == {"ddpg": 2, "apf_ddpg": 0}
+    assert lr["median_episodes"]["ddpg"] is None  # only 1 of 3 seeds gets there
+    assert (tmp_path / "fig_time_to_success.png").stat().st_size > 0
+
+    # the seeds that did not fail: DDPG's seed 1 alone, all of APF-DDPG's
+    last = env_return[..., -LAST:].mean(axis=-1)
+    nf = st["non_failed_return"]
+    assert nf["ddpg"]["seeds"] == 1 and nf["ddpg"]["mean"] == pytest.approx(last[0, 1])
+    assert nf["apf_ddpg"]["mean"] == pytest.approx(last[1].mean())
+    assert nf["apf_ddpg"]["ci_low"] <= nf["apf_ddpg"]["mean"] <= nf["apf_ddpg"]["ci_high"]
+
+    # Welch's test on the per-seed AUC over all episodes
+    auc = env_return.mean(axis=-1)
+    welch = st["comparisons"][0]["auc"]["all"]["welch"]
+    assert welch["p"] == pytest.approx(sps.ttest_ind(auc[0], auc[1], equal_var=False).pvalue)
+
+    power = st["power"]
+    assert power == st["comparisons"][0]["power"]
+    assert power["prespecified"]["seeds_per_agent"] == 69
+    assert power["prespecified"]["rate_a"] == 0.3 and power["prespecified"]["rate_b"] == 0.1
+    assert power["prespecified"]["power_at_run_seeds"] == \
+        pytest.approx(stats.fisher_exact_power(0.3, 0.1, S))
+    assert power["post_hoc_primary"]["seeds_per_agent"] == stats.seeds_for_power_fisher(2 / 3, 0.0)
+    assert "post hoc" in power["failures"]["label"] and "post hoc" in power["auc_all"]["label"]
+
+    md = (tmp_path / "report.md").read_text()
+    order = [md.index(h) for h in ("## Primary endpoint", "## Secondary endpoint",
+                                   "## Comparison with the paper", "## Area under",
+                                   "## The paper's t-test", "## Seeds per agent")]
+    assert order == sorted(order)
+    for needle in ("Boschloo", "Newcombe", "never learned", "collapsed", "log-rank",
+                   "Kaplan–Meier", "**69 seeds per agent**", "Post hoc", "Pre-specified",
+                   "(fig_time_to_success.png)", "no full window, do not count"):
+        assert needle in md, needle
+    assert md.count("(fig_time_to_success.png)") == 1
+
+    lines = summary_lines(st)
+    assert lines[0] == ("primary (success < 50% over the last 10): ddpg 2/3 failed, apf_ddpg 0/3; "
+                        f"Fisher p = {test['fisher']['p']:.2g}, Boschloo p = {test['boschloo']['p']:.2g}")
+    assert lines[1].startswith("the paper's t-test (raw, per-episode): t = ")
+
+
+def test_report_primary_on_return_and_notes(tmp_path, capsys):
+    """report.primary_endpoint = failure_return makes the return failures the primary
+    ones; run_info.json's notes head report.md and are copied into stats.json."""
+    _synthetic_run(tmp_path)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["report"]["primary_endpoint"] = "failure_return"
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    notes = ["Computed with an earlier collision model.", "A second caveat."]
+    (tmp_path / "run_info.json").write_text(json.dumps({"episodes_done": E, "notes": notes}))
+    assert main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("primary (return < -20 over the last 10): ddpg 2/3 failed, apf_ddpg 0/3")
+    st = json.loads((tmp_path / "stats.json").read_text())
+    assert st["notes"] == notes
+    pr, fa = st["primary"], st["failures"]
+    assert pr["metric"] == "env_return" and pr["threshold"] == THRESHOLD
+    assert pr["seeds"] == fa["seeds"] and pr["failed"] == {a: fa[a] for a in AGENTS}
+    assert pr["pairs"][0]["fisher"]["p"] == pytest.approx(st["comparisons"][0]["fisher"]["p"])
+    md = (tmp_path / "report.md").read_text()
+    assert md.startswith(f"> {notes[0]}\n\n> {notes[1]}\n\n# APF-DDPG vs DDPG")
+    assert "## Primary endpoint: failed seeds by mean return over the last 10 episodes" in md
+    assert "## Failed seeds by return" not in md  # the primary section is that one
+
+    (tmp_path / "run_info.json").write_text(json.dumps({"notes": "not a list"}))
+    assert main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "'notes' must be a list of strings" in err and len(err.strip().splitlines()) == 1
 
 
 # ------------------------------------------------------------------ compaction work replay

@@ -6,11 +6,11 @@ Submodules are imported on first use: eager imports here would make
 """
 import importlib
 
-__all__ = ["markdown", "plots", "report", "stats", "work", "write_report"]
+__all__ = ["endpoints", "markdown", "plots", "report", "stats", "work", "write_report"]
 
 
 def __getattr__(name):
-    if name in ("markdown", "plots", "report", "stats", "work"):
+    if name in ("endpoints", "markdown", "plots", "report", "stats", "work"):
         return importlib.import_module(f"{__name__}.{name}")
     if name == "write_report":
         return importlib.import_module(f"{__name__}.report").write_report

@@ -1,7 +1,8 @@
 """report.md from the statistics of a run (compute_stats() output in report.py).
 
-Each statistic comes with a one-line definition above its table; the paper's numbers
-sit beside this run's for the DDPG / APF-DDPG pair.
+The report leads with the pre-registered primary endpoint, then the secondary one,
+then the other statistics. Each comes with a one-line definition above its table;
+the paper's numbers sit beside this run's for the DDPG / APF-DDPG pair.
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from typing import Mapping, Sequence
 
 from . import plots
 
-__all__ = ["PAPER", "fmt", "render_markdown"]
+__all__ = ["PAPER", "fmt", "summary_lines", "render_markdown"]
 
 # Numbers printed in the paper (20 seeds x 2000 episodes per agent).
 PAPER = {
@@ -75,10 +76,6 @@ def _title(st: Mapping) -> str:
     return f"# {', '.join(parts)}: run report"
 
 
-def _seeds(v) -> str:
-    return "none suffices (no observed effect)" if v is None else str(v)
-
-
 def _paper_section(st: Mapping) -> list[str]:
     """The paper's numbers beside this run's, for the DDPG / APF-DDPG pair only."""
     comp = next((c for c in st["comparisons"] if (c["a"], c["b"]) == PAPER["pair"]), None)
@@ -90,7 +87,7 @@ def _paper_section(st: Mapping) -> list[str]:
           "the comparison is only like for like when this run does too.", "",
           "| Statistic | This run | Paper |", "|---|---|---|"]
     note = f" — {tt['note']}" if tt.get("note") else ""
-    md.append(f"| Student's t, seed-averaged curves, {tt['on']}{_pair_label(tt)} | "
+    md.append(f"| The paper's test: Student's t, seed-averaged curves, {tt['on']}{_pair_label(tt)} | "
               f"{fmt(tt['t'], '.4g')}{note} | {PAPER['ttest']['t']} |")
     md.append(f"| p-value (two-sided) | {fmt(tt['p'])} | {PAPER['ttest']['p']:.1e} |")
     note = f" — {we['note']}" if we.get("note") else ""
@@ -98,7 +95,8 @@ def _paper_section(st: Mapping) -> list[str]:
               f"{fmt(we['t'], '.4g')}{note} | not reported |")
     md.append(f"| Welch's p | {fmt(we['p'])} | not reported |")
     for a in PAPER["pair"]:
-        md.append(f"| Failed seeds, {plots.agent_label(a)} | {fa[a]}/{n_seeds} | "
+        md.append(f"| Failed seeds (last-{fa['window']} return below {fa['threshold']:g}), "
+                  f"{plots.agent_label(a)} | {fa[a]}/{n_seeds} | "
                   f"{PAPER['failures'][a]}/{PAPER['seeds']} |")
     md += ["", "Student's t is the paper's test: it takes the episodes of the two "
            "seed-averaged curves as independent samples, so its p-value ignores how "
@@ -107,26 +105,152 @@ def _paper_section(st: Mapping) -> list[str]:
     return md
 
 
-def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str:
-    """report.md text from compute_stats() output; figures are paths relative to it."""
-    agents, n_seeds = st["agents"], st["seeds"]
-    fa, comps, label = st["failures"], st["comparisons"], plots.agent_label
-    cfg = st["settings"]
-    ci_pct = f"{cfg['ci']:.0%}"
-    md = [_title(st), "", "## Configuration", ""]
-    md += _config_lines(config, st)
-    md += [""]
-    if not comps:
-        md += [f"No comparison: {st['ttest']['note']}.", ""]
-    md += _paper_section(st)
 
-    # ---------------------------------------------------------------- failures
-    md += ["## Failures", "",
-           f"Definition: {fa['criterion']}; Fisher's exact test (two-sided) asks whether "
-           "X and APF-X fail at the same rate, from the 2×2 table of failed and other seeds; "
-           "the odds ratio is X's odds of failing over APF-X's.", "",
-           "| Agent | Failed seeds | Rate |", "|---|---|---|"]
-    for a in agents:
+# --------------------------------------------------------------------------- helpers
+
+def _pct(v, signed: bool = False) -> str:
+    return "unavailable" if v is None else format(v, "+.0%" if signed else ".0%")
+
+
+def _reading(test: Mapping, alpha: float) -> str:
+    """What the two exact tests of one pair's primary failures show, in words."""
+    fp, bp = test["fisher"]["p"], test["boschloo"]["p"]
+    d = test["rate_difference"]["difference"]
+    if fp is None or bp is None:
+        return "unavailable"
+    which = {(True, True): "both tests", (False, True): "Boschloo's test only",
+             (True, False): "Fisher's test only"}.get((fp <= alpha, bp <= alpha))
+    if which is None:
+        return f"no detectable difference at α = {alpha:g}"
+    more = "less" if d < 0 else "more"
+    return (f"{plots.agent_label(test['b'])} fails {more} often than "
+            f"{plots.agent_label(test['a'])} ({which}, α = {alpha:g})")
+
+
+def _primary_heading(pr: Mapping) -> str:
+    return f"failed seeds by {_metric_words(pr)} over the last {pr['window']} episodes"
+
+
+def _metric_words(pr: Mapping) -> str:
+    return "success rate" if pr["metric"] == "success" else "mean return"
+
+
+def summary_lines(st: Mapping) -> list[str]:
+    """The console summary of a report: the primary endpoint first, then the paper's
+    t-test, rounded (two significant digits for the primary p-values, three for t)."""
+    pr, n = st["primary"], st["seeds"]
+    op = "success" if pr["metric"] == "success" else "return"
+    thr = f"{pr['threshold']:.0%}" if pr["metric"] == "success" else f"{pr['threshold']:g}"
+    head = f"primary ({op} < {thr} over the last {pr['window']})"
+    if not pr["available"]:
+        first = f"{head}: unavailable, {pr['note']}"
+    else:
+        first = f"{head}: " + ", ".join(
+            f"{a} {pr['failed'][a]}/{n}" + (" failed" if i == 0 else "")
+            for i, a in enumerate(st["agents"]))
+        tests = [f"{t['a']} vs {t['b']}: " if len(pr["pairs"]) > 1 else "" for t in pr["pairs"]]
+        tests = [f"{lead}Fisher p = {fmt(t['fisher']['p'], '.2g')}, "
+                 f"Boschloo p = {fmt(t['boschloo']['p'], '.2g')}"
+                 for lead, t in zip(tests, pr["pairs"])]
+        first += "".join(f"; {t}" for t in tests)
+    tt = st["ttest"]
+    second = (f"the paper's t-test ({tt['on']}, per-episode): t = {fmt(tt['t'])}, "
+              f"p = {fmt(tt['p'])}" if tt.get("t") is not None else
+              f"the paper's t-test: unavailable ({tt.get('note', 'undefined')})")
+    return [first, second]
+
+
+# --------------------------------------------------------------------------- sections
+
+def _notes_banner(st: Mapping) -> list[str]:
+    md = []
+    for note in st.get("notes") or []:
+        md += [f"> {note}", ""]
+    return md
+
+
+def _primary_section(st: Mapping) -> list[str]:
+    pr, nl, co, nf = st["primary"], st["never_learned"], st["collapsed"], st["non_failed_return"]
+    label, n_seeds, cfg = plots.agent_label, st["seeds"], st["settings"]
+    md = [f"## Primary endpoint: {_primary_heading(pr)}", ""]
+    if not pr["available"]:
+        return md + [f"Unavailable: {pr['note']}.", ""]
+    ci_pct = f"{cfg['ci']:.0%}"
+    what = _metric_words(pr)
+    md += [f"Definition: {pr['definition']}; `report.primary_endpoint` = `{pr['endpoint']}`. "
+           "Fisher's exact test and Boschloo's exact test (both two-sided) ask whether X "
+           "and APF-X fail at the same rate; the interval of the difference APF-X − X in "
+           f"failure rates is Newcombe's {ci_pct} hybrid score interval. A failed seed "
+           f"*never learned* when its {what} over a full window of {nl['window']} episodes "
+           f"never reached {pr['threshold']:g} (the first {nl['window'] - 1} episodes, with "
+           "no full window, do not count), and *collapsed* when it reached it at some "
+           "episode and fell below it by the end. The last column "
+           f"is the mean last-{st['failures']['window']} environment return of the seeds "
+           f"that did not fail, with a {ci_pct} percentile-bootstrap interval over those "
+           f"seeds ({cfg['bootstrap_samples']} resamples, generator seed {cfg['seed']}).", "",
+           "| Agent | Failed seeds | Rate | Never learned | Collapsed | "
+           f"Return of the other seeds [{ci_pct} CI] |", "|---|---|---|---|---|---|"]
+    for a in st["agents"]:
+        r = nf[a]
+        ret = (f"{r['mean']:.2f} [{fmt(r['ci_low'], '.2f')}, {fmt(r['ci_high'], '.2f')}] "
+               f"({r['seeds']} seeds)" if r["mean"] is not None else r.get("note", "—"))
+        md.append(f"| {label(a)} | {pr['failed'][a]}/{n_seeds} | {pr['rate'][a]:.0%} | "
+                  f"{nl['count'][a]} | {co['count'][a]} | {ret} |")
+    if pr["pairs"]:
+        md += ["", f"| Pair | Δ failure rate, APF-X − X [{ci_pct} CI] | Fisher's p | "
+               "Boschloo's p | Reading |", "|---|---|---|---|---|"]
+        for t in pr["pairs"]:
+            rd = t["rate_difference"]
+            md.append(f"| {label(t['b'])} vs {label(t['a'])} | {_pct(rd['difference'], True)} "
+                      f"[{_pct(rd['ci_low'], True)}, {_pct(rd['ci_high'], True)}] | "
+                      f"{fmt(t['fisher']['p'])} | {fmt(t['boschloo']['p'])} | "
+                      f"{_reading(t, cfg['alpha'])} |")
+    md += [""]
+    if any(pr["seeds"][a] for a in st["agents"]):
+        md += ["Failed seed indices: " + "; ".join(
+            f"{label(a)}: {pr['seeds'][a] or 'none'}"
+            + (f" (never learned {nl['seeds'][a] or 'none'}, collapsed {co['seeds'][a] or 'none'})"
+               if pr["seeds"][a] else "")
+            for a in st["agents"]) + ".", ""]
+    return md
+
+
+def _secondary_section(st: Mapping, figures: Sequence[str]) -> list[str]:
+    tts, comps, label = st["time_to_success"], st["comparisons"], plots.agent_label
+    md = [f"## Secondary endpoint: episodes until a {tts['threshold']:.0%} success rate", ""]
+    if not tts["available"]:
+        return md + [f"Unavailable: {tts['note']}.", ""]
+    md += [f"Definition: {tts['definition']}. The log-rank test (two-sided) compares X "
+           "with APF-X; its z is negative when APF-X reaches the rate sooner. The median is "
+           "the Kaplan–Meier median: the first episode by which the estimated fraction of "
+           "seeds that have reached the rate is at least a half ('not reached' when it "
+           "stays below).", "",
+           "| Agent | Reached | Censored | Median episodes (Kaplan–Meier) |", "|---|---|---|---|"]
+    for a in st["agents"]:
+        e = tts["agents"][a]
+        med = "not reached" if e["median_episodes"] is None else f"{e['median_episodes']:.0f}"
+        md.append(f"| {label(a)} | {e['events']} | {e['censored']} | {med} |")
+    if comps:
+        md += ["", "| Pair | Log-rank z | p |", "|---|---|---|"]
+        for c in comps:
+            lr = c["log_rank"]
+            z = fmt(lr["statistic"], ".3g", lr.get("note", "unavailable"))
+            md.append(f"| {label(c['a'])} vs {label(c['b'])} | {z} | {fmt(lr['p'])} |")
+    md += [""]
+    if "fig_time_to_success.png" in figures:
+        md += ["![fig_time_to_success](fig_time_to_success.png)", ""]
+    return md
+
+
+def _return_failures_section(st: Mapping) -> list[str]:
+    """The failures by the return threshold (Fisher's test), when the primary is the other one."""
+    fa, comps, label, n_seeds = st["failures"], st["comparisons"], plots.agent_label, st["seeds"]
+    md = ["## Failed seeds by return", "",
+          f"Definition: {fa['criterion']}; Fisher's exact test (two-sided) asks whether "
+          "X and APF-X fail at the same rate, from the 2×2 table of failed and other seeds; "
+          "the odds ratio is X's odds of failing over APF-X's.", "",
+          "| Agent | Failed seeds | Rate |", "|---|---|---|"]
+    for a in st["agents"]:
         md.append(f"| {label(a)} | {fa[a]}/{n_seeds} | {fa['rate'][a]:.0%} |")
     if comps:
         md += ["", "| Pair | Fisher's p | Odds ratio |", "|---|---|---|"]
@@ -134,104 +258,141 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
             md.append(f"| {label(c['a'])} vs {label(c['b'])} | {fmt(c['fisher']['p'])} | "
                       f"{fmt(c['fisher']['odds_ratio'], missing='undefined (a zero cell)')} |")
     md += [""]
-    if any(fa["seeds"][a] for a in agents):
+    if any(fa["seeds"][a] for a in st["agents"]):
         md += ["Failed seed indices: " + "; ".join(
-            f"{label(a)}: {fa['seeds'][a] or 'none'}" for a in agents) + ".", ""]
+            f"{label(a)}: {fa['seeds'][a] or 'none'}" for a in st["agents"]) + ".", ""]
+    return md
 
-    # ---------------------------------------------------------------- AUC
+
+def _auc_section(st: Mapping) -> list[str]:
+    comps, label, cfg = st["comparisons"], plots.agent_label, st["settings"]
+    ci_pct = f"{cfg['ci']:.0%}"
     w = st["windows"]["auc"]
     early = (f"episodes 0–{w['used'] - 1}" if w["used"] == w["configured"] else
              f"here episodes 0–{w['used'] - 1}, as the run has only {st['episodes']}")
-    md += ["## Area under the learning curve", "",
-           f"Definition: a seed's AUC is its mean environment return per episode over its "
-           f"first min({w['configured']}, episodes) episodes (early: {early}) and over all "
-           f"{st['episodes']} episodes (all); the difference "
-           f"APF-X − X pairs the agents by seed index, the mean over i of AUC(APF-X, seed i) − "
-           f"AUC(X, seed i) (seed i of both agents starts from the same seed key), with a "
-           f"{ci_pct} percentile-bootstrap interval that resamples the seed indices "
-           f"({cfg['bootstrap_samples']} "
-           f"resamples, generator seed {cfg['seed']}).", "",
-           f"| Agent | AUC, episodes 0–{w['used'] - 1} (mean ± std over seeds) | "
-           "AUC, all episodes |", "|---|---|---|"]
-    for a in agents:
+    md = ["## Area under the learning curve", "",
+          f"Definition: a seed's AUC is its mean environment return per episode over all "
+          f"{st['episodes']} episodes, and, as an exploratory window, over its first "
+          f"min({w['configured']}, episodes) episodes ({early}); the difference "
+          f"APF-X − X pairs the agents by seed index, the mean over i of AUC(APF-X, seed i) − "
+          f"AUC(X, seed i) (seed i of both agents starts from the same seed key), with a "
+          f"{ci_pct} percentile-bootstrap interval that resamples the seed indices "
+          f"({cfg['bootstrap_samples']} resamples, generator seed {cfg['seed']}); Welch's "
+          "test (two-sided) compares the per-seed AUCs of the two agents.", "",
+          f"| Agent | AUC, all episodes (mean ± std over seeds) | "
+          f"AUC, episodes 0–{w['used'] - 1} (exploratory) |", "|---|---|---|"]
+    for a in st["agents"]:
         e, al = st["auc"][a]["early"], st["auc"][a]["all"]
-        md.append(f"| {label(a)} | {e['mean']:.2f} ± {e['std']:.2f} | "
-                  f"{al['mean']:.2f} ± {al['std']:.2f} |")
+        md.append(f"| {label(a)} | {al['mean']:.2f} ± {al['std']:.2f} | "
+                  f"{e['mean']:.2f} ± {e['std']:.2f} |")
     if comps:
-        md += ["", f"| Pair | Δ AUC early [{ci_pct} CI] | Δ AUC all [{ci_pct} CI] |",
-               "|---|---|---|"]
+        md += ["", f"| Pair | Δ AUC all [{ci_pct} CI] | Welch's p, AUC all | "
+               f"Δ AUC 0–{w['used'] - 1}, exploratory [{ci_pct} CI] | Welch's p, exploratory |",
+               "|---|---|---|---|---|"]
         for c in comps:
             cells = [f"{fmt(c['auc'][k]['difference'], '.2f')} "
                      f"[{fmt(c['auc'][k]['ci_low'], '.2f')}, "
-                     f"{fmt(c['auc'][k]['ci_high'], '.2f')}]" for k in ("early", "all")]
+                     f"{fmt(c['auc'][k]['ci_high'], '.2f')}] | {fmt(c['auc'][k]['welch']['p'])}"
+                     for k in ("all", "early")]
             md.append(f"| {label(c['b'])} − {label(c['a'])} | {cells[0]} | {cells[1]} |")
-    md += [""]
+    return md + [""]
 
-    # ---------------------------------------------------------------- final IQM
-    q0 = st["iqm"][agents[0]]
-    md += ["## Final performance (per-seed mean env return over the last "
-           f"{fa['window']} episodes)", "",
-           f"Definition: IQM = interquartile mean over seeds of the last-{fa['window']} "
-           f"means (25% trimmed from each end); the {q0['ci']:.0%} interval is a "
-           f"percentile bootstrap over seeds with {q0['samples']} resamples.", ""]
+
+def _final_section(st: Mapping) -> list[str]:
+    label, n_seeds, lw = plots.agent_label, st["seeds"], st["failures"]["window"]
+    md = [f"## Final performance (per-seed mean over the last {lw} episodes)", "",
+          f"Definition: each seed's mean environment return and success rate over its last "
+          f"{lw} episodes; mean and std (ddof 0) over all seeds, failed or not.", ""]
     if n_seeds < 2:
         md += [f"Only {n_seeds} seed: the bootstrap intervals and the std are degenerate, "
-               "and Welch's test and the AUC power calculations are unavailable.", ""]
-    md += ["| Agent | IQM | CI low | CI high | Mean | Std | Success rate |",
-           "|---|---|---|---|---|---|---|"]
-    for a in agents:
-        q, f = st["iqm"][a], st["final"][a]
-        sr = f.get("success_rate_last_window")
-        md.append(f"| {label(a)} | {fmt(q['iqm'], '.2f')} | "
-                  f"{fmt(q['ci_low'], '.2f')} | {fmt(q['ci_high'], '.2f')} | "
-                  f"{fmt(f['mean'], '.2f')} | {fmt(f['std'], '.2f')} | "
-                  f"{fmt(sr, '.1%')} |")
-    md += [""]
+               "and the two-sample tests and the power calculations are unavailable.", ""]
+    md += ["| Agent | Mean return | Std | Success rate |", "|---|---|---|---|"]
+    for a in st["agents"]:
+        f = st["final"][a]
+        md.append(f"| {label(a)} | {fmt(f['mean'], '.2f')} | {fmt(f['std'], '.2f')} | "
+                  f"{fmt(f.get('success_rate_last_window'), '.1%')} |")
+    return md + [""]
 
+
+def _ttest_section(st: Mapping) -> list[str]:
+    comps, label, cfg = st["comparisons"], plots.agent_label, st["settings"]
+    md = ["## The paper's t-test", "",
+          "Definition: the paper's test, Student's t between the two seed-averaged "
+          f"per-episode curves ({cfg['ttest_on']}) of X and APF-X (t < 0 when APF-X is "
+          "better), taking the n episodes of each curve as independent samples. It is "
+          "shown to compare with the paper, not as a test of X against APF-X: the seed is "
+          "the unit that varies between repeats of the experiment, and the episodes of one "
+          "learning curve are neither independent nor identically distributed, so its "
+          "p-value does not measure how far the difference exceeds the spread between "
+          "seeds. The tests above take the seed as the unit.", "",
+          "| Pair | t | p | n |", "|---|---|---|---|"]
+    for c in comps:
+        tt = c["ttest"]
+        md.append(f"| {label(c['a'])} vs {label(c['b'])} | {fmt(tt['t'], '.4g')} | "
+                  f"{fmt(tt['p'])} | {tt.get('n_per_sample', '—')} |")
+    return md + [""]
+
+
+def _seeds(v, note: str | None = None) -> str:
+    if v is not None:
+        return str(v)
+    return note or "none suffices (no observed effect)"
+
+
+def _power_section(st: Mapping) -> list[str]:
+    comps, label, cfg, n_seeds = st["comparisons"], plots.agent_label, st["settings"], st["seeds"]
+    pre = comps[0]["power"]["prespecified"]
+    md = [f"## Seeds per agent for {cfg['power']:.0%} power", "",
+          f"Pre-specified: for the paper's failure rates, {pre['rate_a']:.0%} vs "
+          f"{pre['rate_b']:.0%} ({pre['label'].split(', ', 1)[1]}), Fisher's exact test "
+          f"(two-sided, α = {cfg['alpha']:g}) reaches power {cfg['power']:g} first at "
+          f"**{_seeds(pre['seeds_per_agent'], pre.get('note'))} seeds per agent** (power "
+          f"{fmt(pre['power_at_seeds_per_agent'], '.3f')}); at this run's {n_seeds} seeds "
+          f"its power is {fmt(pre['power_at_run_seeds'], '.2f')}. The power is exact: the sum "
+          "over both agents' binomial failure counts of the tables Fisher's test rejects; "
+          "it rises in a saw-tooth with n, so the figure is the smallest n that reaches the "
+          "target.", "",
+          f"Post hoc, from this run's observed effects (estimates from {n_seeds} seed(s) per "
+          "agent, as uncertain as they are): the primary failure rates with the same exact "
+          "Fisher power; the return-threshold failure rates with the normal-approximation "
+          "two-proportion formula without continuity correction (Fleiss), which understates "
+          "the seeds Fisher's test needs; the AUCs with the two-sample t-test at the "
+          "observed Cohen's d (pooled sd), its power from the noncentral t distribution.", "",
+          "| Pair | Primary failure rates | Seeds (exact Fisher) | Return failure rates | "
+          "Seeds (normal approx.) | d, AUC all | Seeds (AUC all) | d, AUC early | "
+          "Seeds (AUC early) |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in comps:
+        p = c["power"]
+        ph, fp = p["post_hoc_primary"], p["failures"]
+        rates = (f"{ph['rate_a']:.0%} vs {ph['rate_b']:.0%}" if "rate_a" in ph else "unavailable")
+        md.append(f"| {label(c['a'])} vs {label(c['b'])} | {rates} | "
+                  f"{_seeds(ph['seeds_per_agent'], ph.get('note'))} | {fp['rate_a']:.0%} vs "
+                  f"{fp['rate_b']:.0%} | {_seeds(fp['seeds_per_agent'])} | "
+                  f"{fmt(p['auc_all']['cohens_d'])} | {_seeds(p['auc_all']['seeds_per_agent'])} | "
+                  f"{fmt(p['auc_early']['cohens_d'])} | "
+                  f"{_seeds(p['auc_early']['seeds_per_agent'])} |")
+    return md + [""]
+
+
+def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str:
+    """report.md text from compute_stats() output; figures are paths relative to it."""
+    comps = st["comparisons"]
+    md = _notes_banner(st) + [_title(st), "", "## Configuration", ""]
+    md += _config_lines(config, st) + [""]
+    if not comps:
+        md += [f"No comparison: {st['ttest']['note']}.", ""]
+    md += _primary_section(st)
+    md += _secondary_section(st, figures)
+    md += _paper_section(st)
+    if st["primary"]["endpoint"] != "failure_return":
+        md += _return_failures_section(st)
+    md += _auc_section(st)
+    md += _final_section(st)
     if comps:
-        # ------------------------------------------------------------ t-test, n_eff
-        md += ["## The paper's t-test and what its p-value is worth", "",
-               "Definition: Student's t between the two seed-averaged per-episode curves "
-               f"({cfg['ttest_on']}) of X and APF-X (t < 0 when APF-X is better), taking the "
-               "n episodes as independent; n_eff = "
-               "n / (1 + 2 Σ_k ρ_k) is each curve's effective sample size from its sample "
-               "autocorrelation ρ_k, the sum truncated by Geyer's initial positive sequence; "
-               "'p with n_eff' is Welch's t-test of the same curve means and standard "
-               "deviations counting each curve as n_eff values.", "",
-               "| Pair | t | p | n | n_eff X | n_eff APF-X | p with n_eff |",
-               "|---|---|---|---|---|---|---|"]
-        for c in comps:
-            tt = c["ttest"]
-            md.append(f"| {label(c['a'])} vs {label(c['b'])} | {fmt(tt['t'], '.4g')} | "
-                      f"{fmt(tt['p'])} | {tt.get('n_per_sample', '—')} | "
-                      f"{fmt(tt.get('n_eff_a'), '.1f')} | {fmt(tt.get('n_eff_b'), '.1f')} | "
-                      f"{fmt(tt.get('p_n_eff'))} |")
-        md += [""]
-
-        # ------------------------------------------------------------ power
-        md += [f"## Seeds per agent for {cfg['power']:.0%} power", "",
-               f"Definition: the seeds per agent at which a two-sided test at α = "
-               f"{cfg['alpha']:g} detects the observed effect with probability "
-               f"{cfg['power']:g}: for the failure rates, the normal-approximation "
-               "two-proportion formula without continuity correction (Fleiss); for the AUC, "
-               "the two-sample t-test at the observed Cohen's d (pooled sd), its power "
-               "from the noncentral t distribution, n found by search.", "",
-               "| Pair | Failure rates | Seeds (failures) | d, AUC early | Seeds (AUC early) "
-               "| d, AUC all | Seeds (AUC all) |", "|---|---|---|---|---|---|---|"]
-        for c in comps:
-            p = c["power"]
-            fp = p["failures"]
-            md.append(f"| {label(c['a'])} vs {label(c['b'])} | {fp['rate_a']:.0%} vs "
-                      f"{fp['rate_b']:.0%} | {_seeds(fp['seeds_per_agent'])} | "
-                      f"{fmt(p['auc_early']['cohens_d'], '.3g', 'unavailable')} | "
-                      f"{_seeds(p['auc_early']['seeds_per_agent'])} | "
-                      f"{fmt(p['auc_all']['cohens_d'], '.3g', 'unavailable')} | "
-                      f"{_seeds(p['auc_all']['seeds_per_agent'])} |")
-        md += ["", f"The observed effects are estimates from {n_seeds} seed(s) per agent: "
-               "the seeds needed are as uncertain as they are.", ""]
-
+        md += _ttest_section(st)
+        md += _power_section(st)
+    rest = [rel for rel in figures if rel != "fig_time_to_success.png"]
     md += ["## Figures", ""]
-    for rel in figures:
-        stem = Path(rel).stem
-        md += [f"![{stem}]({rel})", ""]
+    for rel in rest:
+        md += [f"![{Path(rel).stem}]({rel})", ""]
     return "\n".join(md).rstrip() + "\n"

@@ -7,7 +7,7 @@ when other code has already configured pyplot.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -24,6 +24,7 @@ __all__ = [
     "fig_last100",
     "fig_success",
     "fig_length",
+    "fig_time_to_success",
 ]
 
 DPI = 120
@@ -142,3 +143,34 @@ def fig_last100(env_return, agents: Sequence[str], window: int, threshold: float
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     return _save(fig, out_dir, "fig_last100")
+
+
+def fig_time_to_success(time_to_success: Mapping, agents: Sequence[str], out_dir) -> list[Path]:
+    """Kaplan–Meier curves of the secondary endpoint, one step curve per agent.
+
+    time_to_success: the report's ``time_to_success`` entry (per agent, each seed's
+    episodes until its full-window success rate first reached the threshold, and
+    whether it did). y = 1 - S(t), the estimated fraction of seeds that have reached
+    it by episode t; seeds that never do are censored at the last episode.
+    Writes fig_time_to_success.png / .pdf into out_dir and returns their paths.
+    """
+    tts = time_to_success
+    end = tts["censored_at"]
+    fig = Figure(figsize=(7.0, 4.2))
+    ax = fig.subplots()
+    for name, color in zip(agents, agent_colors(agents)):
+        entry = tts["agents"][name]
+        t, surv = stats.kaplan_meier(entry["episodes"], entry["reached"])
+        x = np.concatenate([[0.0], t, [end]])
+        y = 1.0 - np.concatenate([[1.0], surv, surv[-1:]])
+        ax.step(x, y, where="post", color=color, lw=1.5,
+                label=f"{agent_label(name)} ({entry['events']}/{len(entry['reached'])} seeds)")
+    ax.set_xlabel("Episode")
+    ax.set_ylabel("Fraction of seeds that reached it")
+    ax.set_title(f"Time to a {tts['threshold']:.0%} success rate over {tts['window']} episodes "
+                 "(Kaplan–Meier)")
+    ax.set_xlim(0, max(end, 1))
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    return _save(fig, out_dir, "fig_time_to_success")

@@ -1,8 +1,10 @@
 """Turn a training run directory into figures, stats.json and report.md.
 
 Input (OUT/): metrics.npz (``agents`` and arrays shaped (agents, seeds, episodes),
-see apfjax.metric_names) and config.yaml (the resolved config; only its ``report``
-section is read, and a missing section or file means ReportConfig's defaults).
+see apfjax.metric_names), config.yaml (the resolved config; only its ``report``
+section is read, and a missing section or file means ReportConfig's defaults) and
+run_info.json, whose optional ``notes`` (a list of strings, caveats about the run)
+head report.md and are copied into stats.json.
 
 Each agent ``X`` is compared with its APF variant ``apf_X`` when the run has both;
 an agent without a partner gets its own statistics only.
@@ -26,12 +28,13 @@ from apfjax import config as config_lib
 from apfjax import metric_names
 from apfjax.io_utils import write_text
 
-from . import plots, stats
-from .markdown import PAPER, fmt, render_markdown
+from . import endpoints, plots, stats
+from .markdown import PAPER, render_markdown, summary_lines
 
 __all__ = [
     "PAPER",
     "load_run",
+    "load_notes",
     "report_settings",
     "agent_pairs",
     "compute_stats",
@@ -81,6 +84,24 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
         if not isinstance(config, dict):
             raise ValueError(f"{cfg_path} must hold a YAML mapping")
     return agents, metrics, config
+
+
+def load_notes(run_dir) -> list[str]:
+    """The ``notes`` list of OUT/run_info.json ([] when the file or the key is absent).
+
+    Raises ValueError unless it is a list of strings.
+    """
+    path = Path(run_dir) / "run_info.json"
+    if not path.exists():
+        return []
+    try:
+        info = json.loads(path.read_text())
+    except ValueError as err:
+        raise ValueError(f"{path} is not valid JSON: {err}") from None
+    notes = info.get("notes", []) if isinstance(info, dict) else []
+    if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
+        raise ValueError(f"{path}: 'notes' must be a list of strings")
+    return list(notes)
 
 
 def report_settings(config: Mapping) -> dict:
@@ -138,25 +159,35 @@ def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict
     return out
 
 
+def _welch(x, y, what: str, **fields) -> dict:
+    """Welch's test of two agents' per-seed values (seeds,) as a stats.json entry:
+    {"t", "p", **fields}, with a ``note`` where it is undefined."""
+    out: dict[str, Any] = {"t": None, "p": None, **fields}
+    n_seeds = len(x)
+    if n_seeds < 2:
+        out["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
+    else:
+        out.update(stats.welch_ttest(x, y))
+        if not math.isfinite(out["t"]):
+            out["note"] = f"undefined: every seed of both agents has the same {what}"
+    return out
+
+
 def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.ndarray,
                 last: Mapping, auc: Mapping, failures: Mapping, settings: Mapping,
-                sw: int) -> dict:
+                sw: int, primary: Mapping, tts: Mapping) -> dict:
     """Every two-agent statistic of one (X, apf_X) pair."""
     n_seeds = env.shape[1]
     alpha, power = settings["alpha"], settings["power"]
     out: dict[str, Any] = {"a": a, "b": b}
+    out["primary"] = endpoints.primary_pair(a, b, primary, settings["ci"])
+    out["boschloo"] = out["primary"]["boschloo"]
+    out["log_rank"] = endpoints.log_rank_pair(a, b, tts)
     tt = _paper_ttest(curves, ia, ib, settings["ttest_on"], sw)
     out["ttest"] = {**tt, "a": a, "b": b}
 
-    welch: dict[str, Any] = {"t": None, "p": None, "on": "last_window_mean",
-                             "window": failures["window"], "a": a, "b": b}
-    if n_seeds < 2:
-        welch["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
-    else:
-        welch.update(stats.welch_ttest(last[a], last[b]))
-        if not math.isfinite(welch["t"]):
-            welch["note"] = "undefined: every seed of both agents has the same score"
-    out["welch"] = welch
+    out["welch"] = _welch(last[a], last[b], "score", on="last_window_mean",
+                          window=failures["window"], a=a, b=b)
 
     fisher = stats.fisher_failures(failures[a], n_seeds, failures[b], n_seeds)
     out["fisher"] = {**fisher, "alternative": "two-sided"}
@@ -169,9 +200,12 @@ def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.nd
             settings["bootstrap_samples"], settings["ci"], settings["seed"])
         out["auc"][kind] = {"episodes": auc[a][kind]["episodes"], "difference": diff,
                             "ci_low": lo, "ci_high": hi, "ci": settings["ci"],
-                            "samples": settings["bootstrap_samples"], "pairing": "seed_index"}
-        entry: dict[str, Any] = {"cohens_d": None, "seeds_per_agent": None,
-                                 "method": "two_sample_t_noncentral_t"}
+                            "samples": settings["bootstrap_samples"], "pairing": "seed_index",
+                            "exploratory": kind == "early"}
+        out["auc"][kind]["welch"] = _welch(auc[a][kind]["per_seed"], auc[b][kind]["per_seed"],
+                                           "AUC", on="per_seed_auc")
+        entry: dict[str, Any] = {"label": "post hoc: this run's Cohen's d", "cohens_d": None,
+                                 "seeds_per_agent": None, "method": "two_sample_t_noncentral_t"}
         if n_seeds < 2:
             entry["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
         else:
@@ -189,20 +223,25 @@ def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.nd
         out["power"][f"auc_{kind}"] = entry
 
     ra, rb = failures[a] / n_seeds, failures[b] / n_seeds
-    fp: dict[str, Any] = {"rate_a": ra, "rate_b": rb, "method": "two_proportion_normal_approximation",
+    fp: dict[str, Any] = {"label": "post hoc: this run's return-threshold failure rates, normal "
+                                   "approximation (it understates the seeds Fisher's exact test needs)",
+                          "rate_a": ra, "rate_b": rb, "method": "two_proportion_normal_approximation",
                           "seeds_per_agent": stats.seeds_for_power_proportions(ra, rb, alpha, power)}
     if fp["seeds_per_agent"] is None:
         fp["note"] = "equal failure rates: the observed effect is zero"
     out["power"]["failures"] = fp
+    out["power"].update(endpoints.fisher_power_entries(a, b, primary, settings, n_seeds))
     return out
 
 
 def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
-                  settings: Mapping) -> dict:
+                  settings: Mapping, notes: Sequence[str] = ()) -> dict:
     """All numbers of the report as a JSON-ready dict (NaN / undefined -> None).
 
-    metrics arrays: (agents, seeds, episodes); settings: from report_settings().
-    ``ttest`` and ``welch`` repeat the first pair's tests of ``comparisons``.
+    metrics arrays: (agents, seeds, episodes); settings: from report_settings();
+    notes: caveats about the run, copied to ``notes``. ``ttest``, ``welch``,
+    ``boschloo``, ``log_rank`` and ``power`` repeat the first pair's entries of
+    ``comparisons``; ``primary["pairs"]`` holds each pair's primary tests.
     """
     agents = list(agents)
     env = stats.check_finite("metrics.npz:env_return", metrics["env_return"])
@@ -214,6 +253,7 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
     pairs = agent_pairs(agents)
 
     out: dict[str, Any] = {
+        "notes": list(notes),
         "agents": agents,
         "seeds": n_seeds,
         "episodes": n_eps,
@@ -245,6 +285,12 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
                     out_of=n_seeds, seeds=seeds_failed, rate=rates)
     out["failures"] = failures
 
+    primary, never, collapsed = endpoints.primary_failures(agents, metrics, settings, lw, sw)
+    out["primary"], out["never_learned"], out["collapsed"] = primary, never, collapsed
+    out["non_failed_return"] = endpoints.non_failed_return(agents, last, primary, settings)
+    tts = endpoints.time_to_success(agents, metrics, settings, sw)
+    out["time_to_success"] = tts
+
     auc: dict[str, Any] = {}
     for i, a in enumerate(agents):
         auc[a] = {}
@@ -258,17 +304,22 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
     curves = (env if on == "raw" else stats.moving_average(env, sw)).mean(axis=1)
     out["comparisons"] = [
         _pair_stats(a, b, agents.index(a), agents.index(b), env, curves, last, auc,
-                    failures, settings, sw)
+                    failures, settings, sw, primary, tts)
         for a, b in pairs
     ]
+    primary["pairs"] = [c["primary"] for c in out["comparisons"]]
     if out["comparisons"]:
-        out["ttest"] = out["comparisons"][0]["ttest"]
-        out["welch"] = out["comparisons"][0]["welch"]
+        first = out["comparisons"][0]
+        for key in ("ttest", "welch", "boschloo", "log_rank", "power"):
+            out[key] = first[key]
     else:
         note = (f"needs an agent X and its APF variant {APF_PREFIX}X; this run has "
                 f"{', '.join(agents)}")
         out["ttest"] = {"t": None, "p": None, "on": on, "note": note}
         out["welch"] = {"t": None, "p": None, "on": "last_window_mean", "window": lw, "note": note}
+        out["boschloo"] = {"p": None, "note": note}
+        out["log_rank"] = {"statistic": None, "p": None, "note": note}
+        out["power"] = {"note": note}
 
     final = {}
     for i, a in enumerate(agents):
@@ -328,7 +379,7 @@ def write_report(out_dir, report_dir=None) -> dict:
     """
     agents, metrics, config = load_run(out_dir)
     settings = report_settings(config)
-    st = compute_stats(agents, metrics, settings)
+    st = compute_stats(agents, metrics, settings, load_notes(out_dir))
     dest = Path(report_dir) if report_dir is not None else Path(out_dir)
     dest.mkdir(parents=True, exist_ok=True)
 
@@ -340,6 +391,8 @@ def write_report(out_dir, report_dir=None) -> dict:
         figs += plots.fig_success(metrics["success"], agents, sw, dest)
     if "length" in metrics:
         figs += plots.fig_length(metrics["length"], agents, sw, dest)
+    if st["time_to_success"]["available"]:
+        figs += plots.fig_time_to_success(st["time_to_success"], agents, dest)
 
     _write_text(dest / "stats.json", json.dumps(st, indent=2, allow_nan=False) + "\n")
     pngs = [p.name for p in figs if p.suffix == ".png"]
@@ -359,9 +412,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as err:  # a missing file, a bad array or setting
         print(f"report: {args.run_dir}: {err}", file=sys.stderr)
         return 2
-    tt, fa = st["ttest"], st["failures"]
-    print(f"t = {fmt(tt['t'])}, p = {fmt(tt['p'])} ({tt['on']}); failures: " +
-          ", ".join(f"{a} {fa[a]}/{st['seeds']}" for a in st["agents"]))
+    for line in summary_lines(st):
+        print(line)
     print(f"wrote {Path(args.report_dir or args.run_dir) / 'report.md'}")
     return 0
 
