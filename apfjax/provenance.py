@@ -6,6 +6,7 @@ over all its segments (``run_info.json``).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import platform
 import subprocess
@@ -176,5 +177,21 @@ def run_info(segments: list[dict], runs: int, episodes_done: int) -> dict:
     return info
 
 
+def read_notes(out_dir: str) -> list:
+    """The ``notes`` of ``out_dir/run_info.json`` (caveats about the run that every
+    report shows), or [] when the file or the key is absent or unreadable."""
+    try:
+        with open(os.path.join(out_dir, "run_info.json")) as fh:
+            notes = json.load(fh).get("notes", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return notes if isinstance(notes, list) else []
+
+
 def write_run_info(out_dir: str, segments: list[dict], runs: int, episodes_done: int) -> None:
-    write_json(os.path.join(out_dir, "run_info.json"), run_info(segments, runs, episodes_done))
+    """Write ``run_info.json``; the ``notes`` already there are kept."""
+    info = run_info(segments, runs, episodes_done)
+    notes = read_notes(out_dir)
+    if notes:
+        info["notes"] = notes
+    write_json(os.path.join(out_dir, "run_info.json"), info)

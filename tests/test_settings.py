@@ -85,3 +85,18 @@ def test_env_options_are_defined_once():
     for option, values in options.ENV_OPTIONS.items():
         row = next(line for line in table.splitlines() if line.startswith(f"| env.{option} |"))
         assert all(v in row and meaning in row for v, meaning in values.items())
+
+
+def test_run_info_rewrite_keeps_the_notes(tmp_path):
+    """A caveat in run_info.json's notes survives every later rewrite of the file."""
+    from apfjax import provenance
+
+    seg = {"episodes": [0, 10], "wall_s": 1.0, "devices": ["cpu"]}
+    provenance.write_run_info(str(tmp_path), [seg], 4, 10)
+    assert "notes" not in json.loads((tmp_path / "run_info.json").read_text())
+    info = json.loads((tmp_path / "run_info.json").read_text())
+    info["notes"] = ["Computed with an earlier collision model."]
+    (tmp_path / "run_info.json").write_text(json.dumps(info))
+    provenance.write_run_info(str(tmp_path), [seg, dict(seg, episodes=[10, 20])], 4, 20)
+    again = json.loads((tmp_path / "run_info.json").read_text())
+    assert again["notes"] == info["notes"] and again["episodes_done"] == 20 and again["wall_s"] == 2.0
