@@ -46,20 +46,8 @@ def _pair_of(stats: dict, agent: str) -> tuple[int, list] | None:
     return None
 
 
-def _pair_section(stats: dict, agent: str, key: str) -> dict:
-    """The pair-level entry ``key`` for the pair of ``agent``: comparisons[i][key], or the
-    top-level stats[key], which holds the first pair's; {} when neither has it."""
-    found = _pair_of(stats, agent)
-    if found is None:
-        return {}
-    i, _ = found
-    comps = stats.get("comparisons") or []
-    if i < len(comps) and isinstance(comps[i].get(key), dict):
-        return comps[i][key]
-    return stats.get(key) if i == 0 and isinstance(stats.get(key), dict) else {}
-
-
 def _get(mapping, *path):
+    """mapping[path[0]][path[1]]...; None where a key is missing."""
     for key in path:
         if not isinstance(mapping, dict) or key not in mapping:
             return None
@@ -69,70 +57,62 @@ def _get(mapping, *path):
 
 def endpoint_values(stats: dict | None, agent: str) -> dict:
     """One agent's endpoint numbers from its point's stats.json, flat (a CSV row's
-    worth; the pair's tests repeat on both agents' rows). None where the report does
-    not hold the statistic. The keys read, each optional:
+    worth; the pair's tests repeat on both agents' rows); None where the report does
+    not hold the statistic. The keys read (``comparisons[i]`` is the agent's pair):
 
-    - ``primary``: ``{<agent>: {failed, out_of, rate[, ci_low, ci_high]}, fisher_p,
-      boschloo_p[, difference, ci_low, ci_high][, criterion]}``: the primary endpoint,
-      seeds failed by their success rate over the last 100 exploratory episodes
-      (< 50%), with Fisher's and Boschloo's exact tests; ``difference`` is the failure
-      rate of APF-X minus X. The pair's entries may instead be in
-      ``comparisons[i].primary``.
-    - ``log_rank``: ``{p[, <agent>: {median, ci_low, ci_high}][, criterion]}``: the
-      secondary endpoint, episodes until the 100-episode success rate first reaches
-      50% (right-censored), log-rank test (or ``comparisons[i].log_rank``).
-    - ``never_learned``, ``collapsed``: ``{<agent>: count}``: failed seeds that never
-      reached the success threshold, and that reached it and fell back.
-    - ``greedy``: ``{<agent>: {success_mean}}``: the greedy evaluation of the final
-      policies.
-    - ``ttest`` (``comparisons[i].ttest``): ``{t, p, p_n_eff}``: the paper's t-test
-      on the seed-averaged per-episode curves, and its p with the curves' effective
-      sample sizes.
+    - ``primary.failed.<agent>``, ``primary.out_of``: the primary endpoint's failed
+      seeds; ``comparisons[i].primary``: ``fisher.p``, ``boschloo.p`` and
+      ``rate_difference.{difference, ci_low, ci_high}`` (APF-X minus X);
+    - ``never_learned.count.<agent>``, ``collapsed.count.<agent>``: the failures that
+      never reached the threshold, and that reached it and fell back;
+    - ``time_to_success.agents.<agent>.{median_episodes, events}``: the secondary
+      endpoint (Kaplan-Meier median, seeds that reached it); ``comparisons[i].log_rank.p``;
+    - ``greedy.agents.<agent>.success_rate.{mean, ci_low, ci_high}``: the greedy
+      evaluation of the final policies;
+    - ``comparisons[i].ttest.{t, p, p_n_eff}``: the paper's t-test on the seed-averaged
+      per-episode curves, and its p with the curves' effective sample sizes.
     """
     stats = stats or {}
     found = _pair_of(stats, agent)
-    primary = _pair_section(stats, agent, "primary")
-    log_rank = _pair_section(stats, agent, "log_rank")
-    ttest = _pair_section(stats, agent, "ttest")
-    mine = _get(stats, "primary", agent) or _get(primary, agent) or {}
-    to_50 = _get(stats, "log_rank", agent) or _get(log_rank, agent) or {}
+    pair = {}
+    if found is not None and found[0] < len(stats.get("comparisons") or []):
+        pair = stats["comparisons"][found[0]]
+    greedy = _get(stats, "greedy", "agents", agent, "success_rate") or {}
     return {
         "pair": None if found is None else "/".join(found[1]),
-        "primary_failed": mine.get("failed"),
-        "primary_out_of": mine.get("out_of"),
-        "primary_rate": mine.get("rate"),
-        "primary_rate_lo": mine.get("ci_low"),
-        "primary_rate_hi": mine.get("ci_high"),
-        "fisher_p": primary.get("fisher_p"),
-        "boschloo_p": primary.get("boschloo_p"),
-        "failure_rate_diff": primary.get("difference"),
-        "failure_rate_diff_lo": primary.get("ci_low"),
-        "failure_rate_diff_hi": primary.get("ci_high"),
-        "episodes_to_50_median": to_50.get("median"),
-        "episodes_to_50_lo": to_50.get("ci_low"),
-        "episodes_to_50_hi": to_50.get("ci_high"),
-        "log_rank_p": log_rank.get("p"),
-        "never_learned": _get(stats, "never_learned", agent),
-        "collapsed": _get(stats, "collapsed", agent),
-        "greedy_success": _get(stats, "greedy", agent, "success_mean"),
-        "paper_t": ttest.get("t"),
-        "paper_p": ttest.get("p"),
-        "paper_p_n_eff": ttest.get("p_n_eff"),
+        "primary_failed": _get(stats, "primary", "failed", agent),
+        "primary_out_of": _get(stats, "primary", "out_of"),
+        "fisher_p": _get(pair, "primary", "fisher", "p"),
+        "boschloo_p": _get(pair, "primary", "boschloo", "p"),
+        "failure_rate_diff": _get(pair, "primary", "rate_difference", "difference"),
+        "failure_rate_diff_lo": _get(pair, "primary", "rate_difference", "ci_low"),
+        "failure_rate_diff_hi": _get(pair, "primary", "rate_difference", "ci_high"),
+        "never_learned": _get(stats, "never_learned", "count", agent),
+        "collapsed": _get(stats, "collapsed", "count", agent),
+        "episodes_to_success_median": _get(stats, "time_to_success", "agents", agent, "median_episodes"),
+        "seeds_reached": _get(stats, "time_to_success", "agents", agent, "events"),
+        "log_rank_p": _get(pair, "log_rank", "p"),
+        "greedy_success": greedy.get("mean"),
+        "greedy_success_lo": greedy.get("ci_low"),
+        "greedy_success_hi": greedy.get("ci_high"),
+        "paper_t": _get(pair, "ttest", "t"),
+        "paper_p": _get(pair, "ttest", "p"),
+        "paper_p_n_eff": _get(pair, "ttest", "p_n_eff"),
     }
 
 
 def criteria(results: list[PointResult]) -> dict:
-    """The endpoints' definitions as the reports state them (``criterion``), else the
-    study's plan."""
+    """The endpoints' definitions as the first report that has them states them, else
+    the study's plan."""
     out = {
-        "primary": "a seed fails when its success rate over its last 100 exploratory episodes is below 50%; "
-                   "Fisher's and Boschloo's exact tests, two-sided",
-        "log_rank": "episodes until the 100-episode success rate first reaches 50%, right-censored at the "
-                    "run's end; log-rank test",
+        "primary": "a seed fails when its success rate over its last 100 episodes is below 0.5 (training "
+                   "episodes, with exploration noise)",
+        "secondary": "episodes until a seed's success rate over a full window of 100 episodes first reaches "
+                     "0.5; seeds that never reach it are right-censored at the end of the run",
     }
-    for key in out:
+    for key, path in (("primary", ("primary", "definition")), ("secondary", ("time_to_success", "definition"))):
         for r in results:
-            said = _get(r.stats or {}, key, "criterion")
+            said = _get(r.stats or {}, *path)
             if isinstance(said, str):
                 out[key] = said
                 break
@@ -204,10 +184,15 @@ def _both(a: dict, b: dict | None, cell: Callable[[dict], str]) -> str:
 def _failed(r: dict) -> str:
     if r.get("primary_failed") is None:
         return NA
-    text = f"{r['primary_failed']}/{r['primary_out_of'] if r.get('primary_out_of') is not None else r['seeds']}"
-    if r.get("primary_rate_lo") is not None:
-        text += f" [{100 * r['primary_rate_lo']:.0f}–{100 * r['primary_rate_hi']:.0f}%]"
-    return text
+    return f"{r['primary_failed']}/{r['primary_out_of'] if r.get('primary_out_of') is not None else r['seeds']}"
+
+
+def _to_success(r: dict) -> str:
+    """The Kaplan-Meier median and how many seeds reached the threshold."""
+    if r.get("seeds_reached") is None:
+        return NA
+    median = "not reached" if r.get("episodes_to_success_median") is None else f"{r['episodes_to_success_median']:.0f}"
+    return f"{median} ({r['seeds_reached']}/{r['seeds']})"
 
 
 def _interval(v, lo, hi, spec: str) -> str:
@@ -221,8 +206,12 @@ def _split(r: dict) -> str:
     return NA if nl is None and col is None else f"{_num(nl, 'd')}/{_num(col, 'd')}"
 
 
-def _percent(v) -> str:
-    return NA if v is None else f"{100 * v:.0f}%"
+def _greedy(r: dict) -> str:
+    if r.get("greedy_success") is None:
+        return NA
+    ci = "" if r.get("greedy_success_lo") is None else \
+        f" [{100 * r['greedy_success_lo']:.0f}, {100 * r['greedy_success_hi']:.0f}]"
+    return f"{100 * r['greedy_success']:.0f}%{ci}"
 
 
 def _paper(r: dict) -> str:
@@ -241,18 +230,16 @@ ENDPOINT_COLUMNS: list[tuple[str, Callable[[dict, dict | None], str]]] = [
     ("point", lambda a, b: a["point"]),
     ("agents", lambda a, b: _both(a, b, lambda r: r["agent"])),
     ("seeds per agent", lambda a, b: str(a["seeds"])),
-    ("failed seeds (primary) [95% CI]", lambda a, b: _both(a, b, _failed)),
+    ("failed seeds (primary)", lambda a, b: _both(a, b, _failed)),
     ("Fisher p", lambda a, b: _num(a.get("fisher_p"), ".2g")),
     ("Boschloo p", lambda a, b: _num(a.get("boschloo_p"), ".2g")),
-    ("failure rate APF − X [95% CI]",
+    ("failure rate APF-X − X [95% CI]",
      lambda a, b: _interval(a.get("failure_rate_diff"), a.get("failure_rate_diff_lo"), a.get("failure_rate_diff_hi"),
                             "+.2f")),
-    ("episodes to 50% success, median [95% CI] (secondary)",
-     lambda a, b: _both(a, b, lambda r: _interval(r.get("episodes_to_50_median"), r.get("episodes_to_50_lo"),
-                                                  r.get("episodes_to_50_hi"), ".0f"))),
+    ("episodes to success, median (seeds reached; secondary)", lambda a, b: _both(a, b, _to_success)),
     ("log-rank p", lambda a, b: _num(a.get("log_rank_p"), ".2g")),
     ("never learned / collapsed", lambda a, b: _both(a, b, _split)),
-    ("greedy success", lambda a, b: _both(a, b, lambda r: _percent(r.get("greedy_success")))),
+    ("greedy success [95% CI]", lambda a, b: _both(a, b, _greedy)),
     ("the paper's t-test (per-episode curves)", lambda a, b: _paper(a)),
     ("wall time", lambda a, b: _wall(a)),
     ("device", lambda a, b: a.get("devices") or NA),
@@ -282,8 +269,9 @@ def _pairs(rows: list[dict]) -> list[tuple[dict, dict | None]]:
 def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
     """The endpoint table's markdown lines."""
     md = ["## Endpoints", "",
-          "Cells with two values give X · APF-X. Primary endpoint: " + definitions["primary"] + ". "
-          "Secondary endpoint: " + definitions["log_rank"] + ". Never learned / collapsed: failed seeds "
+          "Cells with two values give X · APF-X. Primary endpoint: " + definitions["primary"] + "; Fisher's "
+          "and Boschloo's exact tests, two-sided, and Newcombe's interval of the difference. Secondary endpoint: "
+          + definitions["secondary"] + "; log-rank test, Kaplan-Meier median. Never learned / collapsed: failed seeds "
           "that never reached the threshold / reached it and fell back. Greedy success: the final policies "
           "without exploration. The paper's t-test compares the seed-averaged per-episode curves, as the paper "
           f"does; it is not an endpoint here. {NA}: the point's report holds no such statistic. Wall time: "

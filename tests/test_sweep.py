@@ -4,6 +4,7 @@ from its file, with per-point run directories and a comparison across points."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 
 import numpy as np
@@ -256,37 +257,43 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
         _fake_run(tmp_path / f"p_part{k}", cfg.replace(**{"train.seeds": 2, "train.seed": 2 * k}), k, wall,
                   "gpu:NVIDIA H100 80GB HBM3" if k == 0 else "gpu:NVIDIA H200")
     _fake_run(tmp_path / "p", cfg, 2, 0.0)
-    stats = {
-        "pairs": [["ddpg", "apf_ddpg"]],
-        "primary": {"ddpg": {"failed": 30, "out_of": 100, "rate": 0.3}, "apf_ddpg": {"failed": 10, "out_of": 100,
-                                                                                    "rate": 0.1},
-                    "fisher_p": 0.00071, "boschloo_p": 0.00043},
-        "log_rank": {"p": 0.012},
-        "never_learned": {"ddpg": 27, "apf_ddpg": 8}, "collapsed": {"ddpg": 3, "apf_ddpg": 2},
-        "greedy": {"ddpg": {"success_mean": 0.85}, "apf_ddpg": {"success_mean": 0.9}},
-        "ttest": {"t": -19.1, "p": 5.8e-78, "p_n_eff": 0.22},
+    pair = {"a": "ddpg", "b": "apf_ddpg",
+            "primary": {"fisher": {"p": 0.00071}, "boschloo": {"p": 0.00043},
+                        "rate_difference": {"difference": -0.5, "ci_low": -0.81, "ci_high": 0.09}},
+            "log_rank": {"p": 0.012}, "ttest": {"t": -19.1, "p": 5.8e-78, "p_n_eff": 0.22}}
+    stats = {  # shaped as analysis.report.compute_stats writes them
+        "pairs": [["ddpg", "apf_ddpg"]], "comparisons": [pair],
+        "primary": {"definition": "a seed fails when X", "out_of": 4, "failed": {"ddpg": 3, "apf_ddpg": 1}},
+        "never_learned": {"count": {"ddpg": 2, "apf_ddpg": 1}}, "collapsed": {"count": {"ddpg": 1, "apf_ddpg": 0}},
+        "time_to_success": {"definition": "episodes until Y",
+                            "agents": {"ddpg": {"median_episodes": 812.0, "events": 3},
+                                       "apf_ddpg": {"median_episodes": None, "events": 1}}},
+        "greedy": {"agents": {"ddpg": {"success_rate": {"mean": 0.85, "ci_low": 0.8, "ci_high": 0.9}},
+                              "apf_ddpg": {"success_rate": {"mean": 0.9, "ci_low": None, "ci_high": None}}}},
     }
     full = comparison.PointResult("p", {"train.seeds": 4}, str(tmp_path / "p"),
                                   [str(tmp_path / "p_part0"), str(tmp_path / "p_part1")], 5, stats)
-    # the pair's tests may sit in comparisons[] instead of the top level
-    moved = {"pairs": stats["pairs"], "comparisons": [{"a": "ddpg", "b": "apf_ddpg",
-                                                       "primary": {"fisher_p": 0.5, "boschloo_p": 0.4}}]}
-    bare = comparison.PointResult("q", {}, str(tmp_path / "p"), [str(tmp_path / "missing")], 5, moved)
+    # a report without the endpoints (older, or without a success array): n/a, not an error
+    bare = comparison.PointResult("q", {}, str(tmp_path / "p"), [str(tmp_path / "missing")], 5,
+                                  {"pairs": stats["pairs"], "comparisons": [{"a": "ddpg", "b": "apf_ddpg"}]})
     rows = comparison.agent_rows(full) + comparison.agent_rows(bare)
-    comparison.write_comparison(str(tmp_path), rows, ["r: part 1 of 2 missing"], comparison.criteria([full]))
+    comparison.write_comparison(str(tmp_path), rows, ["r: part 1 of 2 missing"], comparison.criteria([bare, full]))
     md = (tmp_path / "comparison.md").read_text().splitlines()
     p_row = next(line for line in md if line.startswith("| p |"))
-    assert p_row == ("| p | ddpg · apf_ddpg | 4 | 30/100 · 10/100 | 0.00071 | 0.00043 | n/a | n/a | 0.012 | "
-                     "27/3 · 8/2 | 85% · 90% | t = -19.1, p = 5.8e-78; with n_eff p = 0.22 | 1200 s | "
+    assert p_row == ("| p | ddpg · apf_ddpg | 4 | 3/4 · 1/4 | 0.00071 | 0.00043 | -0.50 [-0.81, +0.09] | "
+                     "812 (3/4) · not reached (1/4) | 0.012 | 2/1 · 1/0 | 85% [80, 90] · 90% | "
+                     "t = -19.1, p = 5.8e-78; with n_eff p = 0.22 | 1200 s | "
                      "gpu:NVIDIA H100 80GB HBM3; gpu:NVIDIA H200 |")
     q_row = next(line for line in md if line.startswith("| q |"))
-    assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | 0.5 | 0.4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
+    assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
     assert "- r: part 1 of 2 missing" in md
+    legend = next(line for line in md if line.startswith("Cells with two values"))
+    assert "Primary endpoint: a seed fails when X;" in legend and "Secondary endpoint: episodes until Y;" in legend
     with open(tmp_path / "comparison.csv") as fh:
         table = list(csv.DictReader(fh))
     assert [(r["point"], r["agent"], r["primary_failed"], r["greedy_success"], r["fisher_p"]) for r in table] == [
-        ("p", "ddpg", "30", "0.85", "0.00071"), ("p", "apf_ddpg", "10", "0.9", "0.00071"),
-        ("q", "ddpg", "", "", "0.5"), ("q", "apf_ddpg", "", "", "0.5")]
+        ("p", "ddpg", "3", "0.85", "0.00071"), ("p", "apf_ddpg", "1", "0.9", "0.00071"),
+        ("q", "ddpg", "", "", ""), ("q", "apf_ddpg", "", "", "")]
 
 
 def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_changes(tmp_path):
@@ -312,6 +319,14 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
     assert notes == ["idle: not run"] and [(r["point"], r["seeds"], r["wall_s"]) for r in rows] == [
         ("split", 3, 30.0)] * 2
+    # the table reads the keys the report writes
+    st = json.loads((out / "split" / "stats.json").read_text())
+    assert [(r["primary_failed"], r["never_learned"], r["seeds_reached"]) for r in rows] == [
+        (st["primary"]["failed"][a], st["never_learned"]["count"][a], st["time_to_success"]["agents"][a]["events"])
+        for a in ("ddpg", "apf_ddpg")]
+    assert rows[0]["fisher_p"] == st["comparisons"][0]["primary"]["fisher"]["p"] is not None
+    assert rows[0]["log_rank_p"] == st["comparisons"][0]["log_rank"]["p"]
+    assert rows[0]["paper_t"] == st["ttest"]["t"] is not None
     by_hand = tmp_path / "by_hand"
     pooling.pool([str(out / "split_part0"), str(out / "split_part1")], str(by_hand))
     for k, v in io_utils.load_metrics(str(by_hand)).items():
