@@ -31,7 +31,8 @@ points, so that one command is one bounded call; without it a parts point trains
 parts one call after another. Once every part has finished, the parts are pooled
 (``pooling.pool``, as ``report A B --out POOLED``) into ``<point>/``, by the sweep
 command that finished the last one or by ``report`` on the sweep directory; that
-directory is the point's result. Runs depend only on their seed id, so on one device
+directory is the point's result. A part gets no report of its own (``report
+DIR/<point>_part<K>`` writes one), so that no part is read as the point. Runs depend only on their seed id, so on one device
 the pooled point has the unsplit point's numbers (up to last-bit rounding that can
 depend on the batch size, see the README's Determinism).
 
