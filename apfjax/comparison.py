@@ -217,8 +217,7 @@ def _greedy(r: dict) -> str:
 def _paper(r: dict) -> str:
     if r.get("paper_t") is None:
         return NA
-    eff = "" if r.get("paper_p_n_eff") is None else f"; with n_eff p = {r['paper_p_n_eff']:.2g}"
-    return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}{eff}"
+    return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}"  # as the paper reports it (its n_eff p: the CSV)
 
 
 def _wall(r: dict) -> str:

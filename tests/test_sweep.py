@@ -282,7 +282,7 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
     p_row = next(line for line in md if line.startswith("| p |"))
     assert p_row == ("| p | ddpg · apf_ddpg | 4 | 3/4 · 1/4 | 0.00071 | 0.00043 | -0.50 [-0.81, +0.09] | "
                      "812 (3/4) · not reached (1/4) | 0.012 | 2/1 · 1/0 | 85% [80, 90] · 90% | "
-                     "t = -19.1, p = 5.8e-78; with n_eff p = 0.22 | 1200 s | "
+                     "t = -19.1, p = 5.8e-78 | 1200 s | "
                      "gpu:NVIDIA H100 80GB HBM3; gpu:NVIDIA H200 |")
     q_row = next(line for line in md if line.startswith("| q |"))
     assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
