@@ -14,6 +14,7 @@ triangle.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 
 def load_stl(path: str) -> np.ndarray:
@@ -87,6 +88,7 @@ class SolidGrid:
     """
 
     def __init__(self, tri: np.ndarray, coarse: float = 0.02, refine: int = 2, grow: bool = True):
+        self.tri = tri
         lo = tri.reshape(-1, 3).min(0) - coarse
         n = np.ceil((tri.reshape(-1, 3).max(0) + coarse - lo) / coarse).astype(int) + 1
         axes = [lo[i] + coarse * np.arange(n[i]) for i in range(3)]
@@ -131,21 +133,10 @@ class SolidGrid:
 
     @staticmethod
     def _interp(w, lo, h, points):
-        """Trilinear interpolation of grid values w at points (..., 3); 0 outside."""
-        shape = np.array(w.shape)
-        u = (points - lo) / h
-        i0 = np.floor(u).astype(np.int64)
-        i0 = np.clip(i0, 0, shape - 2)
-        f = np.clip(u - i0, 0.0, 1.0)
-        out = np.zeros(points.shape[:-1])
-        for dx in (0, 1):
-            for dy in (0, 1):
-                for dz in (0, 1):
-                    wt = ((f[..., 0] if dx else 1 - f[..., 0]) * (f[..., 1] if dy else 1 - f[..., 1])
-                          * (f[..., 2] if dz else 1 - f[..., 2]))
-                    out += wt * w[i0[..., 0] + dx, i0[..., 1] + dy, i0[..., 2] + dz]
-        inside_box = np.all((u >= 0) & (u <= shape - 1), axis=-1)
-        return np.where(inside_box, out, 0.0)
+        """Trilinear interpolation of grid values w at points (..., 3); 0 outside the grid."""
+        u = (np.asarray(points) - lo) / h
+        flat = ndimage.map_coordinates(w, u.reshape(-1, 3).T, order=1, mode="constant", cval=0.0)
+        return flat.reshape(u.shape[:-1])
 
     def winding(self, points: np.ndarray) -> np.ndarray:
         """Interpolated winding number at points (..., 3), mesh frame, m."""
@@ -154,3 +145,13 @@ class SolidGrid:
     def inside(self, points: np.ndarray) -> np.ndarray:
         """Bool (...,): the point lies in the solid (winding number > 0.5)."""
         return self.winding(points) > 0.5
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corner (3,) of the grid, mesh frame, m: outside it no point
+        is in the solid."""
+        return self.lo, self.lo + self.h * (np.array(self.shape) - 1)
+
+    def exact_inside(self, points: np.ndarray) -> np.ndarray:
+        """Bool (k,): the exact winding number at ``points`` (k, 3) is above 0.5. A call
+        costs tens of milliseconds before the first point: pass the points in one batch."""
+        return winding_numbers(points, self.tri) > 0.5
