@@ -114,18 +114,33 @@ def loss_fn(params, net, cells, target, weight, n_unique, cell: float):
     return jnp.sum(weight * err**2) / jnp.maximum(n_unique, 1.0)
 
 
+def start_size(min_trajectories, good_batch: int, good_fraction):
+    """Entries the queue must hold before APF updates start: ``min_trajectories``, or
+    with ``"auto"`` good_batch / good_fraction (float32; traced when good_fraction is
+    a run's hyperparameter), the authors' rule: 64 at 32 / 0.5, 128 at 32 / 0.25."""
+    if min_trajectories == "auto":
+        return good_batch / jnp.asarray(good_fraction, jnp.float32)
+    return min_trajectories
+
+
 def update(state: APFState, net, queue: tq.Queue, rng, *, enabled, good_fraction, n_good: int,
-           n_bad: int, min_trajectories: int, cell: float, split: str = "ties_good", adam: str = "optax"):
+           n_bad: int, min_trajectories, cell: float, split: str = "top_fraction", adam: str = "optax"):
     """One APF update from the queue, or no change when ``enabled`` is false, the queue
-    is short of ``min_trajectories`` or its best return equals its worst. ``split``:
-    the good / bad rule (``trajectory_queue.SPLITS``); ``adam``: as given to ``init``.
-    Returns (state, loss (), did_update ())."""
+    is short of ``start_size(min_trajectories, n_good, good_fraction)`` entries or it
+    has no signal. ``split`` (``trajectory_queue.SPLITS``) sets the good / bad groups
+    (``top_fraction``: exactly the top floor(count · good_fraction); ``ties_good``: the
+    top ceil(count · good_fraction) and the entries tied with the last of them;
+    ``exact_relabel``: the top floor, with drawn bad entries tied with the last good
+    return relabelled good) and the no-signal rule (best return equals the worst; under
+    ``exact_relabel`` best return equals that of the bad entry at the highest heap
+    position). ``adam``: as given to ``init``. Returns (state, loss (), did_update ())."""
     idx, valid, is_good = tq.sample(queue, rng, n_good, n_bad, good_fraction, split)
     cells, target, weight, n_unique = cell_targets(*gather_sample(queue, idx, valid, is_good))
     loss, grads = jax.value_and_grad(loss_fn)(state.params, net, cells, target, weight, n_unique, cell)
     updates, opt_state = make_optimizer(adam).update(grads, state.opt_state, state.params)
     params = optax.apply_updates(state.params, updates)
-    do = jnp.logical_and(enabled, tq.has_signal(queue, min_trajectories))
+    start = start_size(min_trajectories, n_good, good_fraction)
+    do = jnp.logical_and(enabled, tq.has_signal(queue, start, good_fraction, split))
     new = APFState(params, opt_state, state.updates + 1)
     state = select(do, new, state)
     return state, jnp.where(do, loss, 0.0), do
@@ -138,8 +153,9 @@ class APF(NamedTuple):
     Per run (no run axis; ``hp`` is the run's HyperParams, ``on`` its () bool APF flag):
 
     init(rng (2,), hp) -> (APFState, memory)
-        ``memory`` (the trajectory queue) is read and written only at episode ends,
-        so the loop can keep it out of its step loop.
+        ``memory`` (the trajectory queue, with its heap order under
+        ``apf.split: exact_relabel``) is read and written only at episode ends, so the
+        loop can keep it out of its step loop.
     potential_state(obs (..., O)) -> z (..., state_dim) int32 cells
     shape(state, hp, on, z, z_next) -> F (...,): γ_F Φ(z') − Φ(z), or 0 while APF is
         off for the run or still warming up (``warmed_up`` under ``apf.warmup_rule``)
@@ -168,7 +184,7 @@ def make(cfg, horizon: int) -> APF:
 
     def init_(rng, hp):
         state = init(rng, net, dim, hp.apf.lr, p_cfg.adam)
-        return state, tq.init(p_cfg.queue_capacity, horizon + 1, dim)
+        return state, tq.init(p_cfg.queue_capacity, horizon + 1, dim, tq.needs_heap(p_cfg.split))
 
     def z_of(obs):
         return potential_state(obs, dim, cell)

@@ -88,11 +88,11 @@ def _queue_with(returns):
 
 def test_split_ties_at_the_threshold_count_as_good():
     q = _queue_with([3.0, 5.0, 1.0, 3.0, 4.0, 3.0])  # sorted: 5 4 3 3 3 1
-    good, bad = tq.split(q, 0.5)  # top 3 → threshold 3 → every 3 is good
+    good, bad = tq.split(q, 0.5, "ties_good")  # top 3 → threshold 3 → every 3 is good
     np.testing.assert_array_equal(np.asarray(q.returns)[:6], [5, 4, 3, 3, 3, 1])
     np.testing.assert_array_equal(np.asarray(good), [1, 1, 1, 1, 1, 0, 0, 0])
     np.testing.assert_array_equal(np.asarray(bad), [0, 0, 0, 0, 0, 1, 0, 0])
-    good, bad = tq.split(_queue_with([4.0, 3.0, 2.0, 1.0]), 0.5)
+    good, bad = tq.split(_queue_with([4.0, 3.0, 2.0, 1.0]), 0.5, "ties_good")
     np.testing.assert_array_equal(np.asarray(good)[:4], [1, 1, 0, 0])
     np.testing.assert_array_equal(np.asarray(bad)[:4], [0, 0, 1, 1])
 

@@ -1,10 +1,11 @@
-"""The switches between today's behaviour and the authors' code (good / bad split,
+"""The switches between the paper's text and the authors' code (good / bad split,
 warm-up boundary, Adam form, replay sampling), each against an independent
-reference: a Python model of the authors' sampler, the boundary by hand, Keras's
-Adam formula in numpy, and counting / chi-square over many draws."""
+reference: the authors' queue modelled on Python's heapq, the boundary by hand,
+Keras's Adam formula in numpy, and counting / chi-square over many draws."""
 
 from __future__ import annotations
 
+import heapq
 import itertools
 import math
 import os
@@ -22,58 +23,177 @@ from apfjax import trajectory_queue as tq
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _queue_with(returns, capacity=None):
-    q = tq.init(capacity or len(returns) + 2, 2, 3)
+def _queue_with(returns, capacity=None, heap_order=True):
+    """A queue after inserting ``returns`` in order; entry i's states are all i."""
+    q = tq.init(capacity or len(returns) + 2, 2, 3, heap_order)
+    insert = jax.jit(tq.insert)
     for i, r in enumerate(returns):
-        q = tq.insert(q, jnp.float32(r), jnp.full((2, 3), i, jnp.int32), jnp.int32(2))
+        q = insert(q, jnp.float32(r), jnp.full((2, 3), i, jnp.int32), jnp.int32(2))
     return q
 
 
+def _ids(q, mask):
+    """The insertion ids of the entries a (K,) mask over sorted slots selects."""
+    return set(np.asarray(q.states)[np.flatnonzero(np.asarray(mask)), 0, 0].tolist())
+
+
 # ----------------------------------------------------------------------------- split
+# The authors' queue, modelled in plain Python on ``heapq`` itself: entries compare by
+# return alone; a full heap pops its root and pushes the newcomer if strictly higher,
+# else the root back; good = heapq.nlargest(int(count * fraction)) over the array,
+# bad = the other positions in array order; an update needs count >= good_batch /
+# fraction and a best return above that of the last bad position.
 
 
-def _authors_sampler_model(returns_desc, good_fraction):
-    """The authors' rule over a queue's returns (sorted high to low), in plain Python:
-    the good group is exactly the top ceil(f · count) entries, the bad group the rest,
-    and a drawn bad entry whose return equals the last good one's is labelled good.
-    Returns (good indices, bad indices, label(i) for a drawn bad index i)."""
-    count = len(returns_desc)
-    n_good = min(max(math.ceil(count * good_fraction), 1), count)
-    threshold = returns_desc[n_good - 1]
-    good = set(range(n_good))
-    bad = set(range(n_good, count))
-    return good, bad, (lambda i: returns_desc[i] == threshold)
+class _Entry:
+    def __init__(self, ret, ident):
+        self.ret, self.ident = ret, ident
+
+    def __lt__(self, other):
+        return self.ret < other.ret
+
+
+def _authors_add(heap, entry, capacity):
+    if len(heap) == capacity:
+        lowest = heapq.heappop(heap)
+        heapq.heappush(heap, entry if lowest.ret < entry.ret else lowest)
+    else:
+        heapq.heappush(heap, entry)
+
+
+def _authors_split(heap, fraction):
+    """(good positions, bad positions in array order, threshold, update?). At least
+    one is good (their start rule keeps int(count * fraction) >= 1 anyway)."""
+    good = heapq.nlargest(max(int(len(heap) * fraction), 1), enumerate(heap), key=lambda x: x[1])
+    good_pos = [p for p, _ in good]
+    bad_pos = [p for p in range(len(heap)) if p not in good_pos]
+    best, threshold = good[0][1].ret, good[-1][1].ret
+    return good_pos, bad_pos, threshold, bool(bad_pos) and best != heap[bad_pos[-1]].ret
+
+
+def _first_ties_are_nlargests(heap, n_good, threshold):
+    """Whether no entry above ``threshold`` follows, in the array, the point where
+    ``n_good`` entries >= threshold have been seen (then nlargest keeps the tied
+    entries at the lowest positions, as ``tq.split`` does)."""
+    at_least = np.cumsum([e.ret >= threshold for e in heap])
+    after = np.flatnonzero(at_least >= n_good)[0] + 1
+    return not any(e.ret > threshold for e in heap[after:])
+
+
+@pytest.mark.parametrize("seed,capacity,fraction", [(0, 16, 0.5), (1, 13, 0.5), (2, 24, 0.25), (3, 9, 0.3)])
+def test_heap_order_split_and_skip_follow_the_authors_heapq_queue(seed, capacity, fraction):
+    rng = np.random.default_rng(seed)
+    # few distinct returns: ties everywhere, at the cut and across the heap's tail
+    returns = rng.choice([-100.0, -50.0, -50.0, -20.5, -3.0, -3.0], size=140).astype(np.float32)
+    q = tq.init(capacity, 2, 3, True)
+    insert = jax.jit(tq.insert)
+    decide = jax.jit(lambda q: (*tq.split(q, fraction, "exact_relabel"), tq.has_signal(q, 1, fraction, "exact_relabel")))
+    heap, seen, same_ties = [], {True: 0, False: 0}, 0
+    for i, r in enumerate(returns.tolist()):
+        _authors_add(heap, _Entry(r, i), capacity)
+        q = insert(q, jnp.float32(r), jnp.full((2, 3), i, jnp.int32), jnp.int32(2))
+        n = int(q.count)
+        ids = np.asarray(q.states)[np.asarray(q.heap.slots)[:n], 0, 0]
+        assert np.asarray(q.heap.returns)[:n].tolist() == [e.ret for e in heap], f"insert {i}"
+        assert ids.tolist() == [e.ident for e in heap], f"insert {i}"
+        assert sorted(np.asarray(q.returns)[:n].tolist(), reverse=True) == np.asarray(q.returns)[:n].tolist()
+        if n < 2:
+            continue
+        good_pos, bad_pos, threshold, update = _authors_split(heap, fraction)
+        good, bad, signal = decide(q)
+        assert bool(signal) == update, f"insert {i}"
+        seen[update] += 1
+        assert sorted(np.asarray(q.returns)[np.asarray(good)].tolist()) == sorted(heap[p].ret for p in good_pos)
+        assert _ids(q, good) | _ids(q, bad) == {e.ident for e in heap} and not _ids(q, good) & _ids(q, bad)
+        assert float(q.returns[len(good_pos) - 1]) == threshold
+        if _first_ties_are_nlargests(heap, len(good_pos), threshold):
+            assert _ids(q, good) == {heap[p].ident for p in good_pos}, f"insert {i}"
+            same_ties += 1
+    assert min(seen.values()) > 10  # both decisions occur, many times
+    assert same_ties > 0.5 * sum(seen.values())
 
 
 @pytest.mark.parametrize("returns,fraction", [
     ([5.0, 4.0, 3.0, 3.0, 3.0, 1.0, 3.0], 0.5),   # ties straddle the cut
     ([2.0, 2.0, 2.0, 2.0, 1.0, 1.0], 0.25),       # the whole top is one tie
     ([6.0, 5.0, 4.0, 3.0, 2.0, 1.0], 0.5),        # no ties: nothing relabelled
+    ([4.0, 3.0, 2.0, 1.0, 0.0], 0.5),             # count 5: floor keeps 2 good (ceil would keep 3)
 ])
-def test_exact_relabel_split_matches_a_python_model_of_the_authors_sampler(returns, fraction):
+def test_exact_relabel_sampler_matches_the_authors_queue(returns, fraction):
     q = _queue_with(returns)
-    rets = sorted(returns, reverse=True)
-    good_set, bad_set, label = _authors_sampler_model(rets, fraction)
-    good, bad = (np.flatnonzero(np.asarray(m)).tolist() for m in tq.split(q, fraction, "exact_relabel"))
-    assert set(good) == good_set and set(bad) == bad_set
+    heap = []
+    for i, r in enumerate(returns):
+        _authors_add(heap, _Entry(r, i), len(returns) + 2)
+    good_pos, bad_pos, threshold, _ = _authors_split(heap, fraction)
+    good_set, bad_set = {heap[p].ident for p in good_pos}, {heap[p].ident for p in bad_pos}
+    assert len(good_set) == max(int(len(returns) * fraction), 1)
+    good, bad = tq.split(q, fraction, "exact_relabel")
+    assert _ids(q, good) == good_set and _ids(q, bad) == bad_set
     n_good, n_bad = 2, 2
     sample = jax.jit(jax.vmap(lambda k: tq.sample(q, k, n_good, n_bad, fraction, "exact_relabel")))
     idx, valid, is_good = (np.asarray(x) for x in sample(jax.random.split(jax.random.PRNGKey(0), 300)))
+    ident = np.asarray(q.states)[:, 0, 0]
     seen_bad = set()
     for row_idx, row_valid, row_good in zip(idx, valid, is_good):
-        g_idx, b_idx = row_idx[:n_good], row_idx[n_good:]
+        g_idx, b_idx = ident[row_idx[:n_good]], ident[row_idx[n_good:]]
         g_ok, b_ok = row_valid[:n_good], row_valid[n_good:]
         assert g_ok.sum() == min(n_good, len(good_set)) and b_ok.sum() == min(n_bad, len(bad_set))
         assert set(g_idx[g_ok]) <= good_set and len(set(g_idx[g_ok])) == g_ok.sum()
         assert set(b_idx[b_ok]) <= bad_set and len(set(b_idx[b_ok])) == b_ok.sum()
         assert row_good[:n_good].all()
-        assert [bool(x) for x in row_good[n_good:][b_ok]] == [label(i) for i in b_idx[b_ok]]
+        # the authors label a drawn entry good iff its return is not below the threshold
+        assert [bool(x) for x in row_good[n_good:][b_ok]] == [returns[j] >= threshold for j in b_idx[b_ok]]
         seen_bad |= set(b_idx[b_ok].tolist())
     assert seen_bad == bad_set  # tied entries below the cut are drawn from the bad group
-    # today's rule on the same queue: ties with the threshold are in the good group
-    tg, _ = tq.split(q, fraction, "ties_good")
-    threshold = rets[len(good_set) - 1]
-    assert np.flatnonzero(np.asarray(tg)).tolist() == [i for i, r in enumerate(rets) if r >= threshold]
+
+
+def _sorted_returns_rule(returns_desc, fraction, rule):
+    """top_fraction and ties_good by hand over returns sorted high to low: (good
+    indices, bad indices)."""
+    count = len(returns_desc)
+    if rule == "top_fraction":
+        n_good = min(max(math.floor(count * fraction), 1), count)
+        return set(range(n_good)), set(range(n_good, count))
+    n_good = min(max(math.ceil(count * fraction), 1), count)
+    good = {i for i, r in enumerate(returns_desc) if r >= returns_desc[n_good - 1]}
+    return good, set(range(count)) - good
+
+
+@pytest.mark.parametrize("returns,fraction", [
+    ([5.0, 4.0, 3.0, 3.0, 3.0, 1.0, 3.0], 0.5),
+    ([2.0, 2.0, 2.0, 2.0, 1.0, 1.0], 0.25),
+    ([4.0, 3.0, 2.0, 1.0, 0.0], 0.5),
+])
+@pytest.mark.parametrize("rule", ["top_fraction", "ties_good"])
+def test_sorted_splits_by_hand_and_they_never_relabel(returns, fraction, rule):
+    q = _queue_with(returns, heap_order=False)
+    rets = sorted(returns, reverse=True)
+    good_set, bad_set = _sorted_returns_rule(rets, fraction, rule)
+    good, bad = (set(np.flatnonzero(np.asarray(m)).tolist()) for m in tq.split(q, fraction, rule))
+    assert (good, bad) == (good_set, bad_set)
+    idx, valid, is_good = (np.asarray(x) for x in tq.sample(q, jax.random.PRNGKey(1), 3, 3, fraction, rule))
+    assert set(idx[:3][valid[:3]]) <= good_set and set(idx[3:][valid[3:]]) <= bad_set
+    assert is_good.tolist() == [True] * 3 + [False] * 3
+    # no signal while the best return equals the worst
+    assert bool(tq.has_signal(q, 1, fraction, rule)) == (rets[0] > rets[-1])
+    assert not bool(tq.has_signal(_queue_with([2.0, 2.0, 2.0], heap_order=False), 1, fraction, rule))
+
+
+def test_exact_relabel_skips_on_the_last_bad_heap_entry_not_the_worst():
+    # heap array after these pushes: [1, 3, 2, 3]; good (floor(4 / 2) = 2): the 3s;
+    # bad in array order: 1, 2; its last (2) is not the worst (1)
+    q = _queue_with([1.0, 3.0, 2.0, 3.0], capacity=4)
+    np.testing.assert_array_equal(np.asarray(q.heap.returns), [1.0, 3.0, 2.0, 3.0])
+    assert bool(tq.has_signal(q, 1, 0.5, "exact_relabel"))  # best 3 > 2
+    # [3, 3, 3, 1] pushes to the array [1, 3, 3, 3]: good = positions 1, 2; the last
+    # bad position is 3 (a 3): the authors skip, although the best beats the worst
+    q = _queue_with([3.0, 3.0, 3.0, 1.0], capacity=4)
+    np.testing.assert_array_equal(np.asarray(q.heap.returns), [1.0, 3.0, 3.0, 3.0])
+    assert not bool(tq.has_signal(q, 1, 0.5, "exact_relabel"))
+    assert bool(tq.has_signal(_queue_with([3.0, 3.0, 3.0, 1.0], 4, False), 1, 0.5, "top_fraction"))
+    # a queue without the heap order refuses the rule
+    with pytest.raises(ValueError, match="heap_order=True"):
+        tq.split(_queue_with([1.0, 2.0], heap_order=False), 0.5, "exact_relabel")
 
 
 def test_relabelled_draws_count_as_good_occurrences():
