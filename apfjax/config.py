@@ -26,7 +26,7 @@ import yaml
 from apfjax.agents import REGISTRY
 from apfjax.errors import UserError
 from apfjax.fields import setting as _f
-from apfjax.fields import type_name
+from apfjax.fields import number_type
 from envs import options
 
 
@@ -124,13 +124,16 @@ class APFConfig:
     good_fraction: float = _f(0.5, vmap=True, low=0.0, high=1.0, low_open=True)
     good_batch: int = _f(32, low=1)
     bad_batch: int = _f(32, low=1)
-    min_trajectories: int = _f(64, low=1)
+    min_trajectories: int | str = _f(64, low=1, words=("auto",),
+                                     doc="queue entries before APF updates start: a number, or auto = "
+                                         "good_batch / good_fraction, per run (the authors' code: 64 at 32 / 0.5)")
     shaping: str = _f("collection", choices=("collection", "update"))
-    split: str = _f("ties_good", choices=("ties_good", "exact_relabel"),
-                    doc="good / bad: the top good_fraction of the queue (rounded up) plus every entry tied with "
-                        "the last good return are good (ties_good); or exactly that top fraction is good and a "
-                        "drawn bad entry whose return equals the last good one's is relabelled good "
-                        "(exact_relabel, the authors' code)")
+    split: str = _f("top_fraction", choices=("top_fraction", "ties_good", "exact_relabel"),
+                    doc="good / bad, n = queue count x good_fraction: exactly the top floor(n) are good "
+                        "(top_fraction, the paper's text); the top ceil(n) and every entry tied with the last of "
+                        "them (ties_good); or exactly the top floor(n), a drawn bad entry tied with the last good "
+                        "return relabelled good, and no update while the best return equals that of the last bad "
+                        "entry of the authors' heap array (exact_relabel, the authors' code). At least 1 is good")
     adam: str = _f("optax", choices=("optax", "keras"), doc="Φ's Adam form, as agent.adam")
 
 
@@ -146,9 +149,10 @@ class TrainConfig:
                                    "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
                                    "that size (fewer masked updates; the same numbers up to last-bit rounding, "
                                    "see compaction.py); [] = off")
-    matmul_precision: str = _f("tensorfloat32", choices=("highest", "tensorfloat32", "default"),
-                               doc="GPU matmuls: tf32 (TensorFlow's default, as in the authors' code) or highest = "
-                                   "full fp32; the CPU computes fp32 either way")
+    matmul_precision: str = _f("highest", choices=("highest", "tensorfloat32", "default"),
+                               doc="GPU matmuls: highest = full fp32 (the authors' GPU, a 2080 Ti, has no tf32), "
+                                   "or tensorfloat32 (tf32: faster on Ampere and later, about 10 mantissa bits); "
+                                   "the CPU computes fp32 either way")
 
 
 @dataclass(frozen=True)
@@ -218,7 +222,13 @@ Config.__doc__ = "The whole experiment config: ``preset`` plus one frozen datacl
 def _validate_section(section: str, obj) -> None:
     for f in dataclasses.fields(obj):
         key, value, meta = f"{section}.{f.name}", getattr(obj, f.name), f.metadata
-        _check_type(key, value, type_name(f))
+        words = meta.get("words") or ()
+        if words and isinstance(value, str):
+            if value not in words:
+                raise ConfigError(f"{key}={value!r} is not allowed; allowed: a number {_bounds(meta)} or "
+                                  + " or ".join(repr(w) for w in words))
+            continue
+        _check_type(key, value, number_type(f))
         if meta.get("choices") and value not in meta["choices"]:
             raise ConfigError(f"{key}={value!r} is not allowed; allowed values: {list(meta['choices'])}")
         low, high = meta.get("low"), meta.get("high")
@@ -229,6 +239,16 @@ def _validate_section(section: str, obj) -> None:
             raise ConfigError(f"{key}={value!r} is out of range; allowed: <= {high}")
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{key}={value!r} must be finite")
+
+
+def _bounds(meta) -> str:
+    """A field's bounds as text, e.g. ">= 1" or "> 0 and <= 1"."""
+    parts = []
+    if meta.get("low") is not None:
+        parts.append(f"{'>' if meta.get('low_open') else '>='} {meta['low']}")
+    if meta.get("high") is not None:
+        parts.append(f"<= {meta['high']}")
+    return " and ".join(parts)
 
 
 def _check_type(key: str, value, type_str) -> None:
@@ -269,7 +289,12 @@ def _validate_cross(cfg: Config) -> None:
     if cfg.agent.batch_size > cfg.agent.buffer_size:
         raise ConfigError(f"agent.batch_size={cfg.agent.batch_size} must be <= agent.buffer_size={cfg.agent.buffer_size}")
     apf = cfg.apf
-    if apf.min_trajectories > apf.queue_capacity:
+    if apf.min_trajectories == "auto":
+        start = apf.good_batch / apf.good_fraction
+        if start > apf.queue_capacity:
+            raise ConfigError(f"apf.min_trajectories=auto starts at apf.good_batch / apf.good_fraction = {start:g} "
+                              f"entries; it must be <= apf.queue_capacity={apf.queue_capacity}")
+    elif apf.min_trajectories > apf.queue_capacity:
         raise ConfigError(f"apf.min_trajectories={apf.min_trajectories} must be <= apf.queue_capacity={apf.queue_capacity}")
     if apf.good_batch + apf.bad_batch > apf.queue_capacity:
         raise ConfigError("apf.good_batch + apf.bad_batch must be <= apf.queue_capacity")
@@ -317,7 +342,7 @@ def from_dict(raw: dict) -> Config:
                 value = tuple(value)
             if hints[key] is float and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
-            if hints[key] is int and isinstance(value, float) and value.is_integer():
+            if int in (hints[key], *typing.get_args(hints[key])) and isinstance(value, float) and value.is_integer():
                 value = int(value)  # 5e+2 for a count
             kwargs[key] = value
         sections[name] = cls(**kwargs)
@@ -471,8 +496,23 @@ def vmappable_fields() -> list[str]:
 
 
 def static_part(cfg: Config) -> Config:
-    """The config with every vmappable field reset to its default."""
-    return cfg.replace(**{k: _default(k) for k in vmappable_fields()})
+    """The config with every vmappable field reset to its default. Not validated: it
+    is a key, not a config to run (a default need not pass a cross-check that the
+    config's own value passes, e.g. apf.min_trajectories=auto with apf.good_fraction)."""
+    return _unchecked(cfg, {k: _default(k) for k in vmappable_fields()})
+
+
+def _unchecked(cfg: Config, overrides: dict, **sections) -> Config:
+    """``cfg`` with dotted-key ``overrides`` and whole ``sections`` (or ``preset``)
+    replaced, built without ``Config``'s validation."""
+    values = {"preset": cfg.preset, **{name: getattr(cfg, name) for name in SECTIONS}, **sections}
+    for dotted, value in overrides.items():
+        name, field_name = dotted.split(".")
+        values[name] = dataclasses.replace(values[name], **{field_name: value})
+    out = object.__new__(Config)
+    for name, value in values.items():
+        object.__setattr__(out, name, value)
+    return out
 
 
 # Fields that only steer the host loop or the report, not the compiled program.
@@ -483,9 +523,9 @@ def program_key(cfg: Config) -> Config:
     """What the compiled training program depends on (its cache key); shapes such as
     the number of runs are keyed separately by jit itself. The sections of the
     algorithms not in use do not count."""
-    keyed = static_part(cfg).replace(**{k: _default(k) for k in _HOST_ONLY})
     idle = {name: SECTIONS[name]() for name in REGISTRY if name != cfg.agent.algorithm}
-    return dataclasses.replace(keyed, preset="", report=ReportConfig(), **idle)
+    resets = {k: _default(k) for k in (*vmappable_fields(), *_HOST_ONLY)}
+    return _unchecked(cfg, resets, preset="", report=ReportConfig(), **idle)
 
 
 def batch_key(cfg: Config) -> tuple:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 from apfjax import config
+from apfjax.fields import type_name
 
 MEANINGS = {
     "env.name": "registered environment",
@@ -49,25 +50,18 @@ MEANINGS = {
 }
 
 
-def _type_name(f) -> str:
-    return str(f.type) if isinstance(f.type, str) else f.type.__name__
-
-
 def _allowed(f) -> str:
     meta = f.metadata
     if meta.get("choices"):
         return ", ".join(str(c) for c in meta["choices"])
-    if _type_name(f) == "bool":
+    if type_name(f) == "bool":
         return "true, false"
-    low, high = meta.get("low"), meta.get("high")
-    parts = []
-    if low is not None:
-        parts.append(f"{'>' if meta.get('low_open') else '>='} {low}")
-    if high is not None:
-        parts.append(f"<= {high}")
-    if parts:
-        return " and ".join(parts)
-    if _type_name(f) == "tuple":
+    bounds = config._bounds(meta)
+    if meta.get("words"):
+        return " or ".join([bounds or "a number", *meta["words"]])
+    if bounds:
+        return bounds
+    if type_name(f) == "tuple":
         return "list"
     return "any"
 
@@ -88,7 +82,7 @@ def fields() -> list[dict]:
             key = f"{section}.{f.name}"
             rows.append({
                 "key": key,
-                "type": _type_name(f),
+                "type": type_name(f).replace(" | ", " or "),  # a table cell holds no "|"
                 "default": _default_text(f.default),
                 "allowed": _allowed(f),
                 "vmap": bool(f.metadata.get("vmap")),

@@ -11,14 +11,24 @@ from __future__ import annotations
 from dataclasses import field
 
 
-def setting(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open: bool = False, doc: str = ""):
+def setting(default, *, vmap: bool = False, choices=None, low=None, high=None, low_open: bool = False,
+            words: tuple = (), doc: str = ""):
     """A dataclass field with its checks: ``choices`` (allowed values), ``low``/``high``
-    (inclusive bounds; ``low_open`` makes the lower one strict), ``doc`` (a short note)."""
-    meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "doc": doc}
+    (inclusive bounds; ``low_open`` makes the lower one strict), ``words`` (strings
+    allowed besides a number, e.g. ("auto",), for a field typed ``int | str``), ``doc``
+    (a short note)."""
+    meta = {"vmap": vmap, "choices": choices, "low": low, "high": high, "low_open": low_open, "words": words,
+            "doc": doc}
     return field(default=default, metadata=meta)
 
 
 def type_name(f) -> str:
-    """A dataclass field's type as a name ("float", "int", ...), whether the module
-    declaring it uses string annotations or not."""
-    return f.type if isinstance(f.type, str) else f.type.__name__
+    """A dataclass field's type as a name ("float", "int", "int | str", ...), whether
+    the module declaring it uses string annotations or not."""
+    return f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+
+
+def number_type(f) -> str:
+    """The numeric part of a field's type: "int" for ``int | str`` (a number or one of
+    its ``words``), else ``type_name``."""
+    return type_name(f).split("|")[0].strip()

@@ -184,7 +184,7 @@ def test_config_list_names_every_field_with_its_default():
             row = [line for line in lines if line.startswith(f"| {key} |")]
             assert len(row) == 1, key
             cells = [c.strip() for c in row[0].strip("|").split("|")]
-            assert cells[1] == str(f.type) or cells[1] == getattr(f.type, "__name__", "")
+            assert cells[1] == str(f.type).replace(" | ", " or ") or cells[1] == getattr(f.type, "__name__", "")
             assert cells[2] == config_reference._default_text(f.default), key
             assert cells[4], f"{key} has no meaning line: add doc= in config.py or a MEANINGS entry"
             if f.metadata.get("choices"):

@@ -17,7 +17,7 @@ import optax
 import pytest
 from scipy import stats
 
-from apfjax import apf, config, optim, replay
+from apfjax import apf, config, networks, optim, replay, sweep
 from apfjax import trajectory_queue as tq
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -352,11 +352,16 @@ def test_replay_with_replacement_is_unchanged():
 def test_presets_state_the_switches():
     load = lambda name: config.load(os.path.join(ROOT, "configs", name))  # noqa: E731
     paper, authors = load("paper.yaml"), load("authors_code.yaml")
-    assert paper == config.Config()  # today's behaviour is the default
-    assert (paper.apf.split, paper.apf.warmup_rule, paper.agent.adam, paper.apf.adam, paper.agent.replay_sampling) \
-        == ("ties_good", "at_least", "optax", "optax", "with_replacement")
+    assert paper == config.Config()  # the paper's text is the default
+    assert (paper.apf.split, paper.apf.warmup_rule, paper.agent.adam, paper.apf.adam, paper.agent.replay_sampling,
+            paper.apf.min_trajectories) == ("top_fraction", "at_least", "optax", "optax", "with_replacement", 64)
     assert (authors.apf.split, authors.apf.warmup_rule, authors.agent.adam, authors.apf.adam,
-            authors.agent.replay_sampling) == ("exact_relabel", "more_than", "keras", "keras", "without_replacement")
+            authors.agent.replay_sampling, authors.apf.min_trajectories) \
+        == ("exact_relabel", "more_than", "keras", "keras", "without_replacement", "auto")
+    # full fp32 matmuls (the paper's 2080 Ti has no tf32) in every shipped preset
+    for name in sorted(os.listdir(os.path.join(ROOT, "configs"))):
+        if name.endswith(".yaml"):
+            assert load(name).train.matmul_precision == "highest", name
     lr = load("paper_authors_lr.yaml")
     assert lr == paper.replace(**{"agent.actor_lr": 0.001, "agent.critic_lr": 0.002, "apf.lr": 0.002})
     kf = load("authors_code_kinematic_fixed.yaml")
@@ -364,6 +369,51 @@ def test_presets_state_the_switches():
     assert kf.replace(**{"env.step_mode": "dynamic", "env.goal": "box", "preset": "authors_code"}) == authors
     with pytest.raises(config.ConfigError, match="apf.split"):
         paper.replace(**{"apf.split": "ties"})
+    split_sweep = [p.cfg.apf.split for p in sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "split.yaml"))]
+    assert split_sweep == list(tq.SPLITS)
+
+
+def test_min_trajectories_takes_a_number_or_auto_with_one_line_errors():
+    paper = config.Config()
+    assert paper.replace(**{"apf.min_trajectories": "auto"}).apf.min_trajectories == "auto"
+    assert paper.replace(**{"apf.min_trajectories": 64.0}).apf.min_trajectories == 64
+    for bad, match in [("automatic", r"apf\.min_trajectories='automatic' is not allowed; allowed: a number >= 1 or 'auto'"),
+                       (0, r"apf\.min_trajectories=0 is out of range"), (True, "not a bool"), (2.5, "type int")]:
+        with pytest.raises(config.ConfigError, match=match):
+            paper.replace(**{"apf.min_trajectories": bad})
+    # auto is checked against the queue's capacity with the config's own good_fraction
+    with pytest.raises(config.ConfigError, match=r"good_batch / apf\.good_fraction = 640 entries; it must be <= "
+                                                 r"apf\.queue_capacity=500"):
+        paper.replace(**{"apf.min_trajectories": "auto", "apf.queue_capacity": 500, "apf.good_fraction": 0.05})
+    # a valid config whose default good_fraction (0.5) would not fit still has a program key
+    odd = paper.replace(**{"apf.min_trajectories": "auto", "apf.queue_capacity": 50, "apf.good_batch": 32,
+                           "apf.bad_batch": 8, "apf.good_fraction": 0.8})
+    assert config.program_key(odd) == config.program_key(odd.replace(**{"apf.good_fraction": 0.7}))
+    assert config.program_key(odd) != config.program_key(odd.replace(**{"apf.min_trajectories": 40}))
+    row = next(line for line in config.reference().splitlines() if line.startswith("| apf.min_trajectories |"))
+    assert "| 64 | >= 1 or auto |" in row
+    # the queue sweep's points share a call per capacity with auto
+    points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "queue.yaml"))
+    assert {p.cfg.apf.min_trajectories for p in points} == {"auto"} and sweep.groups(points) == [[0, 1], [2, 3]]
+
+
+def test_auto_start_is_computed_per_run_inside_one_jitted_call():
+    """Runs with good fractions 0.5 and 0.25 in one vmap start at 4 / f = 8 and 16
+    entries, the authors' count >= good_batch / good_fraction."""
+    net = networks.Potential((4,))
+    state = apf.init(jax.random.PRNGKey(0), net, 3, jnp.float32(0.01))
+    fractions = jnp.array([0.5, 0.25], jnp.float32)
+
+    @jax.jit
+    def did_update(q):
+        def one(f):
+            return apf.update(state, net, q, jax.random.PRNGKey(1), enabled=True, good_fraction=f, n_good=4,
+                              n_bad=4, min_trajectories="auto", cell=0.1, split="exact_relabel")[2]
+        return jax.vmap(one)(fractions)
+
+    got = {n: np.asarray(did_update(_queue_with(np.arange(n, dtype=np.float32), capacity=20))).tolist()
+           for n in (7, 8, 15, 16)}
+    assert got == {7: [False, False], 8: [True, False], 15: [True, False], 16: [True, True]}
 
 
 def test_authors_switches_train_a_few_tiny_episodes():
@@ -373,13 +423,21 @@ def test_authors_switches_train_a_few_tiny_episodes():
     cfg = config.load(os.path.join(ROOT, "configs", "authors_code_kinematic_fixed.yaml"), {
         "env.max_steps": 8, "agent.actor_hidden": [8], "agent.critic_hidden": [8], "agent.batch_size": 4,
         "agent.buffer_size": 64, "apf.hidden": [8], "apf.queue_capacity": 4, "apf.good_batch": 1,
-        "apf.bad_batch": 1, "apf.min_trajectories": 2, "apf.warmup_updates": 1, "train.seeds": 1,
-        "train.episodes": 4, "train.chunk_episodes": 4,
+        "apf.bad_batch": 1, "apf.warmup_updates": 1, "train.seeds": 1,
+        "train.episodes": 10, "train.chunk_episodes": 10,
     })
+    assert cfg.apf.min_trajectories == "auto"  # 1 / 0.5 = 2 entries
     _, m = jax.jit(train.train, static_argnums=0)(cfg, jax.random.PRNGKey(0))
     assert np.asarray(m.finite).all()
-    assert np.asarray(m.env_return).shape == (4, 2)
+    assert np.asarray(m.env_return).shape == (10, 2)
     apf_run = np.asarray(m.apf_updates)[:, 1]
+    # the APF updates follow the authors' queue replayed over the run's returns
+    heap, want = [], []
+    for i, r in enumerate(np.asarray(m.env_return)[:, 1].tolist()):
+        _authors_add(heap, _Entry(r, i), 4)
+        update = len(heap) >= 1 / 0.5 and _authors_split(heap, 0.5)[3]
+        want.append((want[-1] if want else 0) + int(update))
+    np.testing.assert_array_equal(apf_run, want)
     # shaping starts only once APF updates exceed the warm-up of 1
     shaped, env = np.asarray(m.shaped_return)[:, 1], np.asarray(m.env_return)[:, 1]
     prev = np.concatenate([[0], apf_run[:-1]])  # updates done while each episode ran
