@@ -2,7 +2,11 @@
 # stepping, a random goal per episode that is part of the observation, Gaussian
 # exploration, 10x smaller learning rates, APF over 0.01 m cells of (tip, goal),
 # γ_F = 0.99 with shaping after more than 100 APF updates, Keras's Adam, replay batches
-# without repeats, exactly the top half of the queue as good, and both of the code's quirks.
+# without repeats, their trajectory heap (exactly the top half good, their skip rule,
+# updates from good_batch / good_fraction entries on), and both of the code's quirks.
+# Every value below follows the authors' code; every other one is paper.yaml's (the
+# paper's text or our choice, as commented there), among them full fp32 matmuls as on
+# the paper's 2080 Ti.
 extends: paper.yaml
 preset: authors_code
 env:
@@ -25,5 +29,8 @@ apf:
   gamma_f: 0.99
   warmup_updates: 100
   warmup_rule: more_than      # shaping once APF updates > 100
-  split: exact_relabel        # exactly the top half is good; a drawn bad entry tied with it is relabelled good
+  min_trajectories: auto      # updates start at good_batch / good_fraction = 64 entries
+  split: exact_relabel        # their heapq queue: exactly the top floor(count / 2) good, a drawn bad entry tied
+                              # with the last good return relabelled good, no update while the best return
+                              # equals that of the last bad entry of the heap array
   adam: keras

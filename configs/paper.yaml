@@ -1,61 +1,63 @@
 # The paper's text (Chen, Schomaker & Cruz): deterministic kinematic Baxter, fixed goal,
-# 6-D observation, ε-greedy DDPG, APF over 0.1 m tip cells with γ_F = 1.
+# 6-D observation, ε-greedy DDPG, APF over 0.1 m tip cells with γ_F = 1. Each value's
+# comment names its source: the paper's text, the authors' code (where the paper is
+# silent) or our choice (where both are silent or a value has no counterpart there).
 preset: paper
 env:
-  name: baxter_reach
-  step_mode: kinematic
-  goal: fixed
-  observation: paper          # (tip xyz, j1, j2, j4)
-  collision: authors
-  max_steps: 100
-  time_limit_quirk: false
+  name: baxter_reach          # our name for the paper's reaching task
+  step_mode: kinematic        # paper's text: a deterministic environment (our reading: the joints are set)
+  goal: fixed                 # paper's text: one goal area
+  observation: paper          # paper's text: (tip xyz, j1, j2, j4)
+  collision: authors          # the authors' scene: right arm against torso, pedestal and base
+  max_steps: 100              # paper's text
+  time_limit_quirk: false     # paper's text: 100 steps (the authors' code runs 101)
 agent:
-  algorithm: ddpg
-  actor_hidden: [512, 512]
-  critic_hidden: [512, 512]
-  actor_lr: 0.01
-  critic_lr: 0.02
-  gamma: 0.99
-  tau: 0.005
-  batch_size: 64
-  buffer_size: 10000
-  exploration: epsilon_greedy
-  epsilon: 0.1                # not given in the paper; our documented default
-  noise_sigma: 0.1            # unused with epsilon_greedy
-  done_quirk: false
-  adam: optax                 # optax.adam: eps 1e-8 added to the bias-corrected sqrt(v)
-  replay_sampling: with_replacement
+  algorithm: ddpg             # paper's text
+  actor_hidden: [512, 512]    # paper's text
+  critic_hidden: [512, 512]   # paper's text
+  actor_lr: 0.01              # paper's text
+  critic_lr: 0.02             # paper's text
+  gamma: 0.99                 # paper's text
+  tau: 0.005                  # authors' code (the paper gives none)
+  batch_size: 64              # paper's text
+  buffer_size: 10000          # paper's text
+  exploration: epsilon_greedy # paper's text
+  epsilon: 0.1                # our choice: the paper gives no ε
+  noise_sigma: 0.1            # unused with epsilon_greedy (the authors' code's σ)
+  done_quirk: false           # paper's text has no such rule (the authors' code: done = shaped reward == 1)
+  adam: optax                 # our choice (the paper names no optimizer): optax.adam, eps 1e-8 on the bias-corrected sqrt(v)
+  replay_sampling: with_replacement  # our choice (the paper does not say)
 apf:
-  potential_state: tip
-  cell: 0.1
-  hidden: [512, 256]
-  lr: 0.02
-  gamma_f: 1.0
-  warmup_updates: 0
-  warmup_rule: at_least       # shaping once APF updates >= warmup_updates
-  queue_capacity: 2000
-  good_fraction: 0.5
-  good_batch: 32
-  bad_batch: 32
-  min_trajectories: 64
-  shaping: collection
-  split: ties_good            # the top 50% plus any entry tied with the last good return
-  adam: optax
+  potential_state: tip        # paper's text
+  cell: 0.1                   # paper's text
+  hidden: [512, 256]          # paper's text
+  lr: 0.02                    # paper's text
+  gamma_f: 1.0                # paper's text: F = Φ(Z(s')) − Φ(Z(s))
+  warmup_updates: 0           # paper's text: no warm-up
+  warmup_rule: at_least       # our choice; with 0 warm-up updates shaping starts with the first APF update
+  queue_capacity: 2000        # paper's text
+  good_fraction: 0.5          # paper's text
+  good_batch: 32              # paper's text: half of the batch of 64
+  bad_batch: 32               # paper's text: half of the batch of 64
+  min_trajectories: 64        # our choice (the paper does not say): one batch; equal to auto at 32 / 0.5
+  shaping: collection         # paper's text: the shaped reward is stored
+  split: top_fraction         # paper's text: the first 50% by return are good, exactly floor(count / 2)
+  adam: optax                 # our choice, as agent.adam
 train:
-  apf: [false, true]          # APF off and on: the agents ddpg and apf_ddpg (agent.algorithm, with apf_ when on)
-  seeds: 20
-  seed: 0
-  episodes: 2000
-  chunk_episodes: 100
-  compaction: []              # opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live, step
-                              # only those (not yet timed on a GPU; see the README)
-  matmul_precision: tensorfloat32  # GPU only (the CPU computes fp32 either way); TensorFlow's
-                                   # default on Ampere+, so what the authors' code would use there
+  apf: [false, true]          # paper's text: DDPG and APF-DDPG (the agents ddpg and apf_ddpg)
+  seeds: 20                   # paper's text
+  seed: 0                     # our choice
+  episodes: 2000              # paper's text
+  chunk_episodes: 100         # our choice: episodes per jitted call and checkpoint (the numbers do not depend on it)
+  compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
+                              # step only those (not yet timed on a GPU; see the README)
+  matmul_precision: highest   # paper's text: an Nvidia 2080 Ti, which has no tf32, so full fp32. GPU only (the CPU
+                              # computes fp32 either way); tensorfloat32 is faster on Ampere and later GPUs
 report:
-  smooth_window: 100
-  last_window: 100
-  failure_threshold: -20.0    # optimum is about -3; a stuck or colliding run is below -50
-  ttest_on: raw
-  bootstrap_samples: 2000
-  ci: 0.95
-  seed: 0
+  smooth_window: 100          # paper's text: curves smoothed over 100 episodes
+  last_window: 100            # paper's text: the last 100 episodes
+  failure_threshold: -20.0    # our choice: optimum is about -3; a stuck or colliding run is below -50
+  ttest_on: raw               # our choice
+  bootstrap_samples: 2000     # our choice
+  ci: 0.95                    # our choice
+  seed: 0                     # our choice
