@@ -51,7 +51,7 @@ class HeapOrder(NamedTuple):
     """The entries in the array order of Python's ``heapq`` min-heap by return."""
 
     returns: jax.Array  # (K,) float32, heap array order; -inf past count
-    slots: jax.Array  # (K,) int32, the sorted slot of the entry at each heap position
+    slots: jax.Array  # (K,) int32, the sorted slot of the entry at each heap position (any past count)
 
 
 class Queue(NamedTuple):
