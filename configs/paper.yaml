@@ -48,7 +48,7 @@ train:
   seeds: 20                   # paper's text
   seed: 0                     # our choice
   episodes: 2000              # paper's text
-  chunk_episodes: 100         # our choice: episodes per jitted call and checkpoint (the numbers do not depend on it)
+  chunk_episodes: 100         # our choice: episodes per jitted call and per checkpoint
   compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
                               # step only those (not yet timed on a GPU; see the README)
   matmul_precision: highest   # paper's text: an Nvidia 2080 Ti, which has no tf32, so full fp32. GPU only (the CPU
@@ -57,7 +57,12 @@ report:
   smooth_window: 100          # paper's text: curves smoothed over 100 episodes
   last_window: 100            # paper's text: the last 100 episodes
   failure_threshold: -20.0    # our choice: optimum is about -3; a stuck or colliding run is below -50
+  primary_endpoint: failure_success   # our choice, fixed before the study: failures by last-100 success rate
+  success_threshold: 0.5      # our choice: a seed that succeeds in under half its last 100 episodes fails
   ttest_on: raw               # our choice
   bootstrap_samples: 2000     # our choice
   ci: 0.95                    # our choice
   seed: 0                     # our choice
+  auc_episodes: 500           # our choice: the early area under the learning curve, episodes 0-499
+  alpha: 0.05                 # our choice
+  power: 0.8                  # our choice
