@@ -54,8 +54,8 @@ points:
   - {name: factor_replay, agent.replay_sampling: without_replacement}
   - {name: factor_done_quirk, agent.done_quirk: true}
   - {name: factor_time_limit, env.time_limit_quirk: true}
-  # Enable once the config accepts the value:
-  # - {name: factor_min_trajectories, apf.min_trajectories: auto}   # apf.min_trajectories takes only integers here
+  # Not a factor here: apf.min_trajectories: auto (authors_kinematic) starts at
+  # good_batch / good_fraction = 32 / 0.5 = 64 entries, as the base's 64 does.
   # Not a factor here: env.collision_check matters only in dynamic stepping (authors_dynamic).
   #
   # last: the authors' code as published (dynamic stepping, a random goal per episode);
