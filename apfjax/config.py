@@ -81,6 +81,8 @@ class EnvConfig:
     collision: str = _f("authors", choices=options.allowed("collision"), doc=options.describe("collision"))
     max_steps: int = _f(100, low=1)
     time_limit_quirk: bool = _f(False, doc="authors: max_steps+1 steps, -1 on the last")
+    collision_check: str = _f("every_substep", choices=options.allowed("collision_check"),
+                              doc=options.describe("collision_check"))
 
 
 @dataclass(frozen=True)

@@ -206,6 +206,14 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     env = meta["env"]
     goal_line = ("goal = FIXED_GOAL  # the scene's goal; this policy was trained on it"
                  if env["goal"] == "fixed" else "goal = np.array([0.4, -0.6, 0.6])  # your goal, origin frame, m")
+    if env["step_mode"] == "kinematic":
+        motion = "the arm reached each target before the next step (step mode `kinematic` sets the joints exactly)"
+    else:  # an actors file without the key ran with the default, every_substep
+        check = env.get("collision_check", "every_substep")
+        where = {"every_substep": "every substep's pose", "final_pose": "the final pose only"}[check]
+        motion = ("position servos moved the joints toward each target for 0.35 s of simulated time, at up to "
+                  f"1.5 rad/s (step mode `dynamic`), and collisions were checked on {where} "
+                  f"(collision check `{check}`)")
     return textwrap.dedent(f"""\
     # Exported policy: {agent}, seed {seed}
 
@@ -232,8 +240,7 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
 
     `read_joint_angles` and `send_joint_positions` stand for your robot's interface
     (e.g. the Baxter SDK's `limb.joint_angles()` and `limb.move_to_joint_positions()`).
-    In training the arm reached each target before the next step (step mode
-    `kinematic` sets the joints exactly).
+    In training {motion}.
     """)
 
 

@@ -90,7 +90,8 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, episodes_done: in
         "seeds": int(seeds),
         "episodes_done": int(episodes_done),
         "env": {"step_mode": env.step_mode, "goal": env.goal, "observation": env.observation,
-                "collision": env.collision, "max_steps": env.max_steps, "time_limit_quirk": env.time_limit_quirk},
+                "collision": env.collision, "max_steps": env.max_steps, "time_limit_quirk": env.time_limit_quirk,
+                "collision_check": env.collision_check},
     }
     path = os.path.join(out_dir, FILE)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:

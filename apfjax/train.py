@@ -97,6 +97,7 @@ def make_env(cfg: Config):
     return envs.make(
         e.name, step_mode=e.step_mode, goal=e.goal, observation=e.observation,
         collision=e.collision, max_steps=e.max_steps, time_limit_quirk=e.time_limit_quirk,
+        collision_check=e.collision_check,
     )
 
 

@@ -1,7 +1,8 @@
 """Environment throughput: Baxter reach env steps per second, vmapped worlds, per step mode.
 
     python benchmarks/bench_env.py [--steps 200] [--dynamic-steps 50] [--worlds 1 20 40]
-        [--modes kinematic dynamic] [--repeats 5] [--compare-cpu-flag] [--json PATH] [--xml PATH]
+        [--modes kinematic dynamic] [--repeats 5] [--collision-check every_substep|final_pose]
+        [--compare-cpu-flag] [--json PATH] [--xml PATH]
 
 For every (mode, worlds) it jits one call = ``lax.scan`` over ``steps`` steps of
 ``vmap(env.step)`` with random actions in [-1, 1], times its compile (lower + compile),
@@ -31,7 +32,7 @@ import sys
 import time
 
 import envs
-from envs.options import STEP_MODES
+from envs.options import COLLISION_CHECKS, STEP_MODES
 from apfjax import io_utils, provenance  # first: importing apfjax sets the XLA flags before JAX starts
 
 import jax
@@ -41,9 +42,10 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 FLAG_NAME = "xla_cpu_use_fusion_emitters"
 
 
-def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> dict:
+def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0,
+          collision_check: str = "every_substep") -> dict:
     """Time one jitted lax.scan of ``steps`` vmapped env steps over ``worlds`` worlds."""
-    env = envs.make("baxter_reach", step_mode=mode)
+    env = envs.make("baxter_reach", step_mode=mode, collision_check=collision_check)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), worlds))
     actions = jax.random.uniform(jax.random.PRNGKey(seed + 1), (steps, worlds, env.action_size),
                                  minval=-1.0, maxval=1.0)
@@ -69,6 +71,7 @@ def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0) -> di
     return {
         "device": provenance.device_label(),
         "mode": mode,
+        "collision_check": collision_check,
         "worlds": worlds,
         "steps": steps,
         "repeats": repeats,
@@ -97,7 +100,9 @@ def table(rows) -> str:
     lines = ["| device | mode | worlds | steps/call | µs per step | env-steps/s | compile s |",
              "|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['device']} | {r['mode']} | {r['worlds']} | {r['steps']} | {r['us_per_step']:,.1f} "
+        check = r.get("collision_check", "every_substep")
+        mode = r["mode"] + (f" ({check})" if r["mode"] == "dynamic" and check != "every_substep" else "")
+        lines.append(f"| {r['device']} | {mode} | {r['worlds']} | {r['steps']} | {r['us_per_step']:,.1f} "
                      f"| {r['env_steps_per_s']:,.0f} | {r['compile_s']:.1f} |")
     return "\n".join(lines)
 
@@ -109,6 +114,8 @@ def main(argv=None) -> None:
     p.add_argument("--worlds", type=int, nargs="+", default=[1, 20, 40])
     p.add_argument("--modes", nargs="+", default=list(STEP_MODES), choices=list(STEP_MODES))
     p.add_argument("--repeats", type=int, default=5, help="timed calls; the median is reported")
+    p.add_argument("--collision-check", default=next(iter(COLLISION_CHECKS)), choices=list(COLLISION_CHECKS),
+                   help="the env's collision_check (dynamic mode only)")
     p.add_argument("--compare-cpu-flag", action="store_true",
                    help="also time kinematic/20 worlds on the CPU with and without the fusion-emitter flag")
     p.add_argument("--flag-steps", type=int, default=3, help="steps per call for --compare-cpu-flag")
@@ -131,7 +138,7 @@ def main(argv=None) -> None:
     for mode in args.modes:
         steps = args.steps if mode == "kinematic" else args.dynamic_steps
         for n in args.worlds:
-            rows.append(bench(mode, n, steps, args.repeats))
+            rows.append(bench(mode, n, steps, args.repeats, collision_check=args.collision_check))
             print(f"  {mode:9s} {n:3d} worlds: {rows[-1]['us_per_step']:10.1f} µs/step, "
                   f"compile {rows[-1]['compile_s']:.1f} s", file=sys.stderr, flush=True)
     if args.compare_cpu_flag:

@@ -10,6 +10,7 @@ env:
   goal: box
   observation: authors_code   # (tip xyz, goal xyz, j1, j2, j4)
   time_limit_quirk: true      # 101 steps, -1 on the last
+  collision_check: final_pose # one check, on the pose after the 7 substeps
 agent:
   actor_lr: 0.001
   critic_lr: 0.002

@@ -9,6 +9,7 @@ env:
   collision: authors
   max_steps: 100
   time_limit_quirk: false
+  collision_check: every_substep  # our choice (the paper's stepping is kinematic, where this is inert)
 agent:
   algorithm: ddpg
   actor_hidden: [512, 512]

@@ -23,7 +23,7 @@ import numpy as np
 from flax import struct
 
 from envs._xla import import_mjx
-from envs.options import COLLISIONS, GOALS, OBSERVATIONS, STEP_MODES
+from envs.options import COLLISION_CHECKS, COLLISIONS, GOALS, OBSERVATIONS, STEP_MODES
 
 mjx = import_mjx()
 
@@ -127,7 +127,7 @@ def _contact_dist(data) -> jax.Array:
 
 class BaxterReach:
     """The reaching task. Options (defaults = the paper's text; the allowed values of
-    the first four are in ``envs/options.py``):
+    the first four and of ``collision_check`` are in ``envs/options.py``):
 
     step_mode:  "kinematic" (set the joints, then FK + collision) or "dynamic"
                 (position servos track the target through ``substeps`` physics steps).
@@ -140,6 +140,9 @@ class BaxterReach:
     action_scale: joint delta per unit action, rad (pi/16).
     substeps, joint_speed_limit: dynamic mode only; 7 x 0.05 s = 0.35 s per RL step,
                 setpoints move at most ``joint_speed_limit`` rad/s (1.5, joints 1-4).
+    collision_check: dynamic mode only: "every_substep" (contacts on every substep's
+                pose and the final one) or "final_pose" (only the pose after the last
+                substep, as the authors' code). Kinematic mode ignores it.
     """
 
     def __init__(
@@ -153,11 +156,13 @@ class BaxterReach:
         action_scale: float = math.pi / 16,
         substeps: int = 7,
         joint_speed_limit: float = 1.5,
+        collision_check: str = "every_substep",
     ):
         _choice("step_mode", step_mode, STEP_MODES)
         _choice("goal", goal, GOALS)
         _choice("observation", observation, OBSERVATIONS)
         _choice("collision", collision, COLLISIONS)
+        _choice("collision_check", collision_check, COLLISION_CHECKS)
         _positive("max_steps", max_steps, int)
         _positive("substeps", substeps, int)
         _positive("action_scale", action_scale)
@@ -174,6 +179,7 @@ class BaxterReach:
         self.time_limit_quirk = time_limit_quirk
         self.action_scale, self.substeps = float(action_scale), substeps
         self.joint_speed_limit = float(joint_speed_limit)
+        self.collision_check = collision_check
 
         self.mj_model = load_model(collision, step_mode)
         self.mjx_model = mjx.put_model(self.mj_model)
@@ -317,7 +323,11 @@ class BaxterReach:
     def _dynamic(self, data, target):
         """Position servos track ``target`` for ``substeps`` physics steps.
 
-        Contacts are detected at every substep but not resolved: the physics runs
+        The collision verdict covers every substep's pose and the final one
+        (``collision_check="every_substep"``), or only the final pose ("final_pose",
+        which skips the per-substep contact computation).
+
+        Contacts are detected but not resolved: the physics runs
         without contact constraints, and the scene's contacts are computed from the
         poses it produces. Until the arm first penetrates an obstacle, MuJoCo's contact
         constraints exert no force, so the motion is the same; from then on the episode
@@ -330,6 +340,7 @@ class BaxterReach:
         goal_ctrl = jnp.zeros(self.mj_model.nu, jnp.float32).at[self._ctrl].set(
             target, indices_are_sorted=True, unique_indices=True)
         carried = {k: getattr(data, k) for k in ("time",) + CARRIED_FIELDS}
+        every_substep = self.collision_check == "every_substep"
 
         def substep(carry, _):
             physics, setpoint, collided = carry
@@ -337,18 +348,20 @@ class BaxterReach:
             # CoppeliaSim's position loop with a max velocity does.
             setpoint = setpoint + jnp.clip(goal_ctrl - setpoint, -max_move, max_move)
             physics = mjx.step(self._physics_model, physics.replace(ctrl=setpoint))
-            # mjx.step computes the kinematics before it integrates: its poses are the
-            # ones this substep started from, where the contacts are checked.
-            posed = data.replace(**{k: getattr(physics, k) for k in _POSE_FIELDS})
-            hit = self._collided(mjx.collision(self.mjx_model, posed))
-            return (physics, setpoint, collided | hit), None
+            if every_substep:
+                # mjx.step computes the kinematics before it integrates: its poses are
+                # the ones this substep started from, where the contacts are checked.
+                # The first is the last step's final pose, checked already.
+                posed = data.replace(**{k: getattr(physics, k) for k in _POSE_FIELDS})
+                collided = collided | self._collided(mjx.collision(self.mjx_model, posed))
+            return (physics, setpoint, collided), None
 
         start = data.qpos[: self.mj_model.nu]
         physics = self._physics_data0.replace(**carried)
         (physics, _, collided), _ = jax.lax.scan(
             substep, (physics, start, jnp.zeros((), bool)), None, length=self.substeps
         )
-        # Bring the poses and contacts up to the final qpos, and check that pose too.
+        # Bring the poses and contacts up to the final qpos, and check that pose.
         data = data.replace(**{k: getattr(physics, k) for k in ("time",) + CARRIED_FIELDS})
         data = mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
         return data, collided | self._collided(data)

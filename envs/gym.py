@@ -23,11 +23,10 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.baxter_reach import (
-    CARRIED_FIELDS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, GOALS, OBSERVATIONS, STEP_MODES,
-    SUCCESS_RADIUS,
+    CARRIED_FIELDS, COLLISION_CHECKS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, GOALS, OBSERVATIONS,
+    STEP_MODES, SUCCESS_RADIUS,
     _choice, _origin_frame, _positive, load_model,
 )
-
 
 
 class BaxterReachEnv(gymnasium.Env):
@@ -45,10 +44,11 @@ class BaxterReachEnv(gymnasium.Env):
     def __init__(self, step_mode: str = "kinematic", goal: str = "fixed", observation: str = "paper",
                  collision: str = "authors", max_steps: int = 100, time_limit_quirk: bool = False,
                  action_scale: float = math.pi / 16, substeps: int = 7, joint_speed_limit: float = 1.5,
-                 render_mode: str | None = None):
+                 collision_check: str = "every_substep", render_mode: str | None = None):
         _choice("step_mode", step_mode, STEP_MODES)
         _choice("goal", goal, GOALS)
         _choice("observation", observation, OBSERVATIONS)
+        _choice("collision_check", collision_check, COLLISION_CHECKS)
         _positive("max_steps", max_steps, int)
         _positive("substeps", substeps, int)
         if goal == "box" and observation == "paper":
@@ -59,12 +59,13 @@ class BaxterReachEnv(gymnasium.Env):
         self.max_steps, self.time_limit_quirk = max_steps, time_limit_quirk
         self.action_scale, self.substeps = np.float32(action_scale), substeps
         self.joint_speed_limit = float(joint_speed_limit)
+        self.collision_check = collision_check
         self.render_mode = render_mode
         self.model = load_model(collision, step_mode)
         self.data = mujoco.MjData(self.model)
         if step_mode == "dynamic":
             # as the MJX env: physics without contact constraints, contacts detected
-            # at every substep on the scene model (``BaxterReach._dynamic``)
+            # on the scene model (``BaxterReach._dynamic``)
             self._physics = load_model(collision, step_mode)
             self._physics.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
             self._physics_data = mujoco.MjData(self._physics)
@@ -165,12 +166,14 @@ class BaxterReachEnv(gymnasium.Env):
         physics.time = self.data.time
         collided = False
         for _ in range(self.substeps):
+            if self.collision_check == "every_substep":
+                # the pose this substep starts from, as the MJX env checks it
+                self.data.qpos[:] = physics.qpos
+                self._pose()
+                collided |= self._collided()
             setpoint = setpoint + np.clip(goal_ctrl - setpoint, -max_move, max_move)
             physics.ctrl[:] = setpoint
             mujoco.mj_step(self._physics, physics)
-            self.data.qpos[:] = physics.qpos
-            self._pose()
-            collided |= self._collided()
         for name in CARRIED_FIELDS:
             getattr(self.data, name)[...] = getattr(physics, name)
         self.data.time = physics.time

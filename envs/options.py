@@ -23,9 +23,15 @@ COLLISIONS = {
     "authors": "right arm against torso, pedestal and base",
     "full": "also head, left arm and floor",
 }
+COLLISION_CHECKS = {
+    "every_substep": "dynamic stepping checks contacts on the pose of every physics substep and the final one",
+    "final_pose": "dynamic stepping checks contacts only on the pose after the last substep (the authors' code); "
+                  "kinematic stepping has one pose per step and checks it under either value",
+}
 
 # option name -> its allowed values, for code that checks or documents all of them
-ENV_OPTIONS = {"step_mode": STEP_MODES, "goal": GOALS, "observation": OBSERVATIONS, "collision": COLLISIONS}
+ENV_OPTIONS = {"step_mode": STEP_MODES, "goal": GOALS, "observation": OBSERVATIONS, "collision": COLLISIONS,
+               "collision_check": COLLISION_CHECKS}
 
 
 def allowed(option: str) -> tuple:

@@ -46,6 +46,7 @@ def test_actors_file_holds_each_runs_final_actor(run_dir):
     meta = policy.read_meta(run_dir)
     assert meta["agents"] == ["ddpg", "apf_ddpg"] and meta["seeds"] == 2 and meta["episodes_done"] == 10
     assert (meta["obs_size"], meta["action_size"], meta["actor_hidden"]) == (6, 3, [32, 32])
+    assert meta["env"]["step_mode"] == "kinematic" and meta["env"]["collision_check"] == "every_substep"
     # the same numbers as the final checkpoint's actors (runs agent-major)
     state = ocp.StandardCheckpointer().restore(os.path.join(run_dir, "checkpoints", "10", "state"))
     ckpt = state["agent"]["actor"]["params"]["MLP_0"]
@@ -103,6 +104,18 @@ def test_exported_module_is_numpy_only_and_the_readme_shows_the_loop(exported):
                          env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
     assert res.returncode == 0, res.stderr
     assert res.stdout.split("\n")[:2] == ["(3,)", "[]"], res.stdout
+
+
+def test_export_readme_says_how_the_arm_moved_in_training():
+    env = {"observation": "authors_code", "goal": "box", "step_mode": "dynamic", "collision_check": "final_pose"}
+    text = export.readme({"episodes_done": 5, "env": env}, "apf_ddpg", 0, "/runs/a")
+    assert "step mode `dynamic`" in text and "collision check `final_pose`" in text and "0.35 s" in text
+    assert "sets the joints exactly" not in text
+    older = {k: v for k, v in env.items() if k != "collision_check"}  # an actors file without the key
+    assert "collision check `every_substep`" in export.readme({"episodes_done": 5, "env": older}, "ddpg", 0, "/r")
+    kinematic = dict(env, step_mode="kinematic")
+    text = export.readme({"episodes_done": 5, "env": kinematic}, "ddpg", 0, "/r")
+    assert "sets the joints exactly" in text and "collision check" not in text
 
 
 def test_numpy_policy_reproduces_the_jax_tip_path(run_dir, exported):

@@ -715,6 +715,7 @@ def test_same_key_same_trajectory_bitwise(box, kin):
         ({"goal": "box"}, ["observation", "authors_code"]),
         ({"max_steps": 0}, ["max_steps"]),
         ({"time_limit_quirk": "yes"}, ["time_limit_quirk"]),
+        ({"collision_check": "sometimes"}, ["collision_check", "every_substep", "final_pose"]),
     ],
 )
 def test_bad_options_raise(overrides, words):

@@ -246,6 +246,27 @@ def test_presets_state_the_switches():
         paper.replace(**{"apf.split": "ties"})
 
 
+def test_collision_check_reaches_the_env_and_its_sweep_steps_dynamically():
+    """env.collision_check: every_substep in the paper's preset, final_pose in the
+    authors' presets, passed on to the env; its sweep varies it under dynamic stepping,
+    where it matters."""
+    from apfjax import sweep, train
+
+    load = lambda name: config.load(os.path.join(ROOT, "configs", name))  # noqa: E731
+    assert load("paper.yaml").env.collision_check == "every_substep"
+    assert load("authors_code.yaml").env.collision_check == "final_pose"
+    assert load("authors_code_kinematic_fixed.yaml").env.collision_check == "final_pose"
+    for check in ("every_substep", "final_pose"):
+        cfg = config.Config().replace(**{"env.step_mode": "dynamic", "env.collision_check": check})
+        assert train.make_env(cfg).collision_check == check
+    points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "collision_check.yaml"))
+    assert [(p.cfg.env.step_mode, p.cfg.env.collision_check) for p in points] == [
+        ("dynamic", "every_substep"), ("dynamic", "final_pose")]
+    assert points[0].cfg.replace(**{"env.collision_check": "final_pose"}) == points[1].cfg  # one factor
+    with pytest.raises(config.ConfigError, match="env.collision_check='sometimes' is not allowed"):
+        config.Config().replace(**{"env.collision_check": "sometimes"})
+
+
 def test_authors_switches_train_a_few_tiny_episodes():
     """Every authors' switch inside the jitted program, on the paper's task."""
     from apfjax import train
