@@ -1,8 +1,11 @@
 """The Gymnasium env on C MuJoCo against the MJX env: same observations, rewards,
 terminations and truncations step for step on random actions, for both goal modes;
+in dynamic mode the same joints and collision verdicts under both collision checks;
 and Gymnasium's own env checker."""
 
 from __future__ import annotations
+
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -75,15 +78,175 @@ def test_box_goals_come_from_the_rotated_box_and_follow_the_seed():
     np.testing.assert_array_equal(env.reset(seed=3)[1]["goal"], goals[3])
 
 
-def test_dynamic_mode_follows_the_mjx_env_closely():
-    kw = dict(step_mode="dynamic", max_steps=10)
-    mjx_env, gym_env = BaxterReach(**kw), BaxterReachEnv(**kw)
-    actions = np.random.default_rng(1).uniform(-1, 1, (1, 5, 3)).astype(np.float32)
-    obs, rew, _, _ = _mjx_episodes(mjx_env, actions, np.asarray([gym_env.reset()[1]["goal"]]))
-    for t in range(5):
-        o, r, *_ = gym_env.step(actions[0, t])
-        # C MuJoCo integrates in float64, MJX in float32: close, not bitwise
-        np.testing.assert_allclose(o, obs[0, t + 1], atol=2e-3, err_msg=f"step {t}")
+DYN_EPISODES, DYN_STEPS = 10, 100  # 1,000 random dynamic steps
+CHECKS = ("every_substep", "final_pose")
+LIMIT_SLACK = 3e-3  # rad: MuJoCo's joint limits are soft constraints (time constant >= 2 timesteps)
+
+
+@pytest.fixture(scope="module")
+def dynamic_runs():
+    """The dynamic step of both envs under both collision checks on the same 1,000 random
+    actions: 10 episodes of 100 steps from the start pose, uniform in [-1, 1] plus a drift
+    toward one corner of the (S0, S1, E1) box per episode, so the arm meets its joint
+    limits, the torso and the pedestal. The last episode starts with the 0.09 rad E1 step
+    that a force-clamped servo overshot in C MuJoCo. Episodes run on past termination
+    (the physics has no contacts; each step scores the poses it checks, under
+    every_substep its start pose too). The MJX side of all of it is one jitted call.
+
+    Returns {"actions": (E, T, 3), "mjx" / "gym": {check: (qpos (E, T, 7), obs (E, T, 6),
+    collision (E, T) bool)}, "depth": {check: (E, T)}}: depth is C MuJoCo's deepest
+    contact distance (m) over the poses a step checks, +inf without contacts."""
+    kw = dict(step_mode="dynamic", max_steps=DYN_STEPS)
+    rng = np.random.default_rng(5)
+    drift = np.array(list(itertools.product([-1, 1], repeat=3)) + [[0, 0, 0]] * 2, np.float32)
+    actions = (rng.uniform(-1, 1, (DYN_EPISODES, DYN_STEPS, 3)) + 0.3 * drift[:, None]).astype(np.float32)
+    actions[-1, 0] = (0.0, 0.0, 0.09 / (np.pi / 16))
+    mjx_envs = [BaxterReach(**kw, collision_check=c) for c in CHECKS]
+
+    def episodes(env, acts):
+        def one(a):
+            def body(s, x):
+                n = env.step(s, x)
+                return n, (n.data.qpos, n.obs, n.metrics["collision"] > 0)
+
+            return jax.lax.scan(body, env.reset(jax.random.PRNGKey(0)), a)[1]
+
+        return jax.vmap(one)(acts)
+
+    both = jax.jit(lambda acts: [episodes(env, acts) for env in mjx_envs])(jnp.asarray(actions))
+    out = {"actions": actions, "mjx": {c: tuple(np.asarray(x) for x in r) for c, r in zip(CHECKS, both)},
+           "gym": {}, "depth": {}}
+    for check in CHECKS:
+        env = BaxterReachEnv(**kw, collision_check=check)
+        depths = []
+        verdict = env._collided
+
+        def recording_collided():  # the env's own check, noting the deepest contact
+            n = env.data.ncon
+            depths.append(env.data.contact.dist[:n].min() if n else np.inf)
+            return verdict()
+
+        env._collided = recording_collided
+        q = np.zeros((DYN_EPISODES, DYN_STEPS, 7))
+        obs = np.zeros((DYN_EPISODES, DYN_STEPS, 6), np.float32)
+        hit = np.zeros((DYN_EPISODES, DYN_STEPS), bool)
+        depth = np.full((DYN_EPISODES, DYN_STEPS), np.inf)
+        for e in range(DYN_EPISODES):
+            env.reset(seed=e)
+            for t in range(DYN_STEPS):
+                depths.clear()
+                obs[e, t], *_, info = env.step(actions[e, t])
+                q[e, t], hit[e, t], depth[e, t] = env.data.qpos, info["collision"], min(depths)
+        out["gym"][check], out["depth"][check] = (q, obs, hit), depth
+    return out
+
+
+@pytest.mark.parametrize("check", CHECKS)
+def test_dynamic_mode_agrees_with_the_mjx_env_over_1000_random_steps(dynamic_runs, check):
+    """Same joints (all seven) to 1e-3 rad after every step, same tip and observation,
+    and the same collision verdicts: C MuJoCo (float64) and MJX (float32) integrate the
+    same servo equations. The joints agree to about 1e-6 rad on all but a few of these
+    steps: one starts with S1 and E1 resting on their limits while S0 swings, and the two
+    engines' limit constraints respond differently (9e-4 rad, 3e-5 two steps later). A
+    verdict may differ only where the deepest contact is within 0.1 mm of touching,
+    where float32 decides."""
+    q_mjx, obs_mjx, hit_mjx = dynamic_runs["mjx"][check]
+    q_gym, obs_gym, hit_gym = dynamic_runs["gym"][check]
+    gap = np.abs(q_mjx - q_gym).max(axis=(0, 2))  # (T,) worst joint, worst episode
+    assert gap.max() < 1e-3, f"joints differ by {gap.max():.3g} rad, first at step {int(np.argmax(gap > 1e-3))}"
+    np.testing.assert_allclose(obs_gym, obs_mjx, atol=1e-3)
+    grazing = np.abs(dynamic_runs["depth"][check]) < 1e-4
+    differ = hit_gym != hit_mjx
+    assert not (differ & ~grazing).any(), np.argwhere(differ & ~grazing)
+    assert grazing.sum() <= 5 and hit_gym.sum() > 100, (grazing.sum(), hit_gym.sum())
+    # the E1 step: 0.09 rad commanded, most of it reached, never past the target
+    assert 0.07 < q_gym[-1, 0, 3] <= 0.09 + 1e-6, q_gym[-1, 0]
+
+
+def test_dynamic_joints_stay_within_their_limits(dynamic_runs):
+    low, high = BaxterReach().mj_model.jnt_range.T
+    reached = np.zeros(7, bool)
+    for side in ("mjx", "gym"):
+        for check in CHECKS:
+            q = dynamic_runs[side][check][0].reshape(-1, 7)
+            over = np.maximum(low - q, q - high).max(axis=0)
+            assert over.max() <= LIMIT_SLACK, (side, check, over)
+            reached |= (np.abs(q - low) < 0.01).any(0) | (np.abs(q - high) < 0.01).any(0)
+    assert reached[[0, 1, 3]].all(), reached  # the actions drive S0, S1 and E1 into their limits
+
+
+AUTHORS_FORCE_LIMITS = np.array([100, 100, 50, 50, 15, 15, 15])  # N m, S0..W2, the authors' scene
+
+
+def test_dynamic_servos_track_like_a_speed_limited_position_loop(monkeypatch):
+    """C MuJoCo, 2,000 uniform random steps from the start pose (20 episodes): a step ends
+    close to its target, no joint outruns the 1.5 rad/s setpoint, and the torque the
+    servos apply, kp (ctrl - q) - kv qdot' with the velocity qdot' that the implicit
+    integrator solves for, stays within the authors' joint force limits."""
+    import mujoco
+
+    env = BaxterReachEnv(step_mode="dynamic")
+    model = env._physics
+    kp, kv, dt = model.actuator_gainprm[:, 0], -model.actuator_biasprm[:, 2], model.opt.timestep
+    torque, speed = [], []
+    physics_step = mujoco.mj_step
+
+    def recording_step(m, d):
+        q, ctrl = d.qpos.copy(), d.ctrl.copy()
+        physics_step(m, d)
+        torque.append(np.abs(kp * (ctrl - q) - kv * d.qvel))
+        speed.append(np.abs(d.qpos - q) / dt)
+
+    monkeypatch.setattr(mujoco, "mj_step", recording_step)
+    rng = np.random.default_rng(2)
+    error = []
+    low, high = env._low[env._ctrl], env._high[env._ctrl]
+    for e in range(20):
+        env.reset(seed=e)
+        for _ in range(100):
+            action = rng.uniform(-1, 1, 3).astype(np.float32)
+            target = np.clip(env._q[env._ctrl] + action * env.action_scale, low, high)
+            env.step(action)
+            error.append(np.abs(env._q[env._ctrl] - target))
+    error, torque, speed = np.array(error), np.array(torque), np.array(speed)
+    assert len(torque) == 20 * 100 * env.substeps
+    assert error.mean() < 0.005 and error.max() < 0.02, (error.mean(), error.max())
+    assert speed.max() <= env.joint_speed_limit, speed.max()
+    assert (torque.max(axis=0) < AUTHORS_FORCE_LIMITS).all(), torque.max(axis=0) / AUTHORS_FORCE_LIMITS
+
+
+def test_final_pose_checks_only_the_pose_after_the_substeps(dynamic_runs):
+    """The physics does not depend on the check; final_pose's verdict is C MuJoCo's
+    contact test of the final pose, computed here from the joints alone; every_substep
+    flags all of those and the steps that touch an obstacle only between their ends."""
+    import mujoco
+
+    from envs.baxter_reach import FIXED_GOAL, load_model
+
+    q_every, _, hit_every = dynamic_runs["gym"]["every_substep"]
+    q_final, obs_final, hit_final = dynamic_runs["gym"]["final_pose"]
+    np.testing.assert_array_equal(q_every, q_final)
+    np.testing.assert_allclose(dynamic_runs["mjx"]["final_pose"][0], dynamic_runs["mjx"]["every_substep"][0],
+                               atol=1e-5)  # two XLA programs: float32 rounding differs
+    model = load_model("authors", "kinematic")
+    data = mujoco.MjData(model)
+    expected = np.zeros_like(hit_final)
+    for e, t in np.ndindex(hit_final.shape):
+        data.qpos[:] = q_final[e, t]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        touching = any(data.contact.dist[i] < 0 for i in range(data.ncon))
+        success = np.linalg.norm(obs_final[e, t, :3] - np.asarray(FIXED_GOAL, np.float32)) < 0.1
+        expected[e, t] = touching and not success
+    np.testing.assert_array_equal(hit_final, expected)
+    assert hit_final.sum() > 100  # the drifting episodes spend many steps inside obstacles
+    assert not (hit_final & ~hit_every).any()
+    assert (hit_every & ~hit_final).any()  # steps with a contact only between their ends
+
+
+def test_gym_env_refuses_an_unknown_collision_check():
+    with pytest.raises(ValueError, match="collision_check='sometimes'.*'every_substep', 'final_pose'"):
+        BaxterReachEnv(step_mode="dynamic", collision_check="sometimes")
 
 
 def test_dynamic_collision_detected_without_resolving_contacts():

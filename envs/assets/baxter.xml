@@ -36,7 +36,7 @@
     <default class="extra">
       <geom type="capsule" contype="0" conaffinity="2" rgba="0.45 0.45 0.5 1"/>
     </default>
-    <position kp="800" kv="150"/>
+    <position kp="1000" kv="130"/>
   </default>
 
   <visual>
@@ -171,13 +171,22 @@
   </contact>
 
   <actuator>
-    <!-- used only by step_mode="dynamic"; P-gain position servos on all seven joints -->
-    <position name="a_s0" joint="right_s0" ctrlrange="-1.70167993878 1.70167993878" forcerange="-100 100"/>
-    <position name="a_s1" joint="right_s1" ctrlrange="-2.147 1.047" forcerange="-100 100"/>
-    <position name="a_e0" joint="right_e0" ctrlrange="-3.05417993878 3.05417993878" forcerange="-50 50"/>
-    <position name="a_e1" joint="right_e1" ctrlrange="-0.05 2.618" forcerange="-50 50"/>
-    <position name="a_w0" joint="right_w0" ctrlrange="-3.059 3.059" forcerange="-15 15" kp="60" kv="8"/>
-    <position name="a_w1" joint="right_w1" ctrlrange="-1.57079632679 2.094" forcerange="-15 15" kp="60" kv="8"/>
-    <position name="a_w2" joint="right_w2" ctrlrange="-3.059 3.059" forcerange="-15 15" kp="60" kv="8"/>
+    <!-- used only by step_mode="dynamic"; position servos on all seven joints, tracking a
+         setpoint that walks to the target at 1.5 rad/s (the env's joint_speed_limit).
+         kp 1000, kv 130 on S0..E1 keep S0 and S1 critically damped or more
+         (kv >= 2 sqrt(kp I), I = 3.9 and 3.1 kg m^2 with the arm stretched out at q = 0).
+         No forcerange: at the 0.05 s timestep the implicit integrator applies
+         kp (ctrl - q) - kv qdot_next, but forcerange clamps kp (ctrl - q) - kv qdot, the force
+         at the start of the step; and C MuJoCo drops a clamped actuator's damping from the
+         implicit step where MJX keeps it, so the two would integrate different equations.
+         The applied servo torques stay below the authors' joint force limits (S0, S1 100;
+         E0, E1 50; wrist 15 N m) on random actions: see the README. -->
+    <position name="a_s0" joint="right_s0" ctrlrange="-1.70167993878 1.70167993878"/>
+    <position name="a_s1" joint="right_s1" ctrlrange="-2.147 1.047"/>
+    <position name="a_e0" joint="right_e0" ctrlrange="-3.05417993878 3.05417993878"/>
+    <position name="a_e1" joint="right_e1" ctrlrange="-0.05 2.618"/>
+    <position name="a_w0" joint="right_w0" ctrlrange="-3.059 3.059" kp="60" kv="8"/>
+    <position name="a_w1" joint="right_w1" ctrlrange="-1.57079632679 2.094" kp="60" kv="8"/>
+    <position name="a_w2" joint="right_w2" ctrlrange="-3.059 3.059" kp="60" kv="8"/>
   </actuator>
 </mujoco>
