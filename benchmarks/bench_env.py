@@ -1,13 +1,14 @@
 """Environment throughput: Baxter reach env steps per second, vmapped worlds, per step mode.
 
     python benchmarks/bench_env.py [--steps 200] [--dynamic-steps 50] [--worlds 1 20 40]
-        [--modes kinematic dynamic] [--repeats 5] [--collision-check every_substep|final_pose]
+        [--modes kinematic dynamic] [--repeats 5] [--collision-checks every_substep final_pose]
         [--compare-cpu-flag] [--json PATH] [--xml PATH]
 
 For every (mode, worlds) it jits one call = ``lax.scan`` over ``steps`` steps of
 ``vmap(env.step)`` with random actions in [-1, 1], times its compile (lower + compile),
 runs it once to warm up, then times ``--repeats`` calls with ``block_until_ready`` and
-keeps the median. Reported: µs per step (one vmapped call of step, i.e. the call time
+keeps the median. In dynamic mode each of ``--collision-checks`` is its own program; they
+are timed in alternating rounds. Reported: µs per step (one vmapped call of step, i.e. the call time
 divided by ``steps``), env-steps/s (worlds × steps / call time), and the compile time.
 Episodes are not reset inside the call: a finished world keeps stepping, at the same cost.
 
@@ -42,9 +43,8 @@ RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 FLAG_NAME = "xla_cpu_use_fusion_emitters"
 
 
-def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0,
-          collision_check: str = "every_substep") -> dict:
-    """Time one jitted lax.scan of ``steps`` vmapped env steps over ``worlds`` worlds."""
+def _compiled_rollout(mode: str, worlds: int, steps: int, seed: int, collision_check: str):
+    """(compiled lax.scan of ``steps`` vmapped env steps, its state and actions, compile s)."""
     env = envs.make("baxter_reach", step_mode=mode, collision_check=collision_check)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), worlds))
     actions = jax.random.uniform(jax.random.PRNGKey(seed + 1), (steps, worlds, env.action_size),
@@ -62,25 +62,37 @@ def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0,
     compiled = jax.jit(rollout).lower(state, actions).compile()
     compile_s = time.perf_counter() - t0
     jax.block_until_ready(compiled(state, actions))  # warm-up
-    times = []
+    return compiled, state, actions, compile_s
+
+
+def bench(mode: str, worlds: int, steps: int, repeats: int, seed: int = 0,
+          collision_checks=("every_substep",)) -> list[dict]:
+    """One row per collision check: compile each variant, then time them in alternating
+    rounds (``repeats`` calls each), so that a shared CPU's load falls on all alike."""
+    variants = {c: _compiled_rollout(mode, worlds, steps, seed, c) for c in collision_checks}
+    times = {c: [] for c in variants}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(state, actions))
-        times.append(time.perf_counter() - t0)
-    call_s = statistics.median(times)
-    return {
-        "device": provenance.device_label(),
-        "mode": mode,
-        "collision_check": collision_check,
-        "worlds": worlds,
-        "steps": steps,
-        "repeats": repeats,
-        "us_per_step": call_s / steps * 1e6,
-        "env_steps_per_s": worlds * steps / call_s,
-        "compile_s": compile_s,
-        "call_s": times,
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-    }
+        for check, (compiled, state, actions, _) in variants.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(state, actions))
+            times[check].append(time.perf_counter() - t0)
+    rows = []
+    for check, (*_, compile_s) in variants.items():
+        call_s = statistics.median(times[check])
+        rows.append({
+            "device": provenance.device_label(),
+            "mode": mode,
+            "collision_check": check,
+            "worlds": worlds,
+            "steps": steps,
+            "repeats": repeats,
+            "us_per_step": call_s / steps * 1e6,
+            "env_steps_per_s": worlds * steps / call_s,
+            "compile_s": compile_s,
+            "call_s": times[check],
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        })
+    return rows
 
 
 def _flag_child(emitters_on: bool, steps: int, repeats: int) -> dict:
@@ -114,8 +126,9 @@ def main(argv=None) -> None:
     p.add_argument("--worlds", type=int, nargs="+", default=[1, 20, 40])
     p.add_argument("--modes", nargs="+", default=list(STEP_MODES), choices=list(STEP_MODES))
     p.add_argument("--repeats", type=int, default=5, help="timed calls; the median is reported")
-    p.add_argument("--collision-check", default=next(iter(COLLISION_CHECKS)), choices=list(COLLISION_CHECKS),
-                   help="the env's collision_check (dynamic mode only)")
+    p.add_argument("--collision-checks", nargs="+", default=[next(iter(COLLISION_CHECKS))],
+                   choices=list(COLLISION_CHECKS),
+                   help="the env's collision_check values to time in dynamic mode, in alternating rounds")
     p.add_argument("--compare-cpu-flag", action="store_true",
                    help="also time kinematic/20 worlds on the CPU with and without the fusion-emitter flag")
     p.add_argument("--flag-steps", type=int, default=3, help="steps per call for --compare-cpu-flag")
@@ -131,16 +144,18 @@ def main(argv=None) -> None:
 
         envs.baxter_reach.XML_PATH = os.path.abspath(args.xml)
     if args._child:  # one row for --compare-cpu-flag, as JSON on the last line
-        print(json.dumps(bench("kinematic", 20, args.steps, args.repeats)))
+        print(json.dumps(bench("kinematic", 20, args.steps, args.repeats)[0]))
         return
 
     rows = []
     for mode in args.modes:
         steps = args.steps if mode == "kinematic" else args.dynamic_steps
+        checks = args.collision_checks if mode == "dynamic" else [next(iter(COLLISION_CHECKS))]
         for n in args.worlds:
-            rows.append(bench(mode, n, steps, args.repeats, collision_check=args.collision_check))
-            print(f"  {mode:9s} {n:3d} worlds: {rows[-1]['us_per_step']:10.1f} µs/step, "
-                  f"compile {rows[-1]['compile_s']:.1f} s", file=sys.stderr, flush=True)
+            for row in bench(mode, n, steps, args.repeats, collision_checks=checks):
+                rows.append(row)
+                print(f"  {mode:9s} {row['collision_check']:13s} {n:3d} worlds: {row['us_per_step']:10.1f} "
+                      f"µs/step, compile {row['compile_s']:.1f} s", file=sys.stderr, flush=True)
     if args.compare_cpu_flag:
         for on in (False, True):
             rows.append(_flag_child(on, args.flag_steps, args.flag_repeats))
