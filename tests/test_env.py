@@ -323,6 +323,32 @@ def test_origin_frame_placement(kin):
     np.testing.assert_allclose(np.asarray(kin.env.to_origin(jnp.asarray(pos, jnp.float32))), 0, atol=1e-6)
 
 
+# The authors' CoppeliaSim scene (baxter_v2.ttt), world frame: the origin dummy (right
+# S0 joint frame) and its quaternion (w, x, y, z), the goal cube, the arm's tip at q = 0,
+# and the world ranges the authors' code draws a random goal from. docs/task.md.
+SCENE_ORIGIN = np.array([0.96416, -0.53397, 1.05400])
+SCENE_ORIGIN_QUAT = np.array([0.92388, 0.0, 0.0, -0.38268])
+SCENE_GOAL = np.array([0.82248, -1.34230, 1.74535])
+SCENE_TIP = np.array([1.69748, -1.26730, 1.24535])
+SCENE_GOAL_RANGE = (np.array([1.1, -1.4, 1.6]), np.array([1.2, -1.2, 1.7]))
+
+
+def test_task_numbers_follow_from_the_authors_scene():
+    """The fixed goal, the goal box and the tip are the scene's world numbers in the
+    origin frame, as docs/task.md derives them (numpy only)."""
+    w, _, _, z = SCENE_ORIGIN_QUAT
+    yaw = 2 * math.atan2(z, w)
+    assert yaw == pytest.approx(-math.pi / 4, abs=1e-5)  # the URDF's yaw of the right arm mount
+    to_origin = lambda p: (p - SCENE_ORIGIN) @ _rz(-math.pi / 4)  # noqa: E731  (R^T (p - o), rows as points)
+    np.testing.assert_allclose(to_origin(SCENE_GOAL), br.FIXED_GOAL, atol=1e-5)
+    tip = to_origin(SCENE_TIP)
+    assert np.linalg.norm(tip - TIP_AT_ZERO) < 2e-4  # the right_hand flange ...
+    assert np.linalg.norm(tip - (TIP_AT_ZERO + [0.025, 0, 0])) > 0.02  # ... not the gripper point
+    low, high = (r - SCENE_ORIGIN for r in SCENE_GOAL_RANGE)  # world axes, about the origin
+    np.testing.assert_allclose(br.GOAL_BOX_LOW, low, atol=5e-4)  # rounded to the millimetre
+    np.testing.assert_allclose(br.GOAL_BOX_HIGH, high, atol=5e-4)
+
+
 def test_fk_matches_urdf_and_c_mujoco(kin, tip_fn):
     rng = np.random.default_rng(0)
     qs = rng.uniform(URDF_LOW, URDF_HIGH, size=(N_TIP, 7))
