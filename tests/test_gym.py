@@ -244,6 +244,23 @@ def test_final_pose_checks_only_the_pose_after_the_substeps(dynamic_runs):
     assert (hit_every & ~hit_final).any()  # steps with a contact only between their ends
 
 
+def test_collision_check_is_inert_in_kinematic_mode():
+    envs_ = [BaxterReachEnv(collision_check=c) for c in CHECKS]
+    actions = np.random.default_rng(3).uniform(-1, 1, (3, 30, 3)).astype(np.float32) + 0.6
+    collisions = 0
+    for e in range(3):
+        for env in envs_:
+            env.reset(seed=e)
+        for a in actions[e]:
+            (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = (env.step(a) for env in envs_)
+            np.testing.assert_array_equal(o1, o2)
+            assert (r1, te1, tr1, i1["collision"]) == (r2, te2, tr2, i2["collision"])
+            collisions += i1["collision"]
+            if te1 or tr1:
+                break
+    assert collisions  # the drift reaches the torso or the pedestal
+
+
 def test_gym_env_refuses_an_unknown_collision_check():
     with pytest.raises(ValueError, match="collision_check='sometimes'.*'every_substep', 'final_pose'"):
         BaxterReachEnv(step_mode="dynamic", collision_check="sometimes")
