@@ -11,6 +11,7 @@ env:
   collision: authors          # the authors' scene: right arm against torso, pedestal and base
   max_steps: 100              # paper's text
   time_limit_quirk: false     # paper's text: 100 steps (the authors' code runs 101)
+  collision_check: every_substep  # our choice (the paper's stepping is kinematic, where this is inert)
 agent:
   algorithm: ddpg             # paper's text
   actor_hidden: [512, 512]    # paper's text
