@@ -110,7 +110,7 @@ def _cpu_warning(cfg) -> None:
 
 
 def _devices_note(out: str, n_devices: int) -> None:
-    from apfjax import rundir
+    from apfjax.host import rundir
 
     before = rundir.previous_devices(out)
     if before is not None and before != n_devices:
@@ -120,7 +120,8 @@ def _devices_note(out: str, n_devices: int) -> None:
 
 @command("train", "train agent.algorithm without and with APF (the default command)", _train_arguments)
 def cmd_train(args, argv) -> int:
-    from apfjax import config, rundir
+    from apfjax import config
+    from apfjax.host import rundir
 
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
@@ -134,13 +135,13 @@ def cmd_train(args, argv) -> int:
                             "with checkpoints")
         cfg = rundir.read_run_config(args.out).replace(**overrides)
     else:
-        from apfjax import presets
+        from apfjax.config import presets
 
         cfg = config.load(presets.find_config(args.config) if args.config else presets.default_config(), overrides)
     out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
     rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
     n_devices = _check_devices(args.devices)
-    from apfjax import runner
+    from apfjax.host import runner
 
     plan = runner.prepare(cfg, out, args.resume)
     if args.resume:
@@ -189,7 +190,7 @@ def _summary(out: str) -> None:
 
 
 def _report_one(out: str, cfg=None) -> dict:
-    from apfjax import pooling
+    from apfjax.host import pooling
 
     pooling.read_metrics(out)
     from apfjax.analysis.report import write_report
@@ -220,7 +221,7 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
 @command("report", "figures, stats.json and report.md for a run directory, or several pooled, or a sweep "
                    "directory's points and comparison", _report_arguments)
 def cmd_report(args, argv) -> int:
-    from apfjax import sweep
+    from apfjax.host import sweep
 
     if len(args.run_dirs) == 1 and not args.out and sweep.is_sweep_dir(args.run_dirs[0]):
         if args.clips:
@@ -236,7 +237,7 @@ def cmd_report(args, argv) -> int:
         return 0
     if not args.out:
         raise UserError("report with several run directories pools them: it needs --out POOLED")
-    from apfjax import pooling
+    from apfjax.host import pooling
 
     stats = pooling.pool(args.run_dirs, args.out, argv)
     _print_stats(stats)
@@ -261,7 +262,7 @@ def _sweep_arguments(p: argparse.ArgumentParser) -> None:
 @command("sweep", "run a sweep file (all its points, or --points)", _sweep_arguments)
 def cmd_sweep(args, argv) -> int:
     from apfjax import config
-    from apfjax.sweep import run_sweep
+    from apfjax.host.sweep import run_sweep
 
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
@@ -288,7 +289,7 @@ def cmd_sweep(args, argv) -> int:
 
 def _incomplete(file: str, overrides: dict, out: str) -> list[str]:
     """One line per point of the sweep without a complete result in ``out``."""
-    from apfjax import sweep
+    from apfjax.host import sweep
 
     return [n for n in (sweep.incomplete(p, out) for p in sweep.load_sweep(file, overrides)) if n]
 
@@ -319,8 +320,8 @@ def cmd_render(args, argv) -> int:
         raise UserError(f"--episodes {args.episodes}: allowed values are integers >= 1")
     if args.out and os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
         raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
-    from apfjax import render  # first: it picks the OpenGL backend before mujoco loads
-    from apfjax.policy import PolicyFileError
+    from apfjax.policies import render  # first: it picks the OpenGL backend before mujoco loads
+    from apfjax.policies.actors import PolicyFileError
 
     try:
         path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out)
@@ -340,8 +341,8 @@ def _export_arguments(p: argparse.ArgumentParser) -> None:
 
 @command("export", "one run's policy as numpy weights, a numpy-only module and a README", _export_arguments)
 def cmd_export(args, argv) -> int:
-    from apfjax.export import export
-    from apfjax.policy import PolicyFileError
+    from apfjax.policies.export import export
+    from apfjax.policies.actors import PolicyFileError
 
     try:
         paths = export(args.run_dir, args.out, args.agent, args.seed)
@@ -357,7 +358,7 @@ def _config_arguments(p: argparse.ArgumentParser) -> None:
 
 @command("config", "the config reference", _config_arguments)
 def cmd_config(args, argv) -> int:
-    from apfjax.config_reference import as_text
+    from apfjax.config.reference import as_text
 
     if not args.list:
         raise UserError("config: pass --list (the only action); allowed: apfjax config --list")
@@ -368,7 +369,7 @@ def cmd_config(args, argv) -> int:
 def _clips(run_dir: str) -> None:
     """report --clips: clips beside the figures, or one line saying why not."""
     try:
-        from apfjax import render
+        from apfjax.policies import render
 
         paths = render.report_clips(run_dir)
     except Exception as err:  # no GL backend, no actors file: the report itself stands

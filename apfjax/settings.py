@@ -62,11 +62,5 @@ def apply_before_jax() -> None:
                           float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the checkout
-
-
-def source_digest(root: str | None = None) -> str:
-    """``provenance.source_digest``: the name that older run directories' command.txt give."""
-    from apfjax.provenance import source_digest
-
-    return source_digest(root)
+# ``settings.source_digest`` is the name older run directories' command.txt give
+from apfjax.source import ROOT, source_digest  # noqa: E402,F401

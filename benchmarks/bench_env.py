@@ -34,7 +34,8 @@ import time
 
 import envs
 from envs.options import COLLISION_CHECKS, STEP_MODES
-from apfjax import io_utils, provenance  # first: importing apfjax sets the XLA flags before JAX starts
+from apfjax import io_utils  # first: importing apfjax sets the XLA flags before JAX starts
+from apfjax.host import provenance
 
 import jax
 

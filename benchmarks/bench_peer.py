@@ -41,8 +41,12 @@ settings.apply_before_jax()
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import config, experiment, io_utils, parallel, presets, provenance  # noqa: E402
-from apfjax.train import make_train  # noqa: E402
+from apfjax import io_utils  # noqa: E402
+from apfjax import config
+from apfjax.training import experiment, parallel
+from apfjax.config import presets
+from apfjax.host import provenance
+from apfjax.training.train import make_train  # noqa: E402
 
 LEARNING_STARTS = 64
 

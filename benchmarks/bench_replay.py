@@ -22,14 +22,17 @@ import os
 import sys
 import time
 
-from apfjax import config, provenance  # first: applies the XLA flags before JAX starts
+from apfjax import config  # first: applies the XLA flags before JAX starts
+from apfjax.host import provenance  # first: applies the XLA flags before JAX starts
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import experiment, io_utils, parallel, replay
-from apfjax.train import make_train
+from apfjax import io_utils
+from apfjax.training import experiment, parallel
+from apfjax.core import replay
+from apfjax.training.train import make_train
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 

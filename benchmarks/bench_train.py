@@ -38,14 +38,17 @@ import tempfile
 import time
 from collections import defaultdict
 
-from apfjax import config, provenance  # first: applies the XLA flags before JAX starts
+from apfjax import config  # first: applies the XLA flags before JAX starts
+from apfjax.host import provenance  # first: applies the XLA flags before JAX starts
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import agents, compaction, experiment, hparams, io_utils, parallel, replay
-from apfjax.train import make_train
+from apfjax import agents, io_utils
+from apfjax.core import compaction, replay
+from apfjax.training import experiment, hparams, parallel
+from apfjax.training.train import make_train
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 NAIVE_STEPS = 200

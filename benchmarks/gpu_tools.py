@@ -68,13 +68,14 @@ def study_distributions() -> set[str]:
 
     sys.path.insert(0, ROOT)
     import apfjax.analysis.report  # noqa: F401
-    import apfjax.checkpoint  # noqa: F401
+    import apfjax.host.checkpoint  # noqa: F401
     import apfjax.cli  # noqa: F401
-    import apfjax.policy  # noqa: F401
-    import apfjax.pooling  # noqa: F401
-    import apfjax.runner  # noqa: F401
-    import apfjax.sweep  # noqa: F401
-    from apfjax import config, train
+    import apfjax.policies.actors  # noqa: F401
+    import apfjax.host.pooling  # noqa: F401
+    import apfjax.host.runner  # noqa: F401
+    import apfjax.host.sweep  # noqa: F401
+    from apfjax import config
+    from apfjax.training import train
 
     train.make_train(config.load(os.path.join(ROOT, "configs", "smoke.yaml")))  # imports the env and agents
     owners = md.packages_distributions()

@@ -210,7 +210,7 @@ def test_numbers_parse_as_numbers(base, tmp_path):
 
 def test_command_txt_reruns_from_the_directory_and_names_the_code(base):
     out, _ = base
-    from apfjax import provenance
+    from apfjax.host import provenance
 
     text = (out / "command.txt").read_text()
     assert text.splitlines()[0].startswith("# rerun: python run.py --config DIR/config.yaml --out NEW_DIR")

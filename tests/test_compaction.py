@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import compaction
+from apfjax.core import compaction
 
 
 class Toy(NamedTuple):

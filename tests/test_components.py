@@ -12,10 +12,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import apf, config, hparams, networks, replay
-from apfjax import trajectory_queue as tq
+from apfjax.core import apf, networks, replay
+from apfjax import config
+from apfjax.training import hparams
+from apfjax.core import trajectory_queue as tq
 from apfjax.agents import ddpg
-from apfjax.networks import Potential
+from apfjax.core.networks import Potential
 
 # ----------------------------------------------------------------------------- replay
 

@@ -15,8 +15,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import config, config_reference, export, policy, presets, rollout, runner
-from apfjax.networks import Actor
+from apfjax import config
+from apfjax.config import reference as config_reference, presets
+from apfjax.policies import export, actors as policy, rollout
+from apfjax.host import runner
+from apfjax.core.networks import Actor
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
@@ -140,7 +143,7 @@ def test_numpy_policy_reproduces_the_jax_tip_path(run_dir, exported):
 
 def _gl_available() -> str | None:
     try:
-        from apfjax import render
+        from apfjax.policies import render
 
         import mujoco
 
@@ -156,7 +159,7 @@ def test_render_draws_the_scene_and_writes_a_clip(run_dir, tmp_path):
         pytest.skip(f"no OpenGL backend for mujoco.Renderer: {why}")
     from PIL import Image
 
-    from apfjax import render
+    from apfjax.policies import render
 
     cfg = rollout.run_config(run_dir)
     eps = rollout.greedy_episodes(cfg, policy.load(run_dir, "ddpg", 0), 1)
@@ -244,7 +247,7 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     why = _gl_available()
     if why:
         pytest.skip(f"no OpenGL backend for mujoco.Renderer: {why}")
-    from apfjax import render
+    from apfjax.policies import render
 
     work = tmp_path / "run"
     shutil.copytree(run_dir, work, ignore=shutil.ignore_patterns("checkpoints"))

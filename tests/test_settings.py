@@ -73,6 +73,7 @@ def test_env_options_are_defined_once():
     import dataclasses
 
     from apfjax import config
+    from apfjax.config import reference as config_reference
     from envs import options
 
     fields = {f.name: f for f in dataclasses.fields(config.EnvConfig)}
@@ -81,7 +82,7 @@ def test_env_options_are_defined_once():
         assert fields[option].default == next(iter(values))  # the first value is the default
         with pytest.raises(config.ConfigError, match=f"env.{option}='nope' is not allowed"):
             config.load(None, {f"env.{option}": "nope"})
-    table = config.reference()
+    table = config_reference.as_text()
     for option, values in options.ENV_OPTIONS.items():
         row = next(line for line in table.splitlines() if line.startswith(f"| env.{option} |"))
         assert all(v in row and meaning in row for v, meaning in values.items())
@@ -89,7 +90,7 @@ def test_env_options_are_defined_once():
 
 def test_run_info_rewrite_keeps_the_notes(tmp_path):
     """A caveat in run_info.json's notes survives every later rewrite of the file."""
-    from apfjax import provenance
+    from apfjax.host import provenance
 
     seg = {"episodes": [0, 10], "wall_s": 1.0, "devices": ["cpu"]}
     provenance.write_run_info(str(tmp_path), [seg], 4, 10)

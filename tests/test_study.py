@@ -12,7 +12,9 @@ import zipfile
 
 import numpy as np
 
-from apfjax import config, io_utils, policy
+from apfjax import io_utils
+from apfjax import config
+from apfjax.policies import actors as policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "gpu_tools.py"))

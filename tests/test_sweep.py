@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import io_utils, sweep
+from apfjax import io_utils
+from apfjax.host import sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -235,7 +236,8 @@ def test_the_study_file_states_its_plan_and_order():
 # ------------------------------------------------------------------------ the comparison, without training
 def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA H100 80GB HBM3") -> None:
     """A finished run directory of ``cfg`` with random metrics, as the runner leaves it."""
-    from apfjax import config, provenance
+    from apfjax import config
+    from apfjax.host import provenance
 
     rng = np.random.default_rng(seed)
     shape = (len(cfg.agents), cfg.train.seeds, cfg.train.episodes)
@@ -250,7 +252,7 @@ def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA 
 
 
 def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
-    from apfjax import comparison
+    from apfjax.host import comparison
 
     cfg = sweep.config.load(os.path.join(ROOT, "configs", "smoke.yaml"), {"train.seeds": 4, "train.episodes": 6, "train.chunk_episodes": 3})
     for k, wall in ((0, 500.0), (1, 700.0)):
@@ -299,7 +301,7 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
 def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_changes(tmp_path):
     """The pooled directory is pooling.pool of the parts (the same arrays and report as
     pooling by hand); a current one is kept, one whose part changed is replaced."""
-    from apfjax import pooling
+    from apfjax.host import pooling
 
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,

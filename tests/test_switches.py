@@ -17,8 +17,11 @@ import optax
 import pytest
 from scipy import stats
 
-from apfjax import apf, config, networks, optim, replay, sweep
-from apfjax import trajectory_queue as tq
+from apfjax.core import apf, networks, optim, replay
+from apfjax import config
+from apfjax.config import reference as config_reference
+from apfjax.host import sweep
+from apfjax.core import trajectory_queue as tq
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -390,7 +393,7 @@ def test_min_trajectories_takes_a_number_or_auto_with_one_line_errors():
                            "apf.bad_batch": 8, "apf.good_fraction": 0.8})
     assert config.program_key(odd) == config.program_key(odd.replace(**{"apf.good_fraction": 0.7}))
     assert config.program_key(odd) != config.program_key(odd.replace(**{"apf.min_trajectories": 40}))
-    row = next(line for line in config.reference().splitlines() if line.startswith("| apf.min_trajectories |"))
+    row = next(line for line in config_reference.as_text().splitlines() if line.startswith("| apf.min_trajectories |"))
     assert "| 64 | >= 1 or auto |" in row
     # the queue sweep's points share a call per capacity with auto
     points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "queue.yaml"))
@@ -420,7 +423,8 @@ def test_collision_check_reaches_the_env_and_its_sweep_steps_dynamically():
     """env.collision_check: every_substep in the paper's preset, final_pose in the
     authors' presets, passed on to the env; its sweep varies it under dynamic stepping,
     where it matters."""
-    from apfjax import sweep, train
+    from apfjax.host import sweep
+    from apfjax.training import train
 
     load = lambda name: config.load(os.path.join(ROOT, "configs", name))  # noqa: E731
     assert load("paper.yaml").env.collision_check == "every_substep"
@@ -439,7 +443,7 @@ def test_collision_check_reaches_the_env_and_its_sweep_steps_dynamically():
 
 def test_authors_switches_train_a_few_tiny_episodes():
     """Every authors' switch inside the jitted program, on the paper's task."""
-    from apfjax import train
+    from apfjax.training import train
 
     cfg = config.load(os.path.join(ROOT, "configs", "authors_code_kinematic_fixed.yaml"), {
         "env.max_steps": 8, "agent.actor_hidden": [8], "agent.critic_hidden": [8], "agent.batch_size": 4,

@@ -19,9 +19,11 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import config, io_utils, provenance, runner
+from apfjax import io_utils
+from apfjax import config
+from apfjax.host import provenance, runner
 from apfjax.errors import UserError
-from apfjax.train import train as pure_train
+from apfjax.training.train import train as pure_train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
@@ -327,7 +329,8 @@ def test_pure_train_function_is_jittable_and_deterministic(smoke_cfg, smoke_run)
 SHARDED = r"""
 import apfjax  # the XLA flags and the compile cache, before JAX starts
 import jax, numpy as np
-from apfjax import config, runner
+from apfjax import config
+from apfjax.host import runner
 assert len(jax.devices()) == 4, jax.devices()
 cfg = config.load({smoke!r})
 out = {out!r}

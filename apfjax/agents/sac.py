@@ -37,9 +37,9 @@ import optax
 
 from apfjax.agents.base import Agent
 from apfjax.fields import setting
-from apfjax.networks import MLP, Critic
-from apfjax.optim import init_with_lr, make_optimizer
-from apfjax.pytrees import select
+from apfjax.core.networks import MLP, Critic
+from apfjax.core.optim import init_with_lr, make_optimizer
+from apfjax.core.pytrees import select
 
 
 @dataclass(frozen=True)

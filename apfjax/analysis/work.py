@@ -16,7 +16,7 @@ run whose N episodes take the most steps (``per_run_episodes_work``). A run that
 learns takes the whole time limit in every episode, so that loop computes nearly as
 many steps as the episode-synchronous one.
 
-Unlike the rest of apfjax.analysis this module imports jax, through apfjax.compaction,
+Unlike the rest of apfjax.analysis this module imports jax, through apfjax.core.compaction,
 whose schedule it replays.
 """
 from __future__ import annotations
@@ -40,7 +40,7 @@ def compaction_work(lengths, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS
     ``taken`` (run-steps taken / computed without compaction) and ``schedules``: per
     fraction list, its ``sub_batches`` and ``computed`` (run-steps computed / computed
     without compaction)."""
-    from apfjax import compaction  # jax comes with it: only load it when asked
+    from apfjax.core import compaction  # jax comes with it: only load it when asked
 
     lengths = np.asarray(lengths).astype(np.int64)
     if lengths.ndim != 2 or lengths.size == 0:
@@ -90,11 +90,11 @@ def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS, chunk
 def _chunk_episodes(run_dir) -> int | None:
     import os
 
-    from apfjax import rundir
+    from apfjax import config
 
     if not os.path.exists(os.path.join(str(run_dir), "config.yaml")):
         return None
-    return rundir.read_run_config(str(run_dir)).train.chunk_episodes
+    return config.read_run_config(str(run_dir)).train.chunk_episodes
 
 
 def _fractions(text: str) -> tuple:

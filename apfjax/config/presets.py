@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-_PACKAGE = os.path.dirname(os.path.abspath(__file__))
+_PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # apfjax/
 _CHECKOUT = os.path.join(os.path.dirname(_PACKAGE), "configs")
 _INSTALLED = os.path.join(_PACKAGE, "configs")
 DEFAULT = "paper.yaml"

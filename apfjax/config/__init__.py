@@ -25,7 +25,7 @@ import yaml
 
 from apfjax.agents import REGISTRY
 from apfjax.errors import UserError
-from apfjax.fields import setting as _f
+from apfjax.fields import setting
 from apfjax.fields import number_type
 from envs import options
 
@@ -74,14 +74,14 @@ def read_yaml_file(path: str, what: str = "config file"):
 
 @dataclass(frozen=True)
 class EnvConfig:
-    name: str = _f("baxter_reach", choices=("baxter_reach",))
-    step_mode: str = _f("kinematic", choices=options.allowed("step_mode"), doc=options.describe("step_mode"))
-    goal: str = _f("fixed", choices=options.allowed("goal"), doc=options.describe("goal"))
-    observation: str = _f("paper", choices=options.allowed("observation"), doc=options.describe("observation"))
-    collision: str = _f("authors", choices=options.allowed("collision"), doc=options.describe("collision"))
-    max_steps: int = _f(100, low=1)
-    time_limit_quirk: bool = _f(False, doc="authors: max_steps+1 steps, -1 on the last")
-    collision_check: str = _f("every_substep", choices=options.allowed("collision_check"),
+    name: str = setting("baxter_reach", choices=("baxter_reach",))
+    step_mode: str = setting("kinematic", choices=options.allowed("step_mode"), doc=options.describe("step_mode"))
+    goal: str = setting("fixed", choices=options.allowed("goal"), doc=options.describe("goal"))
+    observation: str = setting("paper", choices=options.allowed("observation"), doc=options.describe("observation"))
+    collision: str = setting("authors", choices=options.allowed("collision"), doc=options.describe("collision"))
+    max_steps: int = setting(100, low=1)
+    time_limit_quirk: bool = setting(False, doc="authors: max_steps+1 steps, -1 on the last")
+    collision_check: str = setting("every_substep", choices=options.allowed("collision_check"),
                               doc=options.describe("collision_check"))
 
 
@@ -89,69 +89,69 @@ class EnvConfig:
 class AgentConfig:
     """The fields the algorithms share; each one's own fields are in its section."""
 
-    algorithm: str = _f("ddpg", choices=tuple(REGISTRY), doc="the agent; its own fields are in the section of that name")
-    actor_hidden: tuple = _f((512, 512))
-    critic_hidden: tuple = _f((512, 512))
-    actor_lr: float = _f(0.01, vmap=True, low=0.0, low_open=True)
-    critic_lr: float = _f(0.02, vmap=True, low=0.0, low_open=True)
-    gamma: float = _f(0.99, vmap=True, low=0.0, high=1.0)
-    tau: float = _f(0.005, vmap=True, low=0.0, high=1.0)
-    batch_size: int = _f(64, low=1)
-    buffer_size: int = _f(10_000, low=1)
-    exploration: str = _f("epsilon_greedy", choices=("epsilon_greedy", "gaussian"),
+    algorithm: str = setting("ddpg", choices=tuple(REGISTRY), doc="the agent; its own fields are in the section of that name")
+    actor_hidden: tuple = setting((512, 512))
+    critic_hidden: tuple = setting((512, 512))
+    actor_lr: float = setting(0.01, vmap=True, low=0.0, low_open=True)
+    critic_lr: float = setting(0.02, vmap=True, low=0.0, low_open=True)
+    gamma: float = setting(0.99, vmap=True, low=0.0, high=1.0)
+    tau: float = setting(0.005, vmap=True, low=0.0, high=1.0)
+    batch_size: int = setting(64, low=1)
+    buffer_size: int = setting(10_000, low=1)
+    exploration: str = setting("epsilon_greedy", choices=("epsilon_greedy", "gaussian"),
                           doc="deterministic policies (ddpg, td3); sac samples its own policy")
-    epsilon: float = _f(0.1, vmap=True, low=0.0, high=1.0, doc="epsilon_greedy: P(uniform action)")
-    noise_sigma: float = _f(0.1, vmap=True, low=0.0, doc="gaussian: std added to tanh output")
-    done_quirk: bool = _f(False, doc="authors: terminal = (shaped reward == 1)")
-    adam: str = _f("optax", choices=("optax", "keras"),
+    epsilon: float = setting(0.1, vmap=True, low=0.0, high=1.0, doc="epsilon_greedy: P(uniform action)")
+    noise_sigma: float = setting(0.1, vmap=True, low=0.0, doc="gaussian: std added to tanh output")
+    done_quirk: bool = setting(False, doc="authors: terminal = (shaped reward == 1)")
+    adam: str = setting("optax", choices=("optax", "keras"),
                    doc="actor and critic Adam: optax's (eps 1e-8 added to the bias-corrected sqrt(v)) or "
                        "Keras's (eps 1e-7 added to sqrt(v) before the bias correction, as in the authors' code)")
-    replay_sampling: str = _f("with_replacement", choices=("with_replacement", "without_replacement"),
+    replay_sampling: str = setting("with_replacement", choices=("with_replacement", "without_replacement"),
                               doc="a batch's indices into the filled part: independent uniform draws, or a "
                                   "uniform subset with no repeats (the authors' code)")
 
 
 @dataclass(frozen=True)
 class APFConfig:
-    potential_state: str = _f("tip", choices=("tip", "tip_goal"))
-    cell: float = _f(0.1, low=0.0, low_open=True, doc="potential-state grid, m")
-    hidden: tuple = _f((512, 256))
-    lr: float = _f(0.02, vmap=True, low=0.0, low_open=True)
-    gamma_f: float = _f(1.0, vmap=True, low=0.0, high=1.0)
-    warmup_updates: int = _f(0, vmap=True, low=0, doc="APF updates before shaping starts")
-    warmup_rule: str = _f("at_least", choices=("at_least", "more_than"),
+    potential_state: str = setting("tip", choices=("tip", "tip_goal"))
+    cell: float = setting(0.1, low=0.0, low_open=True, doc="potential-state grid, m")
+    hidden: tuple = setting((512, 256))
+    lr: float = setting(0.02, vmap=True, low=0.0, low_open=True)
+    gamma_f: float = setting(1.0, vmap=True, low=0.0, high=1.0)
+    warmup_updates: int = setting(0, vmap=True, low=0, doc="APF updates before shaping starts")
+    warmup_rule: str = setting("at_least", choices=("at_least", "more_than"),
                           doc="shaping is on once APF updates >= warmup_updates (at_least) or "
                               "> warmup_updates (more_than, the authors' code)")
-    queue_capacity: int = _f(2000, low=2)
-    good_fraction: float = _f(0.5, vmap=True, low=0.0, high=1.0, low_open=True)
-    good_batch: int = _f(32, low=1)
-    bad_batch: int = _f(32, low=1)
-    min_trajectories: int | str = _f(64, low=1, words=("auto",),
+    queue_capacity: int = setting(2000, low=2)
+    good_fraction: float = setting(0.5, vmap=True, low=0.0, high=1.0, low_open=True)
+    good_batch: int = setting(32, low=1)
+    bad_batch: int = setting(32, low=1)
+    min_trajectories: int | str = setting(64, low=1, words=("auto",),
                                      doc="queue entries before APF updates start: a number, or auto = "
                                          "good_batch / good_fraction, per run (the authors' code: 64 at 32 / 0.5)")
-    shaping: str = _f("collection", choices=("collection", "update"))
-    split: str = _f("top_fraction", choices=("top_fraction", "ties_good", "exact_relabel"),
+    shaping: str = setting("collection", choices=("collection", "update"))
+    split: str = setting("top_fraction", choices=("top_fraction", "ties_good", "exact_relabel"),
                     doc="good / bad, n = queue count x good_fraction: exactly the top floor(n) are good "
                         "(top_fraction, the paper's text); the top ceil(n) and every entry tied with the last of "
                         "them (ties_good); or exactly the top floor(n), a drawn bad entry tied with the last good "
                         "return relabelled good, and no update while the best return equals that of the last bad "
                         "entry of the authors' heap array (exact_relabel, the authors' code). At least 1 is good")
-    adam: str = _f("optax", choices=("optax", "keras"), doc="Φ's Adam form, as agent.adam")
+    adam: str = setting("optax", choices=("optax", "keras"), doc="Φ's Adam form, as agent.adam")
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    apf: tuple = _f((False, True), doc="APF off / on, one agent each, in run order: [false, true] trains "
+    apf: tuple = setting((False, True), doc="APF off / on, one agent each, in run order: [false, true] trains "
                                        "<algorithm> and apf_<algorithm>")
-    seeds: int = _f(20, low=1)
-    seed: int = _f(0, vmap=True, low=0, doc="first seed id: seed i has id seed+i and key fold_in(PRNGKey(0), id)")
-    episodes: int = _f(2000, low=1)
-    chunk_episodes: int = _f(100, low=1, doc="episodes per jitted call (and per checkpoint)")
-    compaction: tuple = _f((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
+    seeds: int = setting(20, low=1)
+    seed: int = setting(0, vmap=True, low=0, doc="first seed id: seed i has id seed+i and key fold_in(PRNGKey(0), id)")
+    episodes: int = setting(2000, low=1)
+    chunk_episodes: int = setting(100, low=1, doc="episodes per jitted call (and per checkpoint)")
+    compaction: tuple = setting((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
                                    "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
                                    "that size (fewer masked updates; the same numbers up to last-bit rounding, "
                                    "see compaction.py); [] = off")
-    matmul_precision: str = _f("highest", choices=("highest", "tensorfloat32", "default"),
+    matmul_precision: str = setting("highest", choices=("highest", "tensorfloat32", "default"),
                                doc="GPU matmuls: highest = full fp32 (the authors' GPU, a 2080 Ti, has no tf32), "
                                    "or tensorfloat32 (tf32: faster on Ampere and later, about 10 mantissa bits); "
                                    "the CPU computes fp32 either way")
@@ -159,21 +159,21 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class ReportConfig:
-    smooth_window: int = _f(100, low=1)
-    last_window: int = _f(100, low=1)
-    failure_threshold: float = _f(-20.0, doc="a seed fails if its last-window mean return is below this")
-    ttest_on: str = _f("raw", choices=("raw", "smoothed"))
-    bootstrap_samples: int = _f(2000, low=1)
-    ci: float = _f(0.95, low=0.0, high=1.0, low_open=True)
-    seed: int = _f(0, low=0, doc="seeds numpy's generator for every bootstrap of the report")
-    auc_episodes: int = _f(500, low=1, doc="the early area under the learning curve averages episodes 0..auc_episodes-1")
-    alpha: float = _f(0.05, low=0.0, high=1.0, low_open=True, doc="two-sided significance level of the power calculations")
-    power: float = _f(0.8, low=0.0, high=1.0, low_open=True, doc="target power of the seeds-needed calculations")
-    primary_endpoint: str = _f("failure_success", choices=("failure_success", "failure_return"),
+    smooth_window: int = setting(100, low=1)
+    last_window: int = setting(100, low=1)
+    failure_threshold: float = setting(-20.0, doc="a seed fails if its last-window mean return is below this")
+    ttest_on: str = setting("raw", choices=("raw", "smoothed"))
+    bootstrap_samples: int = setting(2000, low=1)
+    ci: float = setting(0.95, low=0.0, high=1.0, low_open=True)
+    seed: int = setting(0, low=0, doc="seeds numpy's generator for every bootstrap of the report")
+    auc_episodes: int = setting(500, low=1, doc="the early area under the learning curve averages episodes 0..auc_episodes-1")
+    alpha: float = setting(0.05, low=0.0, high=1.0, low_open=True, doc="two-sided significance level of the power calculations")
+    power: float = setting(0.8, low=0.0, high=1.0, low_open=True, doc="target power of the seeds-needed calculations")
+    primary_endpoint: str = setting("failure_success", choices=("failure_success", "failure_return"),
                                doc="the report's lead statistic: failure_success, a seed fails when its last-window "
                                    "success rate is below success_threshold (pre-registered); failure_return, when its "
                                    "last-window mean return is below failure_threshold")
-    success_threshold: float = _f(0.5, low=0.0, high=1.0, doc="success rate a seed must reach: below it over the last "
+    success_threshold: float = setting(0.5, low=0.0, high=1.0, doc="success rate a seed must reach: below it over the last "
                                   "window is a failure; its first full smooth window at or above it ends the time to success")
 
 
@@ -550,13 +550,9 @@ def _default(dotted: str):
     return next(f.default for f in dataclasses.fields(SECTIONS[section]) if f.name == name)
 
 
-def reference() -> str:
-    """The config reference as a Markdown table (``apfjax config --list``; built by
-    ``config_reference.as_text`` from the fields' metadata and ``envs/options.py``)."""
-    from apfjax.config_reference import as_text
-
-    return as_text()
-
-
-if __name__ == "__main__":
-    print(reference())
+def read_run_config(run_dir: str) -> Config:
+    """The config in ``run_dir/config.yaml`` (a pooled directory's ``pooled_from`` aside)."""
+    raw = read_yaml_file(os.path.join(run_dir, "config.yaml"), "run config")
+    if isinstance(raw, dict):
+        raw = {k: v for k, v in raw.items() if k != "pooled_from"}
+    return from_dict(raw)

@@ -30,9 +30,10 @@ import jax
 import jax.numpy as jnp
 
 import envs
-from apfjax import agents, apf, compaction, metric_names, replay
+from apfjax import agents, metric_names
+from apfjax.core import apf, compaction, replay
 from apfjax.config import Config
-from apfjax.pytrees import select
+from apfjax.core.pytrees import select
 
 
 class RunState(NamedTuple):
@@ -243,7 +244,7 @@ def train(cfg: Config, rng: jax.Array):
     (episodes, R)) with runs ordered agent-major, as in ``experiment.Layout``.
     No checkpoints: for those (and progress, files, resume) use ``runner.train``.
     """
-    from apfjax.experiment import make_layout, run_inputs
+    from apfjax.training.experiment import make_layout, run_inputs
 
     program = make_train(cfg)
     runs = program.init(*run_inputs(make_layout([cfg]), rng))

@@ -29,10 +29,14 @@ settings.apply_before_jax()  # before JAX starts a backend (the CLI imports this
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import checkpoint, compaction, config, io_utils, parallel, provenance, rundir  # noqa: E402
+from apfjax import io_utils  # noqa: E402
+from apfjax.host import checkpoint, provenance, rundir
+from apfjax.core import compaction
+from apfjax import config
+from apfjax.training import parallel
 from apfjax.errors import Interrupted  # noqa: E402
-from apfjax.experiment import Layout, make_layout, run_inputs  # noqa: E402
-from apfjax.train import EpisodeMetrics, make_train  # noqa: E402
+from apfjax.training.experiment import Layout, make_layout, run_inputs  # noqa: E402
+from apfjax.training.train import EpisodeMetrics, make_train  # noqa: E402
 
 
 class TrainingDiverged(RuntimeError):
@@ -390,8 +394,8 @@ def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, re
 
 def _write_actors(layout: Layout, out_dirs, state, done: int) -> None:
     """Each point's final actors into OUT/actors.npz (small; see ``policy.py``)."""
-    from apfjax import policy
-    from apfjax.train import make_env
+    from apfjax.policies import actors as policy
+    from apfjax.training.train import make_env
 
     env = make_env(layout.points[0])
     per_point = len(layout.agents) * layout.seeds

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import hparams
+from apfjax.training import hparams
 from apfjax.config import Config, ConfigError, batch_key
 
 

@@ -16,10 +16,10 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax import trajectory_queue as tq
-from apfjax.pytrees import select
-from apfjax.networks import Potential
-from apfjax.optim import init_with_lr, make_optimizer
+from apfjax.core import trajectory_queue as tq
+from apfjax.core.pytrees import select
+from apfjax.core.networks import Potential
+from apfjax.core.optim import init_with_lr, make_optimizer
 
 _SENTINEL = jnp.iinfo(jnp.int32).max
 

@@ -19,7 +19,7 @@ import textwrap
 
 import numpy as np
 
-from apfjax import policy
+from apfjax.policies import actors as policy
 from apfjax.io_utils import atomic_path, write_json, write_text
 
 MODULE = "baxter_policy.py"

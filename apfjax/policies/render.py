@@ -153,7 +153,7 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
 def render_run(run_dir: str, agent: str | None = None, seed: int = 0, episodes: int = 1, out: str | None = None,
                width: int = WIDTH, height: int = HEIGHT, max_frames: int | None = None) -> tuple[str, dict]:
     """Greedy episodes of one run of ``run_dir`` as a clip; returns (path, episodes)."""
-    from apfjax import policy, rollout
+    from apfjax.policies import actors as policy, rollout
 
     actor = policy.load(run_dir, agent, seed)
     cfg = rollout.run_config(run_dir)
@@ -167,7 +167,8 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
     """One greedy episode of the best and the worst seed of each agent (by the mean
     env return over the last ``report.last_window`` episodes) as clips beside the
     report's figures; appends a "Clips" section to report.md if it exists."""
-    from apfjax import io_utils, policy, rollout
+    from apfjax import io_utils
+    from apfjax.policies import actors as policy, rollout
 
     cfg = rollout.run_config(run_dir)
     meta = policy.read_meta(run_dir)

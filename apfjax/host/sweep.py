@@ -39,7 +39,7 @@ depend on the batch size, see the README's Determinism).
 A sweep directory holds ``sweep.yaml`` (the file made self-contained: every config
 inline, command-line overrides in ``set``, so it reruns in place or anywhere),
 ``command.txt``, one run directory per point (or per part, plus the pooled one), and
-the comparison (``apfjax.comparison``) across every point with a complete result.
+the comparison (``apfjax.host.comparison``) across every point with a complete result.
 ``points`` selects some points; a later call (same file and overrides) runs others
 into the same directory.
 """
@@ -53,8 +53,10 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from apfjax import comparison, config, io_utils, provenance, rundir
-from apfjax.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
+from apfjax import io_utils
+from apfjax.host import comparison, provenance, rundir
+from apfjax import config
+from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
 from apfjax.errors import UserError
 
 SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description")
@@ -422,7 +424,7 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
             rundir.check_resume(u.cfg, u.dir) if resumed[u.dir] else rundir.check_new(u.dir)
         except UserError as err:
             raise UserError(f"{_label(all_points, u)}: {err}") from None
-    from apfjax import runner
+    from apfjax.host import runner
 
     plans = {}
     for u in todo:  # then read each resumed directory's newest readable checkpoint
@@ -548,7 +550,7 @@ def pool_point(out_dir: str, point: Point, argv) -> dict | None:
     their current pooling. Returns the new report's statistics, or None if nothing
     was pooled. The pooling is written beside the directory and then renamed, so the
     directory is the old pooling or the new one, never half of either."""
-    from apfjax import pooling
+    from apfjax.host import pooling
 
     parts = [part_dir(out_dir, point, k) for k in range(point.parts)]
     dest = point_dir(out_dir, point)

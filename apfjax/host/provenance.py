@@ -5,7 +5,6 @@ over all its segments (``run_info.json``).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -14,32 +13,9 @@ import sys
 import time
 
 from apfjax.io_utils import write_json, write_text
-from apfjax.settings import ROOT
+from apfjax.source import ROOT, source_digest  # noqa: F401 (source_digest: part of this module's API)
 
-SOURCE_PARTS = ("apfjax", "envs", "run.py", "pyproject.toml")
 COMPILE_EVENTS = "/jax/core/compile/"  # jax.monitoring events: tracing, lowering, XLA compile
-
-
-def source_digest(root: str | None = None) -> str:
-    """sha256 (16 hex digits) over the paths and bytes of the code a run executes:
-    every file under apfjax/ and envs/ (but caches), run.py and pyproject.toml.
-
-    Unlike the git commit it names the tree that actually ran, also in a copy whose
-    git metadata is stale or missing; compare it with this function in a checkout."""
-    root = root or ROOT
-    files = []
-    for part in SOURCE_PARTS:
-        top = os.path.join(root, part)
-        if os.path.isfile(top):
-            files.append(part)
-        for folder, dirs, names in os.walk(top):
-            dirs[:] = sorted(d for d in dirs if d != "__pycache__")
-            files += [os.path.relpath(os.path.join(folder, n), root) for n in names if not n.endswith(".pyc")]
-    h = hashlib.sha256()
-    for rel in sorted(files):
-        with open(os.path.join(root, rel), "rb") as f:
-            h.update(rel.encode() + b"\0" + f.read() + b"\0")
-    return h.hexdigest()[:16]
 
 
 def git_commit() -> str:
@@ -96,7 +72,7 @@ def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None) -> s
         f"command: {command_line(argv)}",
         f"started: {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}",
         f"commit: {git_commit()}",
-        f"source digest: {source_digest()}  (python -c 'from apfjax.provenance import source_digest;"
+        f"source digest: {source_digest()}  (python -c 'from apfjax.host.provenance import source_digest;"
         " print(source_digest())' in a checkout gives the same for the same code)",
         f"device: {device_label()}",
         f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",

@@ -12,6 +12,7 @@ import json
 import os
 
 from apfjax import config
+from apfjax.config import read_run_config  # noqa: F401 (part of this module's API)
 from apfjax.errors import UserError
 
 
@@ -22,14 +23,6 @@ def checkpoint_steps(run_dir: str) -> list[int]:
     if not os.path.isdir(folder):
         return []
     return sorted(int(n) for n in os.listdir(folder) if n.isdigit() and os.path.isdir(os.path.join(folder, n)))
-
-
-def read_run_config(run_dir: str) -> config.Config:
-    """The config in ``run_dir/config.yaml`` (a pooled directory's ``pooled_from`` aside)."""
-    raw = config.read_yaml_file(os.path.join(run_dir, "config.yaml"), "run config")
-    if isinstance(raw, dict):
-        raw = {k: v for k, v in raw.items() if k != "pooled_from"}
-    return config.from_dict(raw)
 
 
 def check_writable(path: str) -> None:

@@ -13,8 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import config, policy
-from apfjax.networks import Actor
+from apfjax import config
+from apfjax.policies import actors as policy
+from apfjax.core.networks import Actor
 
 
 def run_config(run_dir: str) -> config.Config:
@@ -29,7 +30,7 @@ _COMPILED: dict = {}
 def _program(cfg: config.Config, hidden: tuple, action_size: int):
     """jit(params (N, ...), keys (K, 2)) -> per actor and episode (first state, scan
     outputs), cached per env config and actor sizes."""
-    from apfjax.train import make_env
+    from apfjax.training.train import make_env
 
     key = (cfg.env, hidden, action_size)
     if key in _COMPILED:
