@@ -7,6 +7,7 @@ env:
   collision: authors
   max_steps: 100
   time_limit_quirk: false
+  collision_check: every_substep
 agent:
   algorithm: ddpg
   actor_hidden:
@@ -25,6 +26,8 @@ agent:
   epsilon: 0.1
   noise_sigma: 0.1
   done_quirk: false
+  adam: optax
+  replay_sampling: with_replacement
 apf:
   potential_state: tip
   cell: 0.1
@@ -40,6 +43,9 @@ apf:
   bad_batch: 32
   min_trajectories: 64
   shaping: collection
+  warmup_rule: at_least
+  split: ties_good
+  adam: optax
 train:
   agents:
   - ddpg
@@ -49,6 +55,7 @@ train:
   episodes: 2000
   chunk_episodes: 100
   matmul_precision: tensorfloat32
+  compaction: []
 report:
   smooth_window: 100
   last_window: 100
