@@ -1,13 +1,23 @@
-"""Greedy episodes of a saved actor in the MJX env (for rendering, export checks, peers).
+"""Greedy episodes in the MJX env: one ``lax.scan`` per episode, shared by rendering,
+export checks and the greedy evaluation of a run's final policies.
 
-The actor acts without exploration noise: action = actor(obs), as ``agent.act`` with
-``explore=False``. Episodes run the env's whole time limit in one ``lax.scan``; the
-steps after an episode ended are computed but lie past ``length``.
+A greedy action has no exploration noise: ``agent.act(state, obs, rng, hp,
+explore=False)`` (a deterministic actor's output, SAC's tanh of its mean), or
+``networks.Actor`` on a saved actor's parameters (``actors.npz``). An episode runs the
+env's whole time limit in one ``lax.scan``; the steps after it ended are computed but
+lie past its last real step.
+
+The greedy evaluation rolls out every run's final policy over a fixed set of goals:
+goal g resets the env with fold_in(PRNGKey(EVALUATION_GOAL_SEED), g), a key that does
+not depend on ``train.seed``, so every run of one env config (and every pooled part of
+a run) meets the same goals. ``env.goal: box`` gets BOX_GOALS goals, ``fixed`` its one
+goal. The env is deterministic, so one episode per goal tells all.
 """
 
 from __future__ import annotations
 
 import os
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +26,9 @@ import numpy as np
 from apfjax import config, policy
 from apfjax.networks import Actor
 
+EVALUATION_GOAL_SEED = 20_250_925  # any fixed number; not a training seed id
+BOX_GOALS = 100  # goals of the greedy evaluation when env.goal is "box"
+
 
 def run_config(run_dir: str) -> config.Config:
     """The config a run directory was trained with (its ``config.yaml``)."""
@@ -23,12 +36,37 @@ def run_config(run_dir: str) -> config.Config:
     return config.load(path)
 
 
+def episode(env, act: Callable[[jax.Array], jax.Array], key: jax.Array, record: Callable[[Any, jax.Array], Any]):
+    """One episode of ``env`` from ``env.reset(key)``, acting with ``act(obs (O,)) ->
+    action (A,)``, over the env's whole episode limit T in one ``lax.scan``.
+
+    ``record(next_state, action)`` picks what to keep of each step. Returns (first
+    state, the records stacked over steps (T, ...), last (): int32 index of the
+    episode's last real step, the first at which it terminated or was truncated)."""
+    first = env.reset(key)
+
+    def body(state, _):
+        action = act(state.obs)
+        nxt = env.step(state, action)
+        return nxt, (record(nxt, action), nxt.done > 0)
+
+    _, (records, done) = jax.lax.scan(body, first, None, length=env.episode_limit)
+    last = jnp.where(done.any(), jnp.argmax(done), env.episode_limit - 1).astype(jnp.int32)
+    return first, records, last
+
+
+# ------------------------------------------------------------------ saved actors (render, export)
 _COMPILED: dict = {}
 
 
+def _record_all(nxt, action):
+    return (nxt.data.qpos, nxt.info["tip"], nxt.metrics["distance"], nxt.reward, nxt.obs, action,
+            nxt.metrics["success"], nxt.metrics["collision"])
+
+
 def _program(cfg: config.Config, hidden: tuple, action_size: int):
-    """jit(params (N, ...), keys (K, 2)) -> per actor and episode (first state, scan
-    outputs), cached per env config and actor sizes."""
+    """jit(params (N, ...), keys (K, 2)) -> per actor and episode (first state's fields,
+    records, last step), cached per env config and actor sizes."""
     from apfjax.train import make_env
 
     key = (cfg.env, hidden, action_size)
@@ -38,17 +76,8 @@ def _program(cfg: config.Config, hidden: tuple, action_size: int):
     net = Actor(tuple(hidden), action_size)
 
     def one(params, key):
-        s0 = env.reset(key)
-
-        def body(s, _):
-            a = net.apply(params, s.obs)
-            n = env.step(s, a)
-            out = (n.data.qpos, n.info["tip"], n.metrics["distance"], n.reward, n.done, n.obs, a,
-                   n.metrics["success"], n.metrics["collision"])
-            return n, out
-
-        _, tr = jax.lax.scan(body, s0, None, length=env.episode_limit)
-        return (s0.data.qpos, s0.info["tip"], s0.metrics["distance"], s0.obs, s0.info["goal"]), tr
+        s0, records, last = episode(env, lambda obs: net.apply(params, obs), key, _record_all)
+        return (s0.data.qpos, s0.info["tip"], s0.metrics["distance"], s0.obs, s0.info["goal"]), records, last
 
     fn = jax.jit(jax.vmap(jax.vmap(one, (None, 0)), (0, None)))
     _COMPILED[key] = fn
@@ -60,14 +89,13 @@ def greedy_episodes_many(cfg: config.Config, actors, n_episodes: int = 1, goal_s
     first = actors[0]
     params = jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *[a.params for a in actors])
     keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.PRNGKey(goal_seed), k))(jnp.arange(n_episodes))
-    head, tr = _program(cfg, tuple(first.hidden), first.action_size)(params, keys)
+    head, tr, last = _program(cfg, tuple(first.hidden), first.action_size)(params, keys)
     head = [np.asarray(x) for x in head]
-    qpos, tip, dist, rew, done, obs, act, succ, coll = (np.asarray(x) for x in tr)
+    qpos, tip, dist, rew, obs, act, succ, coll = (np.asarray(x) for x in tr)
+    last = np.asarray(last)
     out = []
     for i in range(len(actors)):
-        d = done[i] > 0
-        length = np.where(d.any(1), d.argmax(1) + 1, d.shape[1])
-        last, rows = length - 1, np.arange(n_episodes)
+        length, rows = last[i] + 1, np.arange(n_episodes)
 
         def cat(first, rest):
             return np.concatenate([first[:, None], rest], axis=1)
@@ -81,8 +109,8 @@ def greedy_episodes_many(cfg: config.Config, actors, n_episodes: int = 1, goal_s
             "obs": cat(head[3][i], obs[i]),
             "action": act[i],
             "length": length.astype(np.int32),
-            "success": succ[i][rows, last] > 0,
-            "collision": coll[i][rows, last] > 0,
+            "success": succ[i][rows, last[i]] > 0,
+            "collision": coll[i][rows, last[i]] > 0,
             "env_return": np.array([rew[i][k, : length[k]].sum() for k in rows], np.float32),
         })
     return out
@@ -99,3 +127,73 @@ def greedy_episodes(cfg: config.Config, actor: policy.RunActor, n_episodes: int 
       env_return (K,) sum of rewards over the steps taken.
     """
     return greedy_episodes_many(cfg, [actor], n_episodes, goal_seed)[0]
+
+
+# ------------------------------------------------------------------ greedy evaluation of a run's agents
+def evaluation_goal_count(cfg: config.Config) -> int:
+    """Goals of the greedy evaluation: BOX_GOALS for ``env.goal: box``, else 1."""
+    return BOX_GOALS if cfg.env.goal == "box" else 1
+
+
+def evaluation_goal_keys(cfg: config.Config) -> jax.Array:
+    """(G, 2) uint32 reset keys of the greedy evaluation's goals (see the module doc)."""
+    base = jax.random.PRNGKey(EVALUATION_GOAL_SEED)
+    return jax.vmap(lambda g: jax.random.fold_in(base, g))(jnp.arange(evaluation_goal_count(cfg)))
+
+
+def evaluation_goals(cfg: config.Config) -> np.ndarray:
+    """(G, 3) the greedy evaluation's goals, origin frame, m."""
+    from apfjax.train import make_env
+
+    env = make_env(cfg)
+    return np.asarray(jax.vmap(env.sample_goal)(evaluation_goal_keys(cfg)))
+
+
+_EVALUATORS: dict = {}
+
+
+def _evaluator_key(cfg: config.Config):
+    """What the evaluation program depends on: the env, the agent's own sections and
+    the matmul precision (not the APF or replay settings, nor the episodes)."""
+    keyed = config.program_key(cfg)
+    return keyed.env, keyed.agent, getattr(keyed, cfg.agent.algorithm), cfg.train.matmul_precision
+
+
+def _evaluator(cfg: config.Config):
+    """jit(agent states (R, ...), hp (R,), goal keys (G, 2)) -> (success (R, G) bool,
+    final distance (R, G) m), cached per ``_evaluator_key``."""
+    from apfjax import agents
+    from apfjax.train import make_env
+
+    key = _evaluator_key(cfg)
+    if key in _EVALUATORS:
+        return _EVALUATORS[key]
+    env = make_env(cfg)
+    agent = agents.make(cfg, env.observation_size, env.action_size)
+    unused = jax.random.PRNGKey(0)  # a greedy action draws nothing
+
+    def outcome(next_state, action):
+        return next_state.metrics["success"], next_state.metrics["distance"]
+
+    def one(agent_state, hp, goal_key):
+        act = lambda obs: agent.act(agent_state, obs, unused, hp, explore=False)  # noqa: E731
+        _, (success, distance), last = episode(env, act, goal_key, outcome)
+        return success[last] > 0, distance[last]
+
+    def evaluate(agent_state, hp, goal_keys):
+        with jax.default_matmul_precision(cfg.train.matmul_precision):
+            return jax.vmap(jax.vmap(one, (None, None, 0)), (0, 0, None))(agent_state, hp, goal_keys)
+
+    fn = jax.jit(evaluate)
+    _EVALUATORS[key] = fn
+    return fn
+
+
+def evaluate_agents(cfg: config.Config, agent_state, hp) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy episodes of R runs' agents over the evaluation goals of ``cfg``, in one
+    jitted call. ``agent_state``: the agents' states with a leading run axis (R, ...),
+    e.g. ``RunState.agent`` of a batch (device arrays, sharded or not); ``hp``: their
+    HyperParams (R,). Returns numpy (success (R, G) bool: the episode ended at the goal,
+    final_distance (R, G) float32: tip-goal distance after its last step, m)."""
+    success, distance = _evaluator(cfg)(agent_state, hp, evaluation_goal_keys(cfg))
+    return np.asarray(success), np.asarray(distance, np.float32)
