@@ -10,7 +10,7 @@ import tempfile
 
 import numpy as np
 
-from apfjax.metric_names import AGENTS, NAMES as METRIC_NAMES, dtype as _dtype
+from apfjax.metric_names import AGENTS, GREEDY as GREEDY_NAMES, NAMES as METRIC_NAMES, dtype as _dtype
 
 
 @contextlib.contextmanager
@@ -48,27 +48,44 @@ def write_json(path: str, obj, **dumps_kwargs) -> None:
     write_text(path, json.dumps(obj, indent=2, **dumps_kwargs))
 
 
-def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True) -> None:
+def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True,
+                  greedy: dict | None = None) -> None:
     """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
     ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
     The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
-    end and only the npz after every chunk."""
+    end and only the npz after every chunk.
+
+    ``greedy``: the greedy evaluation's arrays (``GREEDY_NAMES``, each (agents, seeds,
+    goals)), saved into ``metrics.npz`` beside the others and, with ``csv_too``, as
+    ``greedy.csv`` (one row per agent, seed and goal; removed when ``greedy`` is None);
+    ``metrics.csv`` stays per episode."""
     arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(_dtype(k)) for k in METRIC_NAMES}
+    extra = {k: np.asarray(greedy[k]).astype(_dtype(k)) for k in GREEDY_NAMES} if greedy is not None else {}
     with atomic_path(os.path.join(out_dir, "metrics.npz")) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, **{AGENTS: np.asarray(agents)}, **arrays)
+            np.savez(fh, **{AGENTS: np.asarray(agents)}, **arrays, **extra)
     if not csv_too:
         return
+    write_text(os.path.join(out_dir, "metrics.csv"), _csv(agents, "episode", arrays, METRIC_NAMES))
+    greedy_csv = os.path.join(out_dir, "greedy.csv")
+    if extra:
+        write_text(greedy_csv, _csv(agents, "goal", extra, GREEDY_NAMES))
+    elif os.path.exists(greedy_csv):  # of other policies than these metrics' final ones
+        os.remove(greedy_csv)
+
+
+def _csv(agents, last_axis: str, arrays: dict, names) -> str:
+    """One row per agent, seed and index of the arrays' last axis (named ``last_axis``)."""
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["agent", "seed", "episode", *METRIC_NAMES])
-    n_agents, n_seeds = arrays["env_return"].shape[:2]
+    writer.writerow(["agent", "seed", last_axis, *names])
+    n_agents, n_seeds, n_last = arrays[names[0]].shape
     for a in range(n_agents):
         for s in range(n_seeds):
-            cols = [arrays[k][a, s] for k in METRIC_NAMES]
-            for e in range(episodes_done):
+            cols = [arrays[k][a, s] for k in names]
+            for e in range(n_last):
                 writer.writerow([agents[a], s, e, *(_fmt(c[e]) for c in cols)])
-    write_text(os.path.join(out_dir, "metrics.csv"), buf.getvalue())
+    return buf.getvalue()
 
 
 def _fmt(x) -> str:

@@ -8,7 +8,10 @@ or more prepared directories whose configs differ only in vmappable fields as a
 single batch of runs (points × agents × seeds). After every chunk it checks for NaN
 and writes, per directory, a checkpoint, the metrics and the run info; the first of
 these writes is also the first write of the command, so a command stopped before it
-leaves the disk as it was.
+leaves the disk as it was. Once the runs reach ``train.episodes`` (a fresh run, or a
+resume that trains more chunks), one jitted call rolls out their final policies
+greedily over fixed goals (``rollout.evaluate_agents``), and the last chunk's write
+puts the results into ``metrics.npz`` (and ``greedy.csv``).
 """
 
 from __future__ import annotations
@@ -212,7 +215,8 @@ def run_plans(
     """Train prepared directories (same static config and progress) as one batch.
 
     Returns, per directory, its metrics dict with arrays (agents, seeds, episodes
-    done). ``argv`` goes into each ``command.txt``; ``stop_after_chunks`` ends early
+    done), and the greedy evaluation's (agents, seeds, goals) once ``train.episodes``
+    are done. ``argv`` goes into each ``command.txt``; ``stop_after_chunks`` ends early
     (as an interruption would), for tests."""
     plans = list(plans)
     layout = make_layout([p.cfg for p in plans])
@@ -266,6 +270,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
         return _programs(cfg0, n, mesh)[1](state), n
 
     bar = _Bar(total, done, progress)
+    greedy = None
     try:
         # The next chunk is dispatched before the last one's checkpoint is written, so the
         # device computes while the host saves; a kill then loses at most the chunk in flight.
@@ -287,21 +292,27 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
             segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
                                             wall=time.time() - t_start, first_chunk_s=first_chunk_s,
                                             compile_s=provenance.CompileClock.seconds() - clock0))
+            greedy = None
+            if done >= total:  # the final policies: their greedy evaluation goes with this save
+                t_greedy = time.time()
+                greedy = _greedy_points(layout, cfg0, state)
+                segment["greedy_evaluation_s"] = time.time() - t_greedy
             guard.saving = True
             host = jax.device_get(state)
             if not managers:
                 managers = [_first_write(p, argv) for p in plans]
             for i, (p, mngr) in enumerate(zip(plans, managers)):
-                _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment)
+                _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
+                            None if greedy is None else greedy[i])
             guard.saving, guard.saved = False, done
             if guard.requested:
                 raise Interrupted(done)
             bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
     finally:
         bar.close()
-    _write_points(layout, [p.out for p in plans], metrics, done)  # with metrics.csv
+    _write_points(layout, [p.out for p in plans], metrics, done, greedy)  # with metrics.csv
     _write_actors(layout, [p.out for p in plans], state, done)
-    return [_point_result(layout, metrics, p, done) for p in range(len(plans))]
+    return [{**_point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})} for p in range(len(plans))]
 
 
 def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, first_chunk_s, compile_s) -> dict:
@@ -343,14 +354,14 @@ def _first_write(plan: Plan, argv) -> Any:
 
 
 def _save_point(plan: Plan, mngr, i: int, per_point: int, host, metrics: dict, layout: Layout, done: int,
-                segment: dict) -> None:
+                segment: dict, greedy: dict | None) -> None:
     sl = slice(i * per_point, (i + 1) * per_point)
     segments = plan.segments + [dict(segment)]
     progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
     checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
                     progress)
     arrays = {k: _point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
-    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False)
+    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy)
     provenance.write_run_info(plan.out, segments, per_point, done)
 
 
@@ -370,9 +381,18 @@ def _point_result(layout: Layout, metrics: dict, p: int, done: int) -> dict:
     return {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
 
 
-def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, csv_too: bool = True) -> None:
-    for out, arrays in zip(out_dirs, _point_arrays(layout, metrics)):
-        io_utils.write_metrics(out, layout.agents, arrays, done, csv_too=csv_too)
+def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, greedy: list | None) -> None:
+    for p, (out, arrays) in enumerate(zip(out_dirs, _point_arrays(layout, metrics))):
+        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p])
+
+
+def _greedy_points(layout: Layout, cfg: config.Config, state) -> list[dict]:
+    """Per point, the greedy evaluation of the batch's final agents (``rollout``):
+    ``metric_names.GREEDY`` arrays (agents, seeds, goals); padded runs dropped."""
+    from apfjax import rollout
+
+    success, distance = rollout.evaluate_agents(cfg, state.agent, state.hp)
+    return _point_arrays(layout, {"greedy_success": success, "greedy_final_distance": distance})
 
 
 def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, resume: bool = False,
