@@ -1,7 +1,8 @@
 """Pool run directories of one config that differ only in their seeds into one.
 
 ``pool([A, B], OUT)`` writes OUT/metrics.npz with the parts' seeds concatenated in
-the order given (arrays (agents, seeds_A + seeds_B, episodes)), OUT/config.yaml
+the order given (arrays (agents, seeds_A + seeds_B, episodes), and the greedy
+evaluation's (agents, seeds_A + seeds_B, goals) when every part has it), OUT/config.yaml
 (the parts' config with ``train.seeds`` summed, and ``pooled_from`` naming each part
 and its seed ids), OUT/command.txt, and then the report of OUT. A run with
 ``train.seed=s, seeds=n`` holds seed ids s..s+n-1 (see ``experiment``), so parts
@@ -93,6 +94,10 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -
     cfgs, parts = check_parts(run_dirs)
     agents = parts[0]["agents"]
     pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in io_utils.METRIC_NAMES}
+    # the greedy evaluation's goals come from a key that does not depend on train.seed,
+    # so the parts' (agents, seeds, goals) arrays line up goal by goal
+    greedy = ({k: np.concatenate([m[k] for m in parts], axis=1) for k in io_utils.GREEDY_NAMES}
+              if all(k in m for m in parts for k in io_utils.GREEDY_NAMES) else None)
     cfg = cfgs[0].replace(**{"train.seeds": sum(c.train.seeds for c in cfgs)})
     raw = {"pooled_from": [{"dir": os.path.abspath(d), "train.seed": c.train.seed, "train.seeds": c.train.seeds}
                            for d, c in zip(run_dirs, cfgs)], **config.to_dict(cfg)}
@@ -100,7 +105,7 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None) -
             "train.seeds is their total\n")
 
     os.makedirs(out, exist_ok=True)
-    io_utils.write_metrics(out, [str(a) for a in agents], pooled, cfg.train.episodes)
+    io_utils.write_metrics(out, [str(a) for a in agents], pooled, cfg.train.episodes, greedy=greedy)
     io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
     provenance.record_command(out, list(sys.argv if argv is None else argv),
                               rerun="python run.py report " + " ".join(run_dirs) + " --out NEW_DIR")
