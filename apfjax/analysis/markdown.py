@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from . import plots
+from .greedy import greedy_lines
 
 __all__ = ["PAPER", "fmt", "render_markdown"]
 
@@ -187,6 +188,7 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
                   f"{fmt(f['mean'], '.2f')} | {fmt(f['std'], '.2f')} | "
                   f"{fmt(sr, '.1%')} |")
     md += [""]
+    md += greedy_lines(st)
 
     if comps:
         # ------------------------------------------------------------ t-test, n_eff

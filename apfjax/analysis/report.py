@@ -26,7 +26,7 @@ from apfjax import config as config_lib
 from apfjax import metric_names
 from apfjax.io_utils import write_text
 
-from . import plots, stats
+from . import greedy, plots, stats
 from .markdown import PAPER, fmt, render_markdown
 
 __all__ = [
@@ -50,8 +50,8 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
 
     Returns (agents, metrics, config): agents as a list of str; metrics maps each
     metrics.npz array present in the file to an array of shape (agents, seeds,
-    episodes); config is the YAML mapping as a plain dict ({} when the file is
-    missing or empty).
+    episodes), or (agents, seeds, goals) for the greedy evaluation's; config is the
+    YAML mapping as a plain dict ({} when the file is missing or empty).
     """
     run_dir = Path(run_dir)
     with np.load(run_dir / "metrics.npz", allow_pickle=False) as npz:
@@ -59,7 +59,8 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
             if key not in npz.files:
                 raise ValueError(f"metrics.npz has no {key!r} array")
         agents = [str(a) for a in np.atleast_1d(npz[metric_names.AGENTS])]
-        metrics = {k: np.asarray(npz[k]) for k in metric_names.NAMES if k in npz.files}
+        metrics = {k: np.asarray(npz[k]) for k in (*metric_names.NAMES, *metric_names.GREEDY)
+                   if k in npz.files}
     if not agents:
         raise ValueError("metrics.npz lists no agents")
     if len(set(agents)) != len(agents):
@@ -69,7 +70,8 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
         raise ValueError(
             f"env_return must be (agents={len(agents)}, seeds>=1, episodes>=1), got {shape}"
         )
-    for key, arr in metrics.items():
+    greedy.check_arrays(metrics, shape)  # (agents, seeds, goals)
+    for key, arr in ((k, v) for k, v in metrics.items() if k not in metric_names.GREEDY):
         if arr.shape != shape:
             raise ValueError(f"metrics.npz:{key} has shape {arr.shape}, expected {shape}")
         stats.check_finite(f"metrics.npz:{key}", arr)
@@ -293,6 +295,8 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
             entry["apf_updates_final_mean"] = float(metrics["apf_updates"][i, :, -1].mean())
         final[a] = entry
     out["final"] = final
+    if "greedy_success" in metrics:
+        out["greedy"] = greedy.greedy_stats(agents, metrics, pairs, settings)
     return _json_safe(out)
 
 
