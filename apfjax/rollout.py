@@ -37,12 +37,13 @@ def run_config(run_dir: str) -> config.Config:
 
 
 def episode(env, act: Callable[[jax.Array], jax.Array], key: jax.Array, record: Callable[[Any, jax.Array], Any]):
-    """One episode of ``env`` from ``env.reset(key)``, acting with ``act(obs (O,)) ->
-    action (A,)``, over the env's whole episode limit T in one ``lax.scan``.
+    """One episode of ``env`` from ``env.reset(key)``, acting with ``act(obs) ->
+    action``, over the env's whole episode limit T in one ``lax.scan``. ``env`` is one
+    world (obs (O,), key (2,)) or a ``Worlds`` batch of N (obs (N, O), keys (N, 2)).
 
     ``record(next_state, action)`` picks what to keep of each step. Returns (first
-    state, the records stacked over steps (T, ...), last (): int32 index of the
-    episode's last real step, the first at which it terminated or was truncated)."""
+    state, the records stacked over steps (T, ...), last: int32 index of the episode's
+    last real step, the first at which it terminated or was truncated, () or (N,))."""
     first = env.reset(key)
 
     def body(state, _):
@@ -51,8 +52,23 @@ def episode(env, act: Callable[[jax.Array], jax.Array], key: jax.Array, record: 
         return nxt, (record(nxt, action), nxt.done > 0)
 
     _, (records, done) = jax.lax.scan(body, first, None, length=env.episode_limit)
-    last = jnp.where(done.any(), jnp.argmax(done), env.episode_limit - 1).astype(jnp.int32)
+    last = jnp.where(done.any(0), jnp.argmax(done, 0), env.episode_limit - 1).astype(jnp.int32)
     return first, records, last
+
+
+class Worlds:
+    """N worlds of ``env`` stepped together (vmapped reset and step), for ``episode``.
+    One vmap over all the worlds of a call traces the env once at one batch level,
+    about half the tracing time of a vmap nested in another."""
+
+    def __init__(self, env):
+        self.env, self.episode_limit = env, env.episode_limit
+
+    def reset(self, keys):
+        return jax.vmap(self.env.reset)(keys)
+
+    def step(self, states, actions):
+        return jax.vmap(self.env.step)(states, actions)
 
 
 # ------------------------------------------------------------------ saved actors (render, export)
@@ -161,7 +177,8 @@ def _evaluator_key(cfg: config.Config):
 
 def _evaluator(cfg: config.Config):
     """jit(agent states (R, ...), hp (R,), goal keys (G, 2)) -> (success (R, G) bool,
-    final distance (R, G) m), cached per ``_evaluator_key``."""
+    final distance (R, G) m), cached per ``_evaluator_key``. The R × G episodes step
+    as one batch of worlds; each run's agent acts on its G observations."""
     from apfjax import agents
     from apfjax.train import make_env
 
@@ -175,14 +192,21 @@ def _evaluator(cfg: config.Config):
     def outcome(next_state, action):
         return next_state.metrics["success"], next_state.metrics["distance"]
 
-    def one(agent_state, hp, goal_key):
-        act = lambda obs: agent.act(agent_state, obs, unused, hp, explore=False)  # noqa: E731
-        _, (success, distance), last = episode(env, act, goal_key, outcome)
-        return success[last] > 0, distance[last]
-
     def evaluate(agent_state, hp, goal_keys):
+        n_runs, n_goals = jax.tree.leaves(hp)[0].shape[0], goal_keys.shape[0]
+        keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
+
+        def greedy(state, run_hp, obs):  # one run's actions (G, A) for its worlds' obs (G, O)
+            return jax.vmap(lambda o: agent.act(state, o, unused, run_hp, explore=False))(obs)
+
+        def act(obs):  # (R × G, O) -> (R × G, A)
+            actions = jax.vmap(greedy)(agent_state, hp, obs.reshape(n_runs, n_goals, -1))
+            return actions.reshape(n_runs * n_goals, -1)
+
         with jax.default_matmul_precision(cfg.train.matmul_precision):
-            return jax.vmap(jax.vmap(one, (None, None, 0)), (0, 0, None))(agent_state, hp, goal_keys)
+            _, (success, distance), last = episode(Worlds(env), act, keys, outcome)
+        world = jnp.arange(n_runs * n_goals)
+        return (success[last, world] > 0).reshape(n_runs, n_goals), distance[last, world].reshape(n_runs, n_goals)
 
     fn = jax.jit(evaluate)
     _EVALUATORS[key] = fn
