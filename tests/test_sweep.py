@@ -57,6 +57,10 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     # APF-DDPG's shaping (and so its shaped returns) differs once Φ is trained
     np.testing.assert_array_equal(one["env_return"][0], half["env_return"][0])
     assert not np.array_equal(one["shaped_return"][1], half["shaped_return"][1])
+    # each point holds the greedy evaluation of its own final policies
+    assert one["greedy_final_distance"].shape == half["greedy_final_distance"].shape == (2, 1, 1)
+    np.testing.assert_array_equal(one["greedy_final_distance"][0], half["greedy_final_distance"][0])
+    assert not np.array_equal(one["greedy_final_distance"][1], half["greedy_final_distance"][1])
 
     assert rows == again
     with open(tmp_path / "a" / "comparison.csv") as fh:

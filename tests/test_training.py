@@ -150,11 +150,13 @@ def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
     out = str(tmp_path / "resumed")
     part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
     assert part["env_return"].shape[-1] == 10
+    # unfinished: no greedy evaluation yet (that of the final policies comes at the end)
+    assert "greedy_success" not in io_utils.load_metrics(out) and "greedy_success" not in part
     with pytest.raises(UserError, match="pass --resume"):
         runner.train(smoke_cfg, out, progress=False)
     resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
     _same(full, resumed)
-    _same(full, io_utils.load_metrics(out))
+    _same(full, io_utils.load_metrics(out), KEYS + io_utils.GREEDY_NAMES)
     with pytest.raises(UserError, match=r"differs from .* in agent\.actor_lr: 0\.01 -> 0\.5"):
         runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
 
