@@ -1,9 +1,9 @@
 """What a run directory holds, and the checks made before writing to it (no JAX).
 
 A run directory: ``config.yaml``, ``command.txt``, ``checkpoints/<episodes done>/``,
-``metrics.npz`` (+ ``metrics.csv``), ``run_info.json`` and the report. The checks
-here read only files and folder names, so a refused command stops in well under a
-second, before JAX starts.
+``metrics.npz`` (+ ``metrics.csv``, ``greedy.csv``), ``run_info.json`` and the report.
+The checks here read only files and folder names, so a refused command stops in well
+under a second, before JAX starts.
 """
 
 from __future__ import annotations
