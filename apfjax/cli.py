@@ -182,7 +182,8 @@ def _summary(out: str) -> None:
                  f"segment(s), compile included ({info['compile_s']:.1f} s)")
     except (OSError, ValueError, KeyError):
         total = "no run info"
-    names = [n for n in ("report.md", "stats.json", "metrics.npz", "metrics.csv", "run_info.json", "command.txt")
+    names = [n for n in ("report.md", "stats.json", "metrics.npz", "metrics.csv", "greedy.csv", "run_info.json",
+                         "command.txt")
              if os.path.exists(os.path.join(out, n))]
     print(f"done: {total}; results in {out}/ ({', '.join(names)})")
 
