@@ -71,6 +71,18 @@ class Worlds:
         return jax.vmap(self.env.step)(states, actions)
 
 
+_ENVS: dict = {}
+
+
+def _env(cfg: config.Config):
+    """The MJX env of ``cfg.env``, built once per process (building one takes a second)."""
+    if cfg.env not in _ENVS:
+        from apfjax.train import make_env
+
+        _ENVS[cfg.env] = make_env(cfg)
+    return _ENVS[cfg.env]
+
+
 # ------------------------------------------------------------------ saved actors (render, export)
 _COMPILED: dict = {}
 
@@ -83,12 +95,10 @@ def _record_all(nxt, action):
 def _program(cfg: config.Config, hidden: tuple, action_size: int):
     """jit(params (N, ...), keys (K, 2)) -> per actor and episode (first state's fields,
     records, last step), cached per env config and actor sizes."""
-    from apfjax.train import make_env
-
     key = (cfg.env, hidden, action_size)
     if key in _COMPILED:
         return _COMPILED[key]
-    env = make_env(cfg)
+    env = _env(cfg)
     net = Actor(tuple(hidden), action_size)
 
     def one(params, key):
@@ -159,9 +169,7 @@ def evaluation_goal_keys(cfg: config.Config) -> jax.Array:
 
 def evaluation_goals(cfg: config.Config) -> np.ndarray:
     """(G, 3) the greedy evaluation's goals, origin frame, m."""
-    from apfjax.train import make_env
-
-    env = make_env(cfg)
+    env = _env(cfg)
     return np.asarray(jax.vmap(env.sample_goal)(evaluation_goal_keys(cfg)))
 
 
@@ -180,12 +188,11 @@ def _evaluator(cfg: config.Config):
     final distance (R, G) m), cached per ``_evaluator_key``. The R × G episodes step
     as one batch of worlds; each run's agent acts on its G observations."""
     from apfjax import agents
-    from apfjax.train import make_env
 
     key = _evaluator_key(cfg)
     if key in _EVALUATORS:
         return _EVALUATORS[key]
-    env = make_env(cfg)
+    env = _env(cfg)
     agent = agents.make(cfg, env.observation_size, env.action_size)
     unused = jax.random.PRNGKey(0)  # a greedy action draws nothing
 
