@@ -183,10 +183,23 @@ def _evaluator_key(cfg: config.Config):
     return keyed.env, keyed.agent, getattr(keyed, cfg.agent.algorithm), cfg.train.matmul_precision
 
 
+# XLA:CPU (jaxlib 0.10) stalls, idle, when one call steps about 1,800 or more
+# dynamic-mode worlds at once (1,536 ran); a CPU evaluation steps at most this many
+# at a time, one block of runs after another. Other backends step all at once.
+CPU_WORLDS_PER_BLOCK = 1024
+
+
+def _runs_per_block(n_runs: int, n_goals: int) -> int:
+    if jax.default_backend() != "cpu":
+        return n_runs
+    return max(1, min(n_runs, CPU_WORLDS_PER_BLOCK // n_goals))
+
+
 def _evaluator(cfg: config.Config):
     """jit(agent states (R, ...), hp (R,), goal keys (G, 2)) -> (success (R, G) bool,
     final distance (R, G) m), cached per ``_evaluator_key``. The R × G episodes step
-    as one batch of worlds; each run's agent acts on its G observations."""
+    as one batch of worlds (on the CPU, blocks of runs of at most CPU_WORLDS_PER_BLOCK
+    worlds, in a ``lax.map``); each run's agent acts on its G observations."""
     from apfjax import agents
 
     key = _evaluator_key(cfg)
@@ -199,7 +212,7 @@ def _evaluator(cfg: config.Config):
     def outcome(next_state, action):
         return next_state.metrics["success"], next_state.metrics["distance"]
 
-    def evaluate(agent_state, hp, goal_keys):
+    def block(agent_state, hp, goal_keys):  # R runs' greedy episodes as one batch of R × G worlds
         n_runs, n_goals = jax.tree.leaves(hp)[0].shape[0], goal_keys.shape[0]
         keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
 
@@ -210,10 +223,26 @@ def _evaluator(cfg: config.Config):
             actions = jax.vmap(greedy)(agent_state, hp, obs.reshape(n_runs, n_goals, -1))
             return actions.reshape(n_runs * n_goals, -1)
 
-        with jax.default_matmul_precision(cfg.train.matmul_precision):
-            _, (success, distance), last = episode(Worlds(env), act, keys, outcome)
+        _, (success, distance), last = episode(Worlds(env), act, keys, outcome)
         world = jnp.arange(n_runs * n_goals)
         return (success[last, world] > 0).reshape(n_runs, n_goals), distance[last, world].reshape(n_runs, n_goals)
+
+    def evaluate(agent_state, hp, goal_keys):
+        n_runs, n_goals = jax.tree.leaves(hp)[0].shape[0], goal_keys.shape[0]
+        per_block = _runs_per_block(n_runs, n_goals)
+        with jax.default_matmul_precision(cfg.train.matmul_precision):
+            if per_block == n_runs:
+                return block(agent_state, hp, goal_keys)
+            n_blocks = -(-n_runs // per_block)
+            pad = n_blocks * per_block - n_runs  # copies of the last run, dropped below
+
+            def blocks(x):
+                x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)])
+                return x.reshape((n_blocks, per_block) + x.shape[1:])
+
+            runs = jax.tree.map(blocks, (agent_state, hp))
+            success, distance = jax.lax.map(lambda b: block(*b, goal_keys), runs)
+        return success.reshape(-1, n_goals)[:n_runs], distance.reshape(-1, n_goals)[:n_runs]
 
     fn = jax.jit(evaluate)
     _EVALUATORS[key] = fn

@@ -201,12 +201,17 @@ def test_box_goals_are_100_distinct_goals_in_the_box_whatever_the_train_seed(smo
         np.testing.assert_array_equal(rollout.evaluation_goals(box.replace(**other)), goals)
 
 
-def test_box_evaluation_runs_each_goal_like_the_gym_loop(smoke_cfg):
+def test_box_evaluation_runs_each_goal_like_the_gym_loop(smoke_cfg, monkeypatch):
+    """Three runs × 100 goals, stepped (as on the CPU for many worlds) in blocks of at
+    most 200 worlds: two blocks of two runs, the second padded with a copy."""
+    monkeypatch.setattr(rollout, "CPU_WORLDS_PER_BLOCK", 200)
+    monkeypatch.setattr(rollout, "_EVALUATORS", {})  # a program traced with that block size
     box = smoke_cfg.replace(**{"env.goal": "box", "env.observation": "authors_code"})
-    state, hp = _agent_states(box, 2)
+    assert rollout._runs_per_block(3, 100) == 2
+    state, hp = _agent_states(box, 3)
     success, distance = rollout.evaluate_agents(box, state, hp)
-    assert success.shape == distance.shape == (2, 100)
-    weights = [policy.layers(jax.tree.map(lambda x: np.asarray(x[r]), state.actor)) for r in range(2)]
+    assert success.shape == distance.shape == (3, 100)
+    weights = [policy.layers(jax.tree.map(lambda x: np.asarray(x[r]), state.actor)) for r in range(3)]
     want_success, want_distance = _gym_greedy(box, weights, rollout.evaluation_goals(box))
     np.testing.assert_array_equal(success, want_success)
     np.testing.assert_allclose(distance, want_distance, atol=1e-4)
