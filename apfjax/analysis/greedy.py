@@ -45,10 +45,8 @@ def check_arrays(metrics: Mapping[str, np.ndarray], shape: tuple) -> None:
 
 
 def _mean_ci(per_seed: np.ndarray, settings: Mapping) -> dict:
-    """Mean over seeds with the report's seed bootstrap (the mean difference from a zero
-    baseline: the same resampled seed indices as every other interval of the report)."""
-    mean, lo, hi = stats.paired_bootstrap_ci(np.zeros_like(per_seed), per_seed, settings["bootstrap_samples"],
-                                             settings["ci"], settings["seed"])
+    """Mean over seeds with the report's seed bootstrap."""
+    mean, lo, hi = stats.mean_bootstrap_ci(per_seed, settings["bootstrap_samples"], settings["ci"], settings["seed"])
     return {"mean": mean, "ci_low": lo, "ci_high": hi}
 
 
