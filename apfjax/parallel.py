@@ -83,14 +83,23 @@ def jit_chunk(run_chunk, n_episodes: int, mesh: Mesh | None):
         return fn
 
     def call(state):
-        leaves, treedef = jax.tree.flatten(state)
-        shards = [_device_shards(x, mesh) for x in leaves]
-        outs = [fn(jax.tree.unflatten(treedef, [s[d] for s in shards])) for d in range(n_devices(mesh))]
+        treedef = jax.tree.structure(state)
+        outs = [fn(shard) for shard in device_shards(state, mesh)]
         per_device = [jax.tree.leaves(state_d) for state_d, _ in outs]
         new_leaves = [_assemble(list(pieces), mesh) for pieces in zip(*per_device)]
         return jax.tree.unflatten(treedef, new_leaves), _PerDevice(tuple(o[1] for o in outs))
 
     return call
+
+
+def device_shards(tree, mesh: Mesh | None) -> list:
+    """A run-sharded pytree as one pytree per device (its runs, in mesh order), for a
+    single-device program to run on each as ``jit_chunk`` does; ``[tree]`` without a mesh."""
+    if mesh is None:
+        return [tree]
+    leaves, treedef = jax.tree.flatten(tree)
+    shards = [_device_shards(x, mesh) for x in leaves]
+    return [jax.tree.unflatten(treedef, [s[d] for s in shards]) for d in range(n_devices(mesh))]
 
 
 class _PerDevice(tuple):

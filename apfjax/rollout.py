@@ -252,8 +252,18 @@ def _evaluator(cfg: config.Config):
 def evaluate_agents(cfg: config.Config, agent_state, hp) -> tuple[np.ndarray, np.ndarray]:
     """Greedy episodes of R runs' agents over the evaluation goals of ``cfg``, in one
     jitted call. ``agent_state``: the agents' states with a leading run axis (R, ...),
-    e.g. ``RunState.agent`` of a batch (device arrays, sharded or not); ``hp``: their
-    HyperParams (R,). Returns numpy (success (R, G) bool: the episode ended at the goal,
-    final_distance (R, G) float32: tip-goal distance after its last step, m)."""
-    success, distance = _evaluator(cfg)(agent_state, hp, evaluation_goal_keys(cfg))
-    return np.asarray(success), np.asarray(distance, np.float32)
+    e.g. ``RunState.agent`` of a batch; ``hp``: their HyperParams (R,). Returns numpy
+    (success (R, G) bool: the episode ended at the goal, final_distance (R, G) float32:
+    tip-goal distance after its last step, m)."""
+    return evaluate_shards(cfg, [(agent_state, hp)])
+
+
+def evaluate_shards(cfg: config.Config, shards) -> tuple[np.ndarray, np.ndarray]:
+    """``evaluate_agents`` of a batch given as pieces ``[(agent_state, hp), ...]`` (e.g.
+    one per device, ``parallel.device_shards``): one call per piece, all dispatched
+    before any is read, results concatenated in order along the run axis."""
+    fn, keys = _evaluator(cfg), evaluation_goal_keys(cfg)
+    outs = [fn(agent_state, hp, keys) for agent_state, hp in shards]
+    success = np.concatenate([np.asarray(s) for s, _ in outs])
+    distance = np.concatenate([np.asarray(d, np.float32) for _, d in outs])
+    return success, distance

@@ -295,7 +295,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
             greedy = None
             if done >= total:  # the final policies: their greedy evaluation goes with this save
                 t_greedy = time.time()
-                greedy = _greedy_points(layout, cfg0, state)
+                greedy = _greedy_points(layout, cfg0, state, mesh)
                 segment["greedy_evaluation_s"] = time.time() - t_greedy
             guard.saving = True
             host = jax.device_get(state)
@@ -386,12 +386,14 @@ def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, greedy: li
         io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p])
 
 
-def _greedy_points(layout: Layout, cfg: config.Config, state) -> list[dict]:
+def _greedy_points(layout: Layout, cfg: config.Config, state, mesh) -> list[dict]:
     """Per point, the greedy evaluation of the batch's final agents (``rollout``):
-    ``metric_names.GREEDY`` arrays (agents, seeds, goals); padded runs dropped."""
+    ``metric_names.GREEDY`` arrays (agents, seeds, goals); padded runs dropped. Each
+    device evaluates its own runs with the single-device program, as it trained them."""
     from apfjax import rollout
 
-    success, distance = rollout.evaluate_agents(cfg, state.agent, state.hp)
+    shards = parallel.device_shards((state.agent, state.hp), mesh)
+    success, distance = rollout.evaluate_shards(cfg, shards)
     return _point_arrays(layout, {"greedy_success": success, "greedy_final_distance": distance})
 
 

@@ -373,10 +373,11 @@ def test_sharded_runs_equal_single_device(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(tmp_path / "sharded.npz") as data:
-        got = {n: {k: data[f"{n}_{k}"] for k in KEYS} for n in ("lone", "pairs", "full", "resumed", "padded")}
+        keys = KEYS + io_utils.GREEDY_NAMES  # the greedy evaluation too: each device evaluates its own runs
+        got = {n: {k: data[f"{n}_{k}"] for k in keys} for n in ("lone", "pairs", "full", "resumed", "padded")}
     assert got["lone"]["env_return"].shape == (2, 2, 20)
     for name, reference in (("full", "lone"), ("resumed", "lone"), ("padded", "pairs")):
         try:
-            _same(got[reference], got[name])
+            _same(got[reference], got[name], keys)
         except AssertionError as err:
             raise AssertionError(f"{name} run differs from the {reference} single-device runs: {err}") from None
