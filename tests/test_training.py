@@ -152,11 +152,13 @@ def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
     out = str(tmp_path / "resumed")
     part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
     assert part["env_return"].shape[-1] == 10
+    # unfinished: no greedy evaluation yet (that of the final policies comes at the end)
+    assert "greedy_success" not in io_utils.load_metrics(out) and "greedy_success" not in part
     with pytest.raises(UserError, match="pass --resume"):
         runner.train(smoke_cfg, out, progress=False)
     resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
     _same(full, resumed)
-    _same(full, io_utils.load_metrics(out))
+    _same(full, io_utils.load_metrics(out), KEYS + io_utils.GREEDY_NAMES)
     with pytest.raises(UserError, match=r"differs from .* in agent\.actor_lr: 0\.01 -> 0\.5"):
         runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
 
@@ -374,10 +376,11 @@ def test_sharded_runs_equal_single_device(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(tmp_path / "sharded.npz") as data:
-        got = {n: {k: data[f"{n}_{k}"] for k in KEYS} for n in ("lone", "pairs", "full", "resumed", "padded")}
+        keys = KEYS + io_utils.GREEDY_NAMES  # the greedy evaluation too: each device evaluates its own runs
+        got = {n: {k: data[f"{n}_{k}"] for k in keys} for n in ("lone", "pairs", "full", "resumed", "padded")}
     assert got["lone"]["env_return"].shape == (2, 2, 20)
     for name, reference in (("full", "lone"), ("resumed", "lone"), ("padded", "pairs")):
         try:
-            _same(got[reference], got[name])
+            _same(got[reference], got[name], keys)
         except AssertionError as err:
             raise AssertionError(f"{name} run differs from the {reference} single-device runs: {err}") from None

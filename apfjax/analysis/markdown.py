@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from . import plots
+from .greedy import greedy_lines
 
 __all__ = ["PAPER", "fmt", "summary_lines", "render_markdown"]
 
@@ -382,6 +383,7 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
     if not comps:
         md += [f"No comparison: {st['ttest']['note']}.", ""]
     md += _primary_section(st)
+    md += greedy_lines(st)
     md += _secondary_section(st, figures)
     md += _paper_section(st)
     if st["primary"]["endpoint"] != "failure_return":

@@ -1,7 +1,8 @@
 """Pool run directories of one config that differ only in their seeds into one.
 
 ``pool([A, B], OUT)`` writes OUT/metrics.npz with the parts' seeds concatenated in
-the order given (arrays (agents, seeds_A + seeds_B, episodes), compressed), OUT/config.yaml
+the order given (arrays (agents, seeds_A + seeds_B, episodes), and the greedy evaluation's
+(agents, seeds_A + seeds_B, goals) when every part has it; compressed), OUT/config.yaml
 (the parts' config with ``train.seeds`` summed, and ``pooled_from`` naming each part
 and its seed ids), OUT/command.txt, and then the report of OUT. A run with
 ``train.seed=s, seeds=n`` holds seed ids s..s+n-1 (see ``experiment``), so parts
@@ -110,8 +111,9 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *
             "train.seeds is their total\n")
 
     os.makedirs(out, exist_ok=True)
-    if csv:
-        io_utils.write_metrics(out, agents, pooled, cfg.train.episodes)  # metrics.csv (and a first npz)
+    if csv:  # metrics.csv, greedy.csv when the parts have a greedy evaluation (and a first npz)
+        greedy = {k: pooled[k] for k in io_utils.GREEDY_NAMES} if set(io_utils.GREEDY_NAMES) <= set(pooled) else None
+        io_utils.write_metrics(out, agents, pooled, cfg.train.episodes, greedy=greedy)
     with io_utils.atomic_path(os.path.join(out, "metrics.npz")) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **{AGENTS: np.asarray(agents)}, **pooled)
     io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
