@@ -8,8 +8,7 @@ import pytest
 import yaml
 from scipy import stats as sps
 
-from apfjax import config as config_lib
-from apfjax import io_utils, metric_names
+from apfjax import config as config_lib, io_utils, metric_names
 from apfjax.analysis import plots, stats
 from apfjax.analysis.markdown import summary_lines
 from apfjax.analysis.report import (agent_pairs, compute_stats, main, render_markdown,

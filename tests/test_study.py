@@ -12,8 +12,7 @@ import zipfile
 
 import numpy as np
 
-from apfjax import io_utils
-from apfjax import config
+from apfjax import config, io_utils
 from apfjax.policies import actors as policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -19,8 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import io_utils
-from apfjax import config
+from apfjax import config, io_utils
 from apfjax.host import provenance, runner
 from apfjax.errors import UserError
 from apfjax.training.train import train as pure_train

@@ -24,8 +24,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from apfjax import config as config_lib
-from apfjax import metric_names
+from apfjax import config as config_lib, metric_names
 from apfjax.io_utils import write_text
 
 from . import endpoints, greedy, plots, stats

@@ -18,8 +18,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from apfjax import io_utils
-from apfjax import config
+from apfjax import config, io_utils
 from apfjax.host import provenance, rundir
 from apfjax.errors import UserError
 from apfjax.metric_names import AGENTS
