@@ -12,6 +12,9 @@ env:
   max_steps: 100              # paper's text
   time_limit_quirk: false     # paper's text: 100 steps (the authors' code runs 101)
   collision_check: every_substep  # our choice (the paper's stepping is kinematic, where this is inert)
+  action_scale: 0.19634954084936207  # paper's text: each joint changes by at most pi/16 rad per step
+  substeps: 7                 # the authors' scene: 7 x 0.05 s = 0.35 s per RL step (dynamic stepping only)
+  joint_speed_limit: 1.5      # the authors' scene: 1.5 rad/s for joints 1 to 4 (dynamic stepping only)
 agent:
   algorithm: ddpg             # paper's text
   actor_hidden: [512, 512]    # paper's text

@@ -1,4 +1,4 @@
-"""Environments for apfjax: ``envs.make(name, **overrides)``.
+"""Environments for apfjax: ``envs.make(options)`` or ``envs.make(name, **overrides)``.
 
 Importing this package sets the XLA:CPU flag that MJX needs (see ``envs/_xla.py``),
 so import it before running any JAX computation. The task modules load lazily, so
@@ -16,12 +16,19 @@ _REGISTRY = {"baxter_reach": ("envs.baxter_reach", "BaxterReach")}
 _EXPORTS = {"BaxterReach": "envs.baxter_reach", "State": "envs.baxter_reach", "tip_position": "envs.baxter_reach"}
 
 
-def make(name: str, **overrides):
-    """Build a registered environment; ``overrides`` are its constructor options."""
+def make(spec="baxter_reach", **overrides):
+    """Build a registered environment from ``spec``: its ``envs.options.EnvOptions``
+    (whose ``name`` picks the env) or its name; ``overrides`` replace option fields."""
+    from envs.options import EnvOptions
+
+    options = spec if isinstance(spec, EnvOptions) else None
+    name = options.name if options is not None else spec
     if name not in _REGISTRY:
         raise ValueError(f"unknown env {name!r}; allowed: {sorted(_REGISTRY)}")
+    if options is None:
+        options = EnvOptions(name=name)
     module, cls = _REGISTRY[name]
-    return getattr(importlib.import_module(module), cls)(**overrides)
+    return getattr(importlib.import_module(module), cls)(options, **overrides)
 
 
 def __getattr__(name):

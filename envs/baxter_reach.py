@@ -23,7 +23,8 @@ import numpy as np
 from flax import struct
 
 from envs._xla import import_mjx
-from envs.options import COLLISION_CHECKS, COLLISIONS, GOALS, OBSERVATIONS, STEP_MODES
+from envs import options as env_options
+from envs.options import COLLISIONS, EnvOptions
 
 mjx = import_mjx()
 
@@ -70,11 +71,6 @@ class State:
 def _choice(name: str, value, allowed) -> None:
     if value not in allowed:
         raise ValueError(f"{name}={value!r} is not allowed; allowed values: {list(allowed)}")
-
-
-def _positive(name: str, value, kind=(int, float)) -> None:
-    if isinstance(value, bool) or not isinstance(value, kind) or value <= 0:
-        raise ValueError(f"{name}={value!r} must be a positive {getattr(kind, '__name__', 'number')}")
 
 
 def load_model(collision: str = "authors", step_mode: str = "kinematic") -> mujoco.MjModel:
@@ -126,8 +122,9 @@ def _contact_dist(data) -> jax.Array:
 
 
 class BaxterReach:
-    """The reaching task. Options (defaults = the paper's text; the allowed values of
-    the first four and of ``collision_check`` are in ``envs/options.py``):
+    """The reaching task. Options: an ``EnvOptions`` (``envs/options.py``: each field's
+    allowed values, bounds and meaning; defaults = the paper's text) and/or keyword
+    overrides of its fields, e.g. ``BaxterReach(step_mode="dynamic")``:
 
     step_mode:  "kinematic" (set the joints, then FK + collision) or "dynamic"
                 (position servos track the target through ``substeps`` physics steps).
@@ -143,43 +140,19 @@ class BaxterReach:
     collision_check: dynamic mode only: "every_substep" (contacts on every substep's
                 pose and the final one) or "final_pose" (only the pose after the last
                 substep, as the authors' code). Kinematic mode ignores it.
+
+    A bad option raises ``ValueError`` in one line naming it and what is allowed.
     """
 
-    def __init__(
-        self,
-        step_mode: str = "kinematic",
-        goal: str = "fixed",
-        observation: str = "paper",
-        collision: str = "authors",
-        max_steps: int = 100,
-        time_limit_quirk: bool = False,
-        action_scale: float = math.pi / 16,
-        substeps: int = 7,
-        joint_speed_limit: float = 1.5,
-        collision_check: str = "every_substep",
-    ):
-        _choice("step_mode", step_mode, STEP_MODES)
-        _choice("goal", goal, GOALS)
-        _choice("observation", observation, OBSERVATIONS)
-        _choice("collision", collision, COLLISIONS)
-        _choice("collision_check", collision_check, COLLISION_CHECKS)
-        _positive("max_steps", max_steps, int)
-        _positive("substeps", substeps, int)
-        _positive("action_scale", action_scale)
-        _positive("joint_speed_limit", joint_speed_limit)
-        if not isinstance(time_limit_quirk, bool):
-            raise ValueError(f"time_limit_quirk={time_limit_quirk!r}; allowed values: [False, True]")
-        if goal == "box" and observation == "paper":
-            raise ValueError(
-                "goal='box' needs the goal in the observation: observation='paper' lacks it; "
-                "allowed observation values for a random goal: ['authors_code']"
-            )
-        self.step_mode, self.goal, self.observation = step_mode, goal, observation
-        self.collision, self.max_steps = collision, max_steps
-        self.time_limit_quirk = time_limit_quirk
-        self.action_scale, self.substeps = float(action_scale), substeps
-        self.joint_speed_limit = float(joint_speed_limit)
-        self.collision_check = collision_check
+    def __init__(self, options: EnvOptions | None = None, **overrides):
+        self.options = opts = env_options.resolve(options, **overrides)
+        step_mode, collision = opts.step_mode, opts.collision
+        self.step_mode, self.goal, self.observation = step_mode, opts.goal, opts.observation
+        self.collision, self.max_steps = collision, opts.max_steps
+        self.time_limit_quirk = opts.time_limit_quirk
+        self.action_scale, self.substeps = float(opts.action_scale), opts.substeps
+        self.joint_speed_limit = float(opts.joint_speed_limit)
+        self.collision_check = opts.collision_check
 
         self.mj_model = load_model(collision, step_mode)
         self.mjx_model = mjx.put_model(self.mj_model)

@@ -22,15 +22,16 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from envs import options as env_options
 from envs.baxter_reach import (
-    CARRIED_FIELDS, COLLISION_CHECKS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, GOALS, OBSERVATIONS,
-    STEP_MODES, SUCCESS_RADIUS,
-    _choice, _origin_frame, _positive, load_model,
+    CARRIED_FIELDS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, SUCCESS_RADIUS, _origin_frame, load_model,
 )
+from envs.options import EnvOptions
 
 
 class BaxterReachEnv(gymnasium.Env):
-    """Options as ``envs.baxter_reach.BaxterReach``. ``reset(options={"goal": xyz})``
+    """Options as ``envs.baxter_reach.BaxterReach``: an ``EnvOptions`` and/or keyword
+    overrides of its fields. ``reset(options={"goal": xyz})``
     sets the episode's goal (origin frame, m); otherwise goal="fixed" uses the scene's
     goal and goal="box" draws one from the box with the env's ``np_random``.
 
@@ -41,25 +42,16 @@ class BaxterReachEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, step_mode: str = "kinematic", goal: str = "fixed", observation: str = "paper",
-                 collision: str = "authors", max_steps: int = 100, time_limit_quirk: bool = False,
-                 action_scale: float = math.pi / 16, substeps: int = 7, joint_speed_limit: float = 1.5,
-                 collision_check: str = "every_substep", render_mode: str | None = None):
-        _choice("step_mode", step_mode, STEP_MODES)
-        _choice("goal", goal, GOALS)
-        _choice("observation", observation, OBSERVATIONS)
-        _choice("collision_check", collision_check, COLLISION_CHECKS)
-        _positive("max_steps", max_steps, int)
-        _positive("substeps", substeps, int)
-        if goal == "box" and observation == "paper":
-            raise ValueError("goal='box' needs observation='authors_code' (the goal is in the observation)")
+    def __init__(self, options: EnvOptions | None = None, render_mode: str | None = None, **overrides):
+        self.options = opts = env_options.resolve(options, **overrides)
+        step_mode, goal, observation, collision = opts.step_mode, opts.goal, opts.observation, opts.collision
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode={render_mode!r}; allowed values: [None, 'rgb_array']")
         self.step_mode, self.goal_mode, self.observation = step_mode, goal, observation
-        self.max_steps, self.time_limit_quirk = max_steps, time_limit_quirk
-        self.action_scale, self.substeps = np.float32(action_scale), substeps
-        self.joint_speed_limit = float(joint_speed_limit)
-        self.collision_check = collision_check
+        self.max_steps, self.time_limit_quirk = opts.max_steps, opts.time_limit_quirk
+        self.action_scale, self.substeps = np.float32(opts.action_scale), opts.substeps
+        self.joint_speed_limit = float(opts.joint_speed_limit)
+        self.collision_check = opts.collision_check
         self.render_mode = render_mode
         self.model = load_model(collision, step_mode)
         self.data = mujoco.MjData(self.model)

@@ -10,15 +10,9 @@ from __future__ import annotations
 import dataclasses
 
 from apfjax import config
-from apfjax.fields import type_name
+from apfjax.fields import bounds_text, type_name
 
 MEANINGS = {
-    "env.name": "registered environment",
-    "env.step_mode": "kinematic: set the joints, then FK + collision; dynamic: position servos through physics substeps",
-    "env.goal": "fixed: the scene's goal; box: a random goal per episode from the authors' box",
-    "env.observation": "paper: tip xyz, j1, j2, j4; authors_code: tip, goal, j1, j2, j4",
-    "env.collision": "authors: right arm vs torso, pedestal, base; full: adds head, left arm and floor",
-    "env.max_steps": "time limit in steps; a collision gives -max_steps",
     "agent.algorithm": "off-policy learner",
     "agent.actor_hidden": "actor MLP hidden widths",
     "agent.critic_hidden": "critic MLP hidden widths",
@@ -56,7 +50,7 @@ def _allowed(f) -> str:
         return ", ".join(str(c) for c in meta["choices"])
     if type_name(f) == "bool":
         return "true, false"
-    bounds = config._bounds(meta)
+    bounds = bounds_text(meta)
     if meta.get("words"):
         return " or ".join([bounds or "a number", *meta["words"]])
     if bounds:

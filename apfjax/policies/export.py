@@ -86,7 +86,13 @@ def _lit(a) -> str:
     return "[" + ", ".join(_lit(x) for x in a) + "]"
 
 
-def module_source(chain: dict, env_opts: dict, joint_low, joint_high, action_scale: float, fixed_goal) -> str:
+def _scale_text(scale: float, pi: str = "pi") -> str:
+    """A joint step per unit action as text: "pi/16" for π/16, else its value."""
+    return f"{pi}/16" if scale == math.pi / 16 else repr(scale)
+
+
+def module_source(chain: dict, options, joint_low, joint_high, fixed_goal) -> str:
+    """The numpy-only module for the env of ``options`` (an ``EnvOptions``)."""
     from envs.baxter_reach import CONTROLLED_JOINTS, SUCCESS_RADIUS
 
     start_pos, start_rot = chain["start"]
@@ -111,12 +117,12 @@ import os
 
 import numpy as np
 
-OBSERVATION = {env_opts["observation"]!r}  # "paper": tip, j1, j2, j4; "authors_code": tip, goal, j1, j2, j4
-GOAL_MODE = {env_opts["goal"]!r}
+OBSERVATION = {options.observation!r}  # "paper": tip, j1, j2, j4; "authors_code": tip, goal, j1, j2, j4
+GOAL_MODE = {options.goal!r}
 FIXED_GOAL = np.array({_lit(fixed_goal)})  # origin frame, m
 SUCCESS_RADIUS = {SUCCESS_RADIUS!r}  # m
 CONTROLLED = {tuple(CONTROLLED_JOINTS)!r}  # S0, S1, E1
-ACTION_SCALE = {action_scale!r}  # rad per unit action (pi/16)
+ACTION_SCALE = {options.action_scale!r}  # rad per unit action ({_scale_text(options.action_scale)})
 JOINT_LOW = np.array({_lit(joint_low)})
 JOINT_HIGH = np.array({_lit(joint_high)})
 
@@ -203,27 +209,31 @@ def act(obs):
 
 
 def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
-    env = meta["env"]
+    from envs.baxter_reach import load_model
+
+    env = policy.env_options(meta)
     goal_line = ("goal = FIXED_GOAL  # the scene's goal; this policy was trained on it"
-                 if env["goal"] == "fixed" else "goal = np.array([0.4, -0.6, 0.6])  # your goal, origin frame, m")
-    if env["step_mode"] == "kinematic":
+                 if env.goal == "fixed" else "goal = np.array([0.4, -0.6, 0.6])  # your goal, origin frame, m")
+    scale, scale_code = _scale_text(env.action_scale, "π"), _scale_text(env.action_scale)
+    if env.step_mode == "kinematic":
         motion = "the arm reached each target before the next step (step mode `kinematic` sets the joints exactly)"
-    else:  # an actors file without the key ran with the default, every_substep
-        check = env.get("collision_check", "every_substep")
+    else:
+        check = env.collision_check
         where = {"every_substep": "every substep's pose", "final_pose": "the final pose only"}[check]
-        motion = ("position servos moved the joints toward each target for 0.35 s of simulated time, at up to "
-                  f"1.5 rad/s (step mode `dynamic`), and collisions were checked on {where} "
+        seconds = env.substeps * float(load_model(env.collision, "kinematic").opt.timestep)
+        motion = (f"position servos moved the joints toward each target for {seconds:g} s of simulated time, at up "
+                  f"to {env.joint_speed_limit:g} rad/s (step mode `dynamic`), and collisions were checked on {where} "
                   f"(collision check `{check}`)")
     return textwrap.dedent(f"""\
     # Exported policy: {agent}, seed {seed}
 
     From `{os.path.basename(os.path.abspath(run_dir))}` after {meta['episodes_done']} episodes
-    (observation `{env['observation']}`, goal `{env['goal']}`, step mode `{env['step_mode']}`).
+    (observation `{env.observation}`, goal `{env.goal}`, step mode `{env.step_mode}`).
     Files: `{WEIGHTS}` (layer i: kernel `w{{i}}` (in, out), bias `b{{i}}`; ReLU, tanh output) and
     `{MODULE}` (numpy only).
 
     One control step: read the seven right-arm joints, build the observation, act,
-    send the new joint targets (Δq = a·π/16 on S0, S1 and E1, clipped to the limits).
+    send the new joint targets (Δq = a·{scale} on S0, S1 and E1, clipped to the limits).
 
     ```python
     import numpy as np
@@ -233,7 +243,7 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     q7 = np.array(read_joint_angles())        # S0, S1, E0, E1, W0, W1, W2, rad
     obs = bp.observation(q7, goal)            # tip xyz (origin frame), [goal,] q[S0], q[S1], q[E1]
     action = bp.act(obs)                      # (3,) in [-1, 1]
-    targets = bp.joint_targets(q7, action)    # q + clip(a, -1, 1) * pi/16 on S0, S1, E1, within limits
+    targets = bp.joint_targets(q7, action)    # q + clip(a, -1, 1) * {scale_code} on S0, S1, E1, within limits
     send_joint_positions(targets)             # then wait until the arm settles and repeat
     done = np.linalg.norm(bp.tip_position(targets) - goal) < bp.SUCCESS_RADIUS
     ```
@@ -250,11 +260,8 @@ def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) 
     from envs.baxter_reach import FIXED_GOAL, load_model
 
     actor = policy.load(run_dir, agent, seed)
-    meta = actor.meta
-    if meta["algorithm"] not in policy.GREEDY_ALGORITHMS:  # policy.load refuses these already
-        raise policy.PolicyFileError(f"export supports agent.algorithm {list(policy.GREEDY_ALGORITHMS)}; "
-                                     f"this run has {meta['algorithm']!r}")
-    model = load_model(meta["env"]["collision"], "kinematic")
+    meta, options = actor.meta, policy.env_options(actor.meta)
+    model = load_model(options.collision, "kinematic")
     os.makedirs(out_dir, exist_ok=True)
     arrays = {}
     for i, (w, b) in enumerate(plain_layers_sized(actor.params, meta["obs_size"])):
@@ -263,8 +270,8 @@ def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) 
     with atomic_path(weights) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
     module = os.path.join(out_dir, MODULE)
-    write_text(module, module_source(arm_chain(model), meta["env"], model.jnt_range[:, 0], model.jnt_range[:, 1],
-                                     math.pi / 16, FIXED_GOAL))
+    write_text(module, module_source(arm_chain(model), options, model.jnt_range[:, 0], model.jnt_range[:, 1],
+                                     FIXED_GOAL))
     note = os.path.join(out_dir, "README.md")
     write_text(note, readme(meta, actor.agent, seed, run_dir))
     write_json(os.path.join(out_dir, "policy.json"), {"agent": actor.agent, "seed": seed, **meta})
