@@ -14,7 +14,6 @@ program's structure, so runs that differ in them need separate compiles.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import re
 import typing
@@ -25,8 +24,7 @@ import yaml
 
 from apfjax.agents import REGISTRY
 from apfjax.errors import UserError
-from apfjax.fields import setting
-from apfjax.fields import number_type
+from apfjax.fields import field_problem, number_type, setting
 from envs import options
 
 
@@ -72,17 +70,8 @@ def read_yaml_file(path: str, what: str = "config file"):
         raise ConfigError(f"{what} {path} can't be read: {err}") from None
 
 
-@dataclass(frozen=True)
-class EnvConfig:
-    name: str = setting("baxter_reach", choices=("baxter_reach",))
-    step_mode: str = setting("kinematic", choices=options.allowed("step_mode"), doc=options.describe("step_mode"))
-    goal: str = setting("fixed", choices=options.allowed("goal"), doc=options.describe("goal"))
-    observation: str = setting("paper", choices=options.allowed("observation"), doc=options.describe("observation"))
-    collision: str = setting("authors", choices=options.allowed("collision"), doc=options.describe("collision"))
-    max_steps: int = setting(100, low=1)
-    time_limit_quirk: bool = setting(False, doc="authors: max_steps+1 steps, -1 on the last")
-    collision_check: str = setting("every_substep", choices=options.allowed("collision_check"),
-                              doc=options.describe("collision_check"))
+# The env owns its options (``envs/options.py``): the ``env:`` section is that dataclass.
+EnvConfig = options.EnvOptions
 
 
 @dataclass(frozen=True)
@@ -207,6 +196,11 @@ class _ConfigMethods:
         return from_dict(set_dotted(to_dict(self), overrides))
 
     @property
+    def own(self):
+        """The section of the agent in use (``agent.algorithm``): its own fields."""
+        return getattr(self, self.agent.algorithm)
+
+    @property
     def apf_state_dim(self) -> int:
         return 3 if self.apf.potential_state == "tip" else 6
 
@@ -229,70 +223,40 @@ Config.__doc__ = "The whole experiment config: ``preset`` plus one frozen datacl
 # -------------------------------------------------------------------- validation
 def _validate_section(section: str, obj) -> None:
     for f in dataclasses.fields(obj):
-        key, value, meta = f"{section}.{f.name}", getattr(obj, f.name), f.metadata
-        words = meta.get("words") or ()
-        if words and isinstance(value, str):
-            if value not in words:
-                raise ConfigError(f"{key}={value!r} is not allowed; allowed: a number {_bounds(meta)} or "
-                                  + " or ".join(repr(w) for w in words))
-            continue
-        _check_type(key, value, number_type(f))
-        if meta.get("choices") and value not in meta["choices"]:
-            raise ConfigError(f"{key}={value!r} is not allowed; allowed values: {list(meta['choices'])}")
-        low, high = meta.get("low"), meta.get("high")
-        if low is not None and (value < low or (meta.get("low_open") and value == low)):
-            op = ">" if meta.get("low_open") else ">="
-            raise ConfigError(f"{key}={value!r} is out of range; allowed: {op} {low}" + (f" and <= {high}" if high is not None else ""))
-        if high is not None and value > high:
-            raise ConfigError(f"{key}={value!r} is out of range; allowed: <= {high}")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{key}={value!r} must be finite")
+        key, value = f"{section}.{f.name}", getattr(obj, f.name)
+        problem = field_problem(key, value, f)
+        if problem:
+            raise ConfigError(problem)
+        if number_type(f) == "tuple":
+            _check_tuple(key, value)
 
 
-def _bounds(meta) -> str:
-    """A field's bounds as text, e.g. ">= 1" or "> 0 and <= 1"."""
-    parts = []
-    if meta.get("low") is not None:
-        parts.append(f"{'>' if meta.get('low_open') else '>='} {meta['low']}")
-    if meta.get("high") is not None:
-        parts.append(f"<= {meta['high']}")
-    return " and ".join(parts)
-
-
-def _check_type(key: str, value, type_str) -> None:
-    expected = {"str": str, "int": int, "float": (int, float), "bool": bool, "tuple": tuple}[str(type_str)]
-    if str(type_str) in ("int", "float") and isinstance(value, bool):
-        raise ConfigError(f"{key}={value!r} must be a number, not a bool")
-    if not isinstance(value, expected):
-        raise ConfigError(f"{key}={value!r} must be of type {type_str}")
-    if str(type_str) == "tuple":
-        if key == "train.compaction":
-            ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1 for v in value)
-            if not ok or any(b >= a for a, b in zip(value, value[1:])):
-                raise ConfigError(f"{key}={list(value)!r} must be a list of strictly decreasing fractions in (0, 1), "
-                                  "e.g. [0.5, 0.25], or [] for no compaction")
-        elif key == "train.apf":
-            if not value or any(not isinstance(v, bool) for v in value) or len(set(value)) != len(value):
-                raise ConfigError(f"{key}={list(value)!r} must be [false, true], [true, false], [false] or [true] "
-                                  "(APF off / on per agent)")
-        elif not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
-            raise ConfigError(f"{key}={list(value)!r} must be a non-empty list of positive ints (layer widths)")
+def _check_tuple(key: str, value: tuple) -> None:
+    if key == "train.compaction":
+        ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1 for v in value)
+        if not ok or any(b >= a for a, b in zip(value, value[1:])):
+            raise ConfigError(f"{key}={list(value)!r} must be a list of strictly decreasing fractions in (0, 1), "
+                              "e.g. [0.5, 0.25], or [] for no compaction")
+    elif key == "train.apf":
+        if not value or any(not isinstance(v, bool) for v in value) or len(set(value)) != len(value):
+            raise ConfigError(f"{key}={list(value)!r} must be [false, true], [true, false], [false] or [true] "
+                              "(APF off / on per agent)")
+    elif not value or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in value):
+        raise ConfigError(f"{key}={list(value)!r} must be a non-empty list of positive ints (layer widths)")
 
 
 def _validate_cross(cfg: Config) -> None:
     for name, module in REGISTRY.items():  # an agent module may check its own section
-        problem = module.check(getattr(cfg, name)) if hasattr(module, "check") else None
+        problem = module.check(getattr(cfg, name), name) if hasattr(module, "check") else None
         if problem:
             raise ConfigError(problem)
-    if cfg.env.goal == "box" and cfg.env.observation == "paper":
-        raise ConfigError(
-            "env.goal='box' needs the goal in the observation; env.observation='paper' lacks it. "
-            "Allowed env.observation for a random goal: ['authors_code']"
-        )
-    if cfg.apf.potential_state == "tip_goal" and cfg.env.observation == "paper":
+    env_problem = options.rule_problem(cfg.env, "env.")
+    if env_problem:
+        raise ConfigError(env_problem)
+    if cfg.apf.potential_state == "tip_goal" and cfg.env.observation not in options.OBSERVATIONS_WITH_GOAL:
         raise ConfigError(
             "apf.potential_state='tip_goal' reads the goal from the observation; "
-            "allowed env.observation for it: ['authors_code']"
+            f"allowed env.observation for it: {list(options.OBSERVATIONS_WITH_GOAL)}"
         )
     if cfg.agent.batch_size > cfg.agent.buffer_size:
         raise ConfigError(f"agent.batch_size={cfg.agent.batch_size} must be <= agent.buffer_size={cfg.agent.buffer_size}")

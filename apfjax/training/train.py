@@ -23,7 +23,7 @@ are still reproducible but depend on the batch they ran in.
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Protocol
 
 import chex
 import jax
@@ -83,23 +83,39 @@ class _StepCarry(NamedTuple):
     actor_loss: jax.Array
 
 
+class Env(Protocol):
+    """What this loop needs from an env (``envs.baxter_reach.BaxterReach`` is one).
+
+    reset(rng (2,) key) -> state; step(state, action (A,) in [-1, 1]) -> state; both
+    pure and vmappable. A state has ``obs`` (O,) float32, ``reward`` () float32,
+    ``done`` () float32 (1.0 once terminated or truncated), ``metrics`` with
+    ``success``, ``collision`` (0/1 floats) and ``distance`` (m), and
+    ``info["terminated"]`` () bool. ``episode_limit``: steps before truncation."""
+
+    observation_size: int
+    action_size: int
+    episode_limit: int
+
+    def reset(self, rng: jax.Array) -> Any: ...
+
+    def step(self, state: Any, action: jax.Array) -> Any: ...
+
+
 class Train(NamedTuple):
     """init(keys (R, 2), hp (R,) HyperParams, apf_on (R,)) -> RunState with a leading (R,) axis.
     run_chunk(runs, n_episodes) -> (runs, EpisodeMetrics of shape (n_episodes, R)).
-    Both are pure; ``run_chunk`` is meant to be jitted with n_episodes static."""
+    Both are pure; ``run_chunk`` is meant to be jitted with n_episodes static.
+    ``env`` and ``agent`` are the plug-ins they call."""
 
     init: Callable
     run_chunk: Callable
-    env: Any
+    env: Env
+    agent: agents.Agent
 
 
-def make_env(cfg: Config):
-    e = cfg.env
-    return envs.make(
-        e.name, step_mode=e.step_mode, goal=e.goal, observation=e.observation,
-        collision=e.collision, max_steps=e.max_steps, time_limit_quirk=e.time_limit_quirk,
-        collision_check=e.collision_check,
-    )
+def make_env(cfg: Config) -> Env:
+    """The env of ``cfg.env`` (its whole options dataclass)."""
+    return envs.make(cfg.env)
 
 
 def make_train(cfg: Config) -> Train:
@@ -233,7 +249,7 @@ def make_train(cfg: Config) -> Train:
         chex.assert_tree_shape_prefix(runs, (keys.shape[0],))
         return runs
 
-    return Train(init, run_chunk, env)
+    return Train(init, run_chunk, env, agent)
 
 
 def train(cfg: Config, rng: jax.Array):
