@@ -4,8 +4,8 @@ Critic: minimise (Q(s, a) − y)² with y = r + γ (1 − terminal) Q̂(s', μ̂
 Actor: maximise Q(s, μ(s)) under the freshly updated critic. Targets track the
 online networks by Polyak averaging with rate τ after every update.
 
-Config: only the shared ``agent:`` section (its ``ddpg:`` section has no fields).
-Info: critic_loss, actor_loss, q.
+Config: only the shared ``agent:`` section (its own section has no fields).
+Info: critic_loss, actor_loss, q. Greedy actor: the actor itself.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, behaviour_action
+from apfjax.agents.base import Agent, GreedyActor, behaviour_action
 from apfjax.core.networks import Actor, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer
 from apfjax.core.pytrees import select
@@ -94,4 +94,4 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = select(mask, new, state)
         return new, {"critic_loss": c_loss, "actor_loss": a_loss, "q": jnp.mean(q)}
 
-    return Agent(init, act, update)
+    return Agent(init, act, update, greedy=GreedyActor(tuple(a_cfg.actor_hidden), lambda state: state.actor))

@@ -19,9 +19,10 @@ One update, in this order:
 The keys: k_next, k_pi = split(rng); a' from k_next, a from k_pi, each ε of shape (B, A).
 ``agent.exploration``, ``epsilon`` and ``noise_sigma`` are not used: SAC explores by
 sampling its policy. Config: the shared ``agent:`` section (the actor and critic
-learning rates, γ, τ, nets, batch) and ``sac:`` (below). Info: critic_loss (mean of
-the two MSEs), actor_loss, q (mean Q1), temperature (α used), temperature_loss,
-entropy (H).
+learning rates, γ, τ, nets, batch) and its own section (``sac:``, below). Info:
+critic_loss (mean of the two MSEs), actor_loss, q (mean Q1), temperature (α used),
+temperature_loss, entropy (H). Greedy actor: tanh of the mean, i.e. the Gaussian
+actor's MLP with its last layer cut to the mean's columns (``mean_actor``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent
+from apfjax.agents.base import INFO_KEYS, Agent, GreedyActor
 from apfjax.fields import setting
 from apfjax.core.networks import MLP, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer
@@ -54,10 +55,10 @@ class SACConfig:
 CONFIG = SACConfig
 
 
-def check(section: SACConfig) -> str | None:
-    """A problem with the ``sac:`` section, as one line, or None."""
+def check(section: SACConfig, name: str) -> str | None:
+    """A problem with the agent's section (registered as ``name``), as one line, or None."""
     if section.log_std_min >= section.log_std_max:
-        return f"sac.log_std_min={section.log_std_min} must be < sac.log_std_max={section.log_std_max}"
+        return f"{name}.log_std_min={section.log_std_min} must be < {name}.log_std_max={section.log_std_max}"
     return None
 
 
@@ -74,6 +75,16 @@ class GaussianActor(nn.Module):
         out = MLP(self.hidden, 2 * self.action_size)(obs)
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
+
+
+def mean_actor(params: dict, action_size: int) -> dict:
+    """A ``GaussianActor``'s params -> those of ``networks.Actor`` (same hidden widths)
+    computing its mean: the last layer keeps the first ``action_size`` columns, the
+    mean's (``GaussianActor`` splits its output into mean, then log σ)."""
+    mlp = dict(params["params"]["MLP_0"])
+    last = max(mlp, key=lambda n: int(n.rsplit("_", 1)[1]))
+    mlp[last] = {"w": mlp[last]["w"][:, :action_size]}
+    return {"params": {"MLP_0": mlp}}
 
 
 def squashed_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
@@ -105,7 +116,7 @@ class SACState(NamedTuple):
 
 def make(cfg, obs_size: int, action_size: int) -> Agent:
     """SAC for ``cfg`` (a Config): network sizes and the log σ clip are static."""
-    a_cfg, s_cfg = cfg.agent, cfg.sac
+    a_cfg, s_cfg = cfg.agent, cfg.own
     actor = GaussianActor(tuple(a_cfg.actor_hidden), action_size, s_cfg.log_std_min, s_cfg.log_std_max)
     critic = Critic(tuple(a_cfg.critic_hidden))
     tx = make_optimizer(a_cfg.adam)
@@ -115,10 +126,10 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         obs, act = jnp.zeros((obs_size,)), jnp.zeros((action_size,))
         pa = actor.init(k_actor, obs)
         pc = (critic.init(k_q1, obs, act), critic.init(k_q2, obs, act))
-        log_alpha = jnp.log(jnp.asarray(hp.sac.init_temperature, jnp.float32))
+        log_alpha = jnp.log(jnp.asarray(hp.own.init_temperature, jnp.float32))
         return SACState(
             pa, pc, pc, log_alpha, init_with_lr(tx, pa, hp.agent.actor_lr),
-            init_with_lr(tx, pc, hp.agent.critic_lr), init_with_lr(tx, log_alpha, hp.sac.temperature_lr),
+            init_with_lr(tx, pc, hp.agent.critic_lr), init_with_lr(tx, log_alpha, hp.own.temperature_lr),
         )
 
     def act(state: SACState, obs, rng, hp, explore: bool):
@@ -156,7 +167,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         a_upd, actor_opt = tx.update(a_grad, state.actor_opt, state.actor)
         entropy = -jnp.mean(jax.lax.stop_gradient(logp))
 
-        target_entropy = hp.sac.target_entropy * action_size
+        target_entropy = hp.own.target_entropy * action_size
 
         def temperature_loss(log_alpha):
             return jnp.exp(log_alpha) * (entropy - target_entropy)
@@ -178,4 +189,6 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
                 "temperature_loss": t_loss, "entropy": entropy}
         return new, info
 
-    return Agent(init, act, update)
+    greedy = GreedyActor(tuple(a_cfg.actor_hidden), lambda state: mean_actor(state.actor, action_size))
+    info_keys = INFO_KEYS + ("temperature", "temperature_loss", "entropy")
+    return Agent(init, act, update, greedy=greedy, info_keys=info_keys)

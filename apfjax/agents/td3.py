@@ -10,9 +10,9 @@ Three changes to DDPG:
 
 The critic loss minimised is MSE(Q1) + MSE(Q2), as in the authors' code.
 Exploration is DDPG's (``agent.exploration``). Config: the shared ``agent:`` section
-and ``td3:`` (below). Info: critic_loss (mean of the two MSEs), actor_loss (at the
-batch, computed every update, applied on delayed ones), q (mean Q1), actor_step
-(1.0 when the actor and targets moved).
+and its own section (``td3:``, below). Info: critic_loss (mean of the two MSEs),
+actor_loss (at the batch, computed every update, applied on delayed ones), q (mean
+Q1), actor_step (1.0 when the actor and targets moved). Greedy actor: the actor itself.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, behaviour_action
+from apfjax.agents.base import INFO_KEYS, Agent, GreedyActor, behaviour_action
 from apfjax.fields import setting
 from apfjax.core.networks import Actor, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer
@@ -73,7 +73,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         """One TD3 update; with ``mask`` false the state comes back unchanged, exactly."""
         if rng is None:
             raise ValueError("TD3's update samples the target-policy noise: pass rng")
-        gamma, tau, h = hp.agent.gamma, hp.agent.tau, hp.td3
+        gamma, tau, h = hp.agent.gamma, hp.agent.tau, hp.own
         noise = jnp.clip(h.target_noise * jax.random.normal(rng, batch.action.shape), -h.noise_clip, h.noise_clip)
         next_action = jnp.clip(actor.apply(state.target_actor, batch.next_obs) + noise, -1.0, 1.0)
         next_q = jnp.minimum(*(critic.apply(p, batch.next_obs, next_action) for p in state.target_critics))
@@ -112,4 +112,5 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
                 "actor_step": actor_step.astype(jnp.float32)}
         return new, info
 
-    return Agent(init, act, update)
+    greedy = GreedyActor(tuple(a_cfg.actor_hidden), lambda state: state.actor)
+    return Agent(init, act, update, greedy=greedy, info_keys=INFO_KEYS + ("actor_step",))

@@ -1,22 +1,30 @@
-"""The final actor of every run, kept small: ``actors.npz`` in the run directory.
+"""The final greedy actor of every run, kept small: ``actors.npz`` in the run directory.
 
 A run directory's checkpoints hold the whole train state (replay buffers, critics,
-optimiser moments, APF queues); the actors alone are what ``render`` and ``export``
-need, so the runner also writes them here at the end of training.
+optimiser moments, APF queues); the greedy actors alone are what ``render`` and
+``export`` need, so the runner also writes them here at the end of training. Each is
+in the one form the agent contract gives (``agents.base.GreedyActor``): the params of
+``networks.Actor(actor_hidden, action_size)``, whose tanh output is the agent's
+greedy action.
 
 Layout of ``actors.npz`` (numpy only, ``allow_pickle=False``):
 
-  meta                      JSON string: format, algorithm, actor_hidden, obs_size,
-                            action_size, agents, seeds, episodes_done, env options
+  meta                      JSON string: format, algorithm, greedy (false: the agent
+                            has no greedy actor and the file holds no arrays),
+                            actor_hidden, obs_size, action_size, agents, seeds,
+                            episodes_done, env (the run's ``EnvOptions``, every field)
   <agent>/<seed>/<path>     float32 array of one actor parameter, ``path`` being its
                             flax tree path, e.g. ``params/MLP_0/Affine_0/w``
 
 Each ``w`` is an (padded_rows(in), out) matrix [kernel; bias; zero rows] (see
-``networks.Affine``); the greedy action is tanh of the MLP's output.
+``networks.Affine``); the greedy action is tanh of the MLP's output. Format 1 files
+(no ``greedy`` key, ``env`` without the fields added since) read the same way when
+their last layer has ``action_size`` outputs; others are refused in one line.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from typing import NamedTuple
@@ -24,10 +32,8 @@ from typing import NamedTuple
 import numpy as np
 
 FILE = "actors.npz"
-FORMAT = 1
-# Algorithms whose actor is the deterministic tanh MLP that ``numpy_act`` computes
-# (sac's actor outputs a mean and a log σ per action, 2 × action_size numbers).
-GREEDY_ALGORITHMS = ("ddpg", "td3")
+FORMAT = 2
+READS = (1, 2)  # the formats ``load`` reads
 
 
 class RunActor(NamedTuple):
@@ -63,35 +69,34 @@ def _unflatten(flat: dict) -> dict:
     return tree
 
 
-def write(out_dir: str, cfg, agents, seeds: int, actor_params, episodes_done: int, obs_size: int,
+def write(out_dir: str, cfg, agents, seeds: int, actor_params, hidden, episodes_done: int, obs_size: int,
           action_size: int) -> str:
-    """Write ``out_dir/actors.npz``. ``actor_params``: the actor pytree with a leading
-    run axis (agents × seeds, agent-major), already on the host or not."""
+    """Write ``out_dir/actors.npz``. ``actor_params``: the greedy actors' params
+    (``networks.Actor(hidden, action_size)``) with a leading run axis (agents × seeds,
+    agent-major), on the host or not; None for an agent without a greedy actor."""
     import jax
 
     from apfjax.io_utils import atomic_path
 
-    host = jax.device_get(actor_params)
-    flat = _flatten(host)
     arrays = {}
-    for a, agent in enumerate(agents):
-        for s in range(seeds):
-            run = a * seeds + s
-            for path, value in flat.items():
-                arrays[f"{agent}/{s}/{path}"] = np.ascontiguousarray(value[run])
-    env = cfg.env
+    if actor_params is not None:
+        flat = _flatten(jax.device_get(actor_params))
+        for a, agent in enumerate(agents):
+            for s in range(seeds):
+                run = a * seeds + s
+                for path, value in flat.items():
+                    arrays[f"{agent}/{s}/{path}"] = np.ascontiguousarray(value[run])
     meta = {
         "format": FORMAT,
         "algorithm": cfg.agent.algorithm,
-        "actor_hidden": list(cfg.agent.actor_hidden),
+        "greedy": actor_params is not None,
+        "actor_hidden": list(hidden),
         "obs_size": int(obs_size),
         "action_size": int(action_size),
         "agents": list(agents),
         "seeds": int(seeds),
         "episodes_done": int(episodes_done),
-        "env": {"step_mode": env.step_mode, "goal": env.goal, "observation": env.observation,
-                "collision": env.collision, "max_steps": env.max_steps, "time_limit_quirk": env.time_limit_quirk,
-                "collision_check": env.collision_check},
+        "env": dataclasses.asdict(cfg.env),
     }
     path = os.path.join(out_dir, FILE)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -99,14 +104,27 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, episodes_done: in
     return path
 
 
-def write_from_state(out_dir: str, cfg, layout_agents, seeds: int, agent_state, first_run: int,
+def write_from_state(out_dir: str, cfg, layout_agents, seeds: int, agent, agent_state, first_run: int,
                      episodes_done: int, obs_size: int, action_size: int) -> str:
-    """``write`` for runs [first_run, first_run + agents × seeds) of a batched agent state."""
+    """``write`` for runs [first_run, first_run + agents × seeds) of a batched agent
+    state, through ``agent.greedy`` (an ``agents.Agent``)."""
     import jax
 
     n = len(layout_agents) * seeds
-    actor = jax.tree.map(lambda x: x[first_run:first_run + n], agent_state.actor)
-    return write(out_dir, cfg, layout_agents, seeds, actor, episodes_done, obs_size, action_size)
+    greedy, params, hidden = agent.greedy, None, ()
+    if greedy is not None:
+        runs = jax.tree.map(lambda x: x[first_run:first_run + n], agent_state)
+        params, hidden = jax.vmap(greedy.params)(runs), greedy.hidden
+    return write(out_dir, cfg, layout_agents, seeds, params, hidden, episodes_done, obs_size, action_size)
+
+
+def env_options(meta: dict):
+    """The ``envs.options.EnvOptions`` of an actors file's run (fields a format 1 file
+    lacks take their defaults)."""
+    from envs.options import EnvOptions
+
+    names = {f.name for f in dataclasses.fields(EnvOptions)}
+    return EnvOptions(**{k: v for k, v in meta["env"].items() if k in names})
 
 
 class PolicyFileError(ValueError):
@@ -126,9 +144,11 @@ def load(run_dir: str, agent: str | None = None, seed: int = 0) -> RunActor:
     """One run's actor from ``run_dir/actors.npz``; ``agent`` defaults to the last
     agent of the run (``apf_ddpg`` in the paper's experiment)."""
     meta = read_meta(run_dir)
-    if meta["algorithm"] not in GREEDY_ALGORITHMS:
-        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run: render and export take a deterministic "
-                              f"actor; allowed agent.algorithm: {list(GREEDY_ALGORITHMS)}")
+    if meta.get("format") not in READS:
+        raise PolicyFileError(f"{FILE} in {run_dir} has format {meta.get('format')!r}; allowed: {list(READS)}")
+    if not meta.get("greedy", True):
+        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run holds no actor: that agent has no greedy "
+                              "actor (Agent.greedy is None), which render and export need")
     agent = meta["agents"][-1] if agent is None else agent
     if agent not in meta["agents"]:
         raise PolicyFileError(f"--agent {agent!r} is not in {FILE}; allowed: {meta['agents']}")
@@ -137,7 +157,13 @@ def load(run_dir: str, agent: str | None = None, seed: int = 0) -> RunActor:
     prefix = f"{agent}/{seed}/"
     with np.load(os.path.join(run_dir, FILE), allow_pickle=False) as npz:
         flat = {k[len(prefix):]: np.asarray(npz[k]) for k in npz.files if k.startswith(prefix)}
-    return RunActor(agent, seed, _unflatten(flat), tuple(meta["actor_hidden"]), meta["obs_size"],
+    params = _unflatten(flat)
+    outputs = layers(params)[-1].shape[1]
+    if outputs != meta["action_size"]:  # a format 1 file of an actor that is not in the greedy form
+        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run (format {meta['format']}): its actor has "
+                              f"{outputs} outputs; allowed: a greedy actor with {meta['action_size']} (format "
+                              f"{FORMAT} files hold one for every agent that has it)")
+    return RunActor(agent, seed, params, tuple(meta["actor_hidden"]), meta["obs_size"],
                     meta["action_size"], meta)
 
 

@@ -3,8 +3,10 @@
 Runs of one jitted call share the static config but each carries its own
 ``HyperParams``, so a sweep over learning rates, γ_F or noise is one ``vmap``. The
 pytree is built from the fields' metadata (``vmap=True``): one namedtuple per
-section the program reads (``agent``, the algorithm's own section if it has such
-fields, ``apf``), so ``hp.agent.actor_lr``, ``hp.td3.target_noise``, ``hp.apf.lr``.
+section the program reads: ``agent`` (the shared fields), ``own`` (the section of the
+algorithm in use, ``cfg.own``, if it has such fields) and ``apf``, so
+``hp.agent.actor_lr``, ``hp.own.target_noise`` (TD3's), ``hp.apf.lr``. An agent reads
+its numbers under ``own`` whatever name it is registered under.
 Leaves are float32, or int32 for int fields; () per run, (R,) when stacked.
 """
 
@@ -24,13 +26,15 @@ from apfjax.fields import type_name
 
 
 def vmapped(section: str) -> tuple:
-    """The vmappable fields of a section, in declaration order."""
+    """The vmappable fields of a config section (a key of ``SECTIONS``), in declaration order."""
     return tuple(f for f in dataclasses.fields(SECTIONS[section]) if f.metadata.get("vmap"))
 
 
 def sections(cfg: Config) -> tuple:
-    """The sections whose numbers the compiled program reads, in pytree order."""
-    return tuple(s for s in ("agent", cfg.agent.algorithm, "apf") if vmapped(s))
+    """(pytree name, config section) of the sections whose numbers the compiled
+    program reads, in pytree order: ("agent", "agent"), ("own", <algorithm>), ("apf", "apf")."""
+    parts = (("agent", "agent"), ("own", cfg.agent.algorithm), ("apf", "apf"))
+    return tuple((name, section) for name, section in parts if vmapped(section))
 
 
 @functools.lru_cache(maxsize=None)
@@ -46,17 +50,18 @@ def _type(names: tuple):
 def stack(configs: Sequence[Config]):
     """One HyperParams with a leading run axis (len(configs),). The configs must
     share ``agent.algorithm`` (they run in one program)."""
-    names = sections(configs[0])
-    if any(sections(c) != names for c in configs):
+    algorithm = configs[0].agent.algorithm
+    if any(c.agent.algorithm != algorithm for c in configs):
         raise ValueError("configs stacked into one HyperParams must share agent.algorithm")
+    parts = sections(configs[0])
     out = {}
-    for section in names:
+    for name, section in parts:
         cols = {}
         for f in vmapped(section):
             dtype = jnp.int32 if type_name(f) == "int" else jnp.float32
             cols[f.name] = jnp.asarray(np.asarray([getattr(getattr(c, section), f.name) for c in configs]), dtype)
-        out[section] = _section_type(section)(**cols)
-    return _type(names)(**out)
+        out[name] = _section_type(section)(**cols)
+    return _type(tuple(name for name, _ in parts))(**out)
 
 
 def of(cfg: Config):
