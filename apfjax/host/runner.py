@@ -18,12 +18,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import shutil
-import signal
 import sys
-import threading
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 from apfjax import settings
 
@@ -33,24 +30,31 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from apfjax import io_utils  # noqa: E402
-from apfjax.host import checkpoint, provenance, rundir
-from apfjax.core import compaction
-from apfjax import config
-from apfjax.training import parallel
+from apfjax.host import checkpoint, provenance, rundir, rundir_write  # noqa: E402
+from apfjax.host.progress import Bar, SigintGuard, chunk_text, say as _say  # noqa: E402
+from apfjax.host.rundir_write import finish_without_training  # noqa: E402,F401 (part of this module's API)
+from apfjax.core import compaction  # noqa: E402
+from apfjax import config  # noqa: E402
+from apfjax.training import parallel  # noqa: E402
 from apfjax.errors import Interrupted  # noqa: E402
 from apfjax.training.experiment import Layout, make_layout, run_inputs  # noqa: E402
-from apfjax.training.train import EpisodeMetrics, make_train  # noqa: E402
+from apfjax.training.train import EpisodeMetrics, Train, make_train  # noqa: E402
 
 
 class TrainingDiverged(RuntimeError):
     """A loss or return became NaN/inf."""
 
 
-def _say(message: str) -> None:
-    print(f"[apfjax] {message}", file=sys.stderr, flush=True)
-
-
+_PROGRAMS: dict = {}
 _COMPILED: dict = {}
+
+
+def _program(cfg: config.Config) -> Train:
+    """``make_train(cfg)`` (its env and agent too), built once per static part of ``cfg``."""
+    key = config.program_key(cfg)
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = make_train(cfg)
+    return _PROGRAMS[key]
 
 
 def _programs(cfg: config.Config, n_episodes: int, mesh):
@@ -58,7 +62,7 @@ def _programs(cfg: config.Config, n_episodes: int, mesh):
     repeated runs of one config (tests, sweeps, resumes) compile once."""
     key = (config.program_key(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
     if key not in _COMPILED:
-        train = make_train(cfg)
+        train = _program(cfg)
         _COMPILED[key] = (parallel.jit_init(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))
     return _COMPILED[key]
 
@@ -122,81 +126,7 @@ def _state_like(cfg: config.Config, n_runs: int):
     return jax.eval_shape(init_fn, *run_inputs(layout))
 
 
-# ------------------------------------------------------------------------ Ctrl-C
-class _SigintGuard:
-    """While active, Ctrl-C raises ``Interrupted`` at once, except during a save: then
-    the save (checkpoint, metrics, run info) completes first."""
-
-    def __init__(self):
-        self.saving = False
-        self.requested = False
-        self.saved: int | None = None
-
-    def __enter__(self):
-        self.active = threading.current_thread() is threading.main_thread()
-        if self.active:
-            self.previous = signal.signal(signal.SIGINT, self._handler)
-        return self
-
-    def __exit__(self, *exc):
-        if self.active:
-            signal.signal(signal.SIGINT, self.previous)
-
-    def _handler(self, signum, frame):
-        if self.saving:
-            self.requested = True
-        else:
-            raise Interrupted(self.saved)
-
-
-# ------------------------------------------------------------------------ progress
-class _Bar:
-    """tqdm bar: says 'compiling' during the first chunk; ETA from later chunks only;
-    the per-agent figures name the episodes they average."""
-
-    def __init__(self, total: int, done: int, enabled: bool):
-        self.bar = None
-        self.done_first = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=done, unit="ep", file=sys.stderr, dynamic_ncols=True, mininterval=0,
-                            desc="compiling + first chunk",
-                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} ep [{elapsed}{postfix}]")
-
-    def chunk(self, n: int, done: int, text: str) -> None:
-        if self.bar is None:
-            return
-        now = time.time()
-        if self.done_first is None:
-            self.done_first, self.t_first, eta = done, now, "ETA after the next chunk"
-        else:
-            rate = (done - self.done_first) / max(now - self.t_first, 1e-9)
-            eta = f"ETA {_hms((self.bar.total - done) / rate)} ({rate:.2f} ep/s)"
-        self.bar.set_description_str("training", refresh=False)
-        self.bar.set_postfix_str(f"{eta} | last {n} ep: {text}", refresh=False)
-        self.bar.update(n)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _hms(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
-
-
-def _progress_text(layout: Layout, chunk: dict) -> str:
-    """Per agent: mean env return and success rate over the chunk's episodes."""
-    parts = []
-    for name in layout.agents:
-        runs = [r for r in range(layout.n_runs) if layout.index(r)[1] == name]
-        ret, succ = chunk["env_return"][:, runs].mean(), chunk["success"][:, runs].mean()
-        parts.append(f"{name} R={ret:.1f} success={100 * succ:.0f}%")
-    return " | ".join(parts)
-
-
+# ------------------------------------------------------------------------ training
 def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str | None:
     bad = np.argwhere(~finite)
     if bad.size == 0:
@@ -207,7 +137,22 @@ def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str |
     return f"NaN/inf in training: agent {agent}, seed {seed}, episode {episode0 + int(e)}{where}"
 
 
-# ------------------------------------------------------------------------ training
+class Loop(NamedTuple):
+    """The training loop's inputs: the prepared directories and their batch layout,
+    the device mesh (None: one device), the metrics arrays (padded runs, all
+    episodes) filled as chunks come in, the Ctrl-C guard, the command line for
+    command.txt, whether to show progress, and an early stop for tests."""
+
+    plans: list
+    layout: Layout
+    mesh: Any
+    metrics: dict
+    guard: SigintGuard
+    argv: list
+    progress: bool
+    stop_after_chunks: int | None
+
+
 def run_plans(
     plans: Sequence[Plan],
     *,
@@ -238,13 +183,14 @@ def run_plans(
              "with copies of the last run (their results are dropped)")
     metrics = {k: np.zeros((n_padded, total), np.float32) for k in EpisodeMetrics._fields}
     if start >= total:
-        return [_point_result(layout, metrics, p, start) for p in range(len(plans))]
+        return [rundir_write.point_result(layout, metrics, p, start) for p in range(len(plans))]
 
-    with _SigintGuard() as guard:  # Ctrl-C from here on: see _SigintGuard
-        return _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks)
+    with SigintGuard() as guard:  # Ctrl-C from here on: see SigintGuard
+        return _train_loop(Loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks))
 
 
-def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks):
+def _train_loop(loop: Loop):
+    plans, layout, mesh, metrics, guard = loop.plans, loop.layout, loop.mesh, loop.metrics, loop.guard
     cfg0 = plans[0].cfg
     start, total, chunk = plans[0].start, cfg0.train.episodes, cfg0.train.chunk_episodes
     per_point, n_runs, n_padded = plans[0].n_runs, layout.n_runs, metrics["length"].shape[0]
@@ -273,7 +219,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
         n = min(chunk, total - done)
         return _programs(cfg0, n, mesh)[1](state), n
 
-    bar = _Bar(total, done, progress)
+    bar = Bar(total, done, loop.progress)
     greedy = None
     try:
         # The next chunk is dispatched before the last one's checkpoint is written, so the
@@ -291,7 +237,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
                 metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
             done += n
             chunks_run += 1
-            stop = done >= total or (stop_after_chunks is not None and chunks_run >= stop_after_chunks)
+            stop = done >= total or (loop.stop_after_chunks is not None and chunks_run >= loop.stop_after_chunks)
             pending = None if stop else dispatch(state, done)
             segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
                                             wall=time.time() - t_start, first_chunk_s=first_chunk_s,
@@ -304,19 +250,21 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
             guard.saving = True
             host = jax.device_get(state)
             if not managers:
-                managers = [_first_write(p, argv) for p in plans]
+                managers = [rundir_write.first_write(p, loop.argv) for p in plans]
             for i, (p, mngr) in enumerate(zip(plans, managers)):
-                _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
-                            None if greedy is None else greedy[i])
+                rundir_write.save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
+                                        None if greedy is None else greedy[i])
             guard.saving, guard.saved = False, done
             if guard.requested:
                 raise Interrupted(done)
-            bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
+            bar.chunk(n, done, chunk_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
     finally:
         bar.close()
-    _write_points(layout, [p.out for p in plans], metrics, done, greedy)  # with metrics.csv
-    _write_actors(layout, [p.out for p in plans], state, done)
-    return [{**_point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})} for p in range(len(plans))]
+    out_dirs = [p.out for p in plans]
+    rundir_write.write_points(layout, out_dirs, metrics, done, greedy)  # with metrics.csv
+    rundir_write.write_actors(layout, out_dirs, _program(cfg0), state, done)
+    return [{**rundir_write.point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})}
+            for p in range(len(plans))]
 
 
 def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, first_chunk_s, compile_s) -> dict:
@@ -345,51 +293,6 @@ def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, f
     }
 
 
-def _first_write(plan: Plan, argv) -> Any:
-    """This command's first writes to a directory: config.yaml, command.txt, and the
-    checkpoints newer than the restored one (unreadable) out of the way."""
-    os.makedirs(plan.out, exist_ok=True)
-    io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
-    provenance.record_command(plan.out, argv)
-    ckpt_dir = os.path.join(plan.out, "checkpoints")
-    for step in plan.stale:
-        shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
-    return checkpoint.manager(ckpt_dir)
-
-
-def _save_point(plan: Plan, mngr, i: int, per_point: int, host, metrics: dict, layout: Layout, done: int,
-                segment: dict, greedy: dict | None) -> None:
-    sl = slice(i * per_point, (i + 1) * per_point)
-    segments = plan.segments + [dict(segment)]
-    progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
-    checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
-                    progress)
-    arrays = {k: _point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
-    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy)
-    provenance.write_run_info(plan.out, segments, per_point, done)
-
-
-def finish_without_training(plan: Plan, argv) -> None:
-    """A resume with nothing to train: keep the run's files, take new report settings."""
-    if plan.old_config != plan.cfg:
-        io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
-    provenance.record_command(plan.out, argv)
-
-
-def _point_arrays(layout: Layout, metrics: dict) -> list[dict]:
-    split = {k: layout.split(np.asarray(v)[: layout.n_runs]) for k, v in metrics.items()}
-    return [{k: split[k][p] for k in split} for p in range(len(layout.points))]
-
-
-def _point_result(layout: Layout, metrics: dict, p: int, done: int) -> dict:
-    return {k: v[..., :done] for k, v in _point_arrays(layout, metrics)[p].items()}
-
-
-def _write_points(layout: Layout, out_dirs, metrics: dict, done: int, greedy: list | None) -> None:
-    for p, (out, arrays) in enumerate(zip(out_dirs, _point_arrays(layout, metrics))):
-        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p])
-
-
 def _greedy_points(layout: Layout, cfg: config.Config, state, mesh) -> list[dict]:
     """Per point, the greedy evaluation of the batch's final agents (``rollout``):
     ``metric_names.GREEDY`` arrays (agents, seeds, goals); padded runs dropped. Each
@@ -398,7 +301,7 @@ def _greedy_points(layout: Layout, cfg: config.Config, state, mesh) -> list[dict
 
     shards = parallel.device_shards((state.agent, state.hp), mesh)
     success, distance = rollout.evaluate_shards(cfg, shards)
-    return _point_arrays(layout, {"greedy_success": success, "greedy_final_distance": distance})
+    return rundir_write.point_arrays(layout, {"greedy_success": success, "greedy_final_distance": distance})
 
 
 def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, resume: bool = False,
@@ -412,18 +315,6 @@ def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, re
             finish_without_training(p, sys.argv if argv is None else argv)
         return [io_utils.load_metrics(p.out) for p in plans]
     return run_plans(plans, argv=argv, **kwargs)
-
-
-def _write_actors(layout: Layout, out_dirs, state, done: int) -> None:
-    """Each point's final actors into OUT/actors.npz (small; see ``policy.py``)."""
-    from apfjax.policies import actors as policy
-    from apfjax.training.train import make_env
-
-    env = make_env(layout.points[0])
-    per_point = len(layout.agents) * layout.seeds
-    for p, (cfg, out) in enumerate(zip(layout.points, out_dirs)):
-        policy.write_from_state(out, cfg, layout.agents, layout.seeds, state.agent, p * per_point, done,
-                                env.observation_size, env.action_size)
 
 
 def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:

@@ -1,0 +1,83 @@
+"""The writes into run directories during and after training (``rundir`` holds the
+checks made before them): a command's first write, each chunk's checkpoint, metrics
+and run info, and at the end metrics.csv and the final greedy actors.
+
+A *point* is one directory's config among those trained as one batch; its runs are
+rows [p × per_point, (p + 1) × per_point) of the batch (``experiment.Layout``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from typing import Any
+
+import jax
+import numpy as np
+
+from apfjax import config, io_utils
+from apfjax.host import checkpoint, provenance
+
+
+def first_write(plan, argv) -> Any:
+    """This command's first writes to a directory (``plan``: a ``runner.Plan``):
+    config.yaml, command.txt, and the checkpoints newer than the restored one
+    (unreadable) out of the way. Returns the directory's checkpoint manager."""
+    os.makedirs(plan.out, exist_ok=True)
+    io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+    provenance.record_command(plan.out, argv)
+    ckpt_dir = os.path.join(plan.out, "checkpoints")
+    for step in plan.stale:
+        shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
+    return checkpoint.manager(ckpt_dir)
+
+
+def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, done: int, segment: dict,
+               greedy: dict | None) -> None:
+    """Point ``i``'s checkpoint at ``done`` episodes (its rows of the host state and
+    metrics), metrics.npz (with the greedy evaluation's arrays once there are some)
+    and run_info.json."""
+    sl = slice(i * per_point, (i + 1) * per_point)
+    segments = plan.segments + [dict(segment)]
+    progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
+    checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
+                    progress)
+    arrays = {k: point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
+    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy)
+    provenance.write_run_info(plan.out, segments, per_point, done)
+
+
+def finish_without_training(plan, argv) -> None:
+    """A resume with nothing to train: keep the run's files, take new report settings."""
+    if plan.old_config != plan.cfg:
+        io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+    provenance.record_command(plan.out, argv)
+
+
+def point_arrays(layout, metrics: dict) -> list[dict]:
+    """Metrics (runs, episodes) -> per point {name: (agents, seeds, episodes)}."""
+    split = {k: layout.split(np.asarray(v)[: layout.n_runs]) for k, v in metrics.items()}
+    return [{k: split[k][p] for k in split} for p in range(len(layout.points))]
+
+
+def point_result(layout, metrics: dict, p: int, done: int) -> dict:
+    """Point ``p``'s metrics over the first ``done`` episodes."""
+    return {k: v[..., :done] for k, v in point_arrays(layout, metrics)[p].items()}
+
+
+def write_points(layout, out_dirs, metrics: dict, done: int, greedy: list | None) -> None:
+    """Each point's metrics.npz and metrics.csv (and greedy.csv: ``greedy``, per point
+    its greedy evaluation's arrays, or None)."""
+    for p, (out, arrays) in enumerate(zip(out_dirs, point_arrays(layout, metrics))):
+        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p])
+
+
+def write_actors(layout, out_dirs, program, state, done: int) -> None:
+    """Each point's final greedy actors into OUT/actors.npz (small; see
+    ``policies/actors.py``), through the agent contract of ``program`` (a ``train.Train``)."""
+    from apfjax.policies import actors as policy
+
+    env, per_point = program.env, len(layout.agents) * layout.seeds
+    for p, (cfg, out) in enumerate(zip(layout.points, out_dirs)):
+        policy.write_from_state(out, cfg, layout.agents, layout.seeds, program.agent, state.agent, p * per_point,
+                                done, env.observation_size, env.action_size)
