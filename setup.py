@@ -1,5 +1,5 @@
 """Setuptools hook: the wheel carries configs/ inside the package as apfjax/configs,
-so an installed ``apfjax`` finds the presets (see apfjax/presets.py). Everything else
+so an installed ``apfjax`` finds the presets (see apfjax/config/presets.py). Everything else
 is in pyproject.toml."""
 
 import os

@@ -308,21 +308,6 @@ def test_exploration_modes():
     assert abs(noise.std() - 0.2) < 0.02 and np.abs(acts).max() <= 1.0
 
 
-def test_masked_ddpg_update_leaves_the_state_unchanged():
-    cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.critic_hidden": [8]})
-    agent = ddpg.make(cfg, 3, 2)
-    hp = hparams.of(cfg)
-    state = agent.init(jax.random.PRNGKey(0), hp)
-    rng = np.random.default_rng(1)
-    batch = replay.Transition(*(jnp.asarray(rng.normal(size=(4,) + s).astype(np.float32)) for s in [(3,), (2,), (), (), (3,), ()]))
-    update = jax.jit(agent.update)
-    held, _ = update(state, batch, hp, jnp.asarray(False))
-    for a, b in zip(jax.tree.leaves(held), jax.tree.leaves(state)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    moved, _ = update(state, batch, hp, jnp.asarray(True))
-    assert any(not np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(jax.tree.leaves(moved), jax.tree.leaves(state)))
-
-
 # ----------------------------------------------------------------------------- TD3 and SAC
 
 

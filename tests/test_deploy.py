@@ -236,7 +236,7 @@ def test_wheel_build_puts_the_configs_inside_the_package(tmp_path):
     got = sorted(os.path.relpath(os.path.join(d, n), tmp_path / "apfjax" / "configs")
                  for d, _, names in os.walk(tmp_path / "apfjax" / "configs") for n in names)
     assert got == want and "sweeps/step_mode.yaml" in got
-    assert (tmp_path / "apfjax" / "presets.py").exists() and (tmp_path / "envs" / "assets" / "baxter.xml").exists()
+    assert (tmp_path / "apfjax" / "config" / "presets.py").exists() and (tmp_path / "envs" / "assets" / "baxter.xml").exists()
 
 
 def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsys):
@@ -268,12 +268,35 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     assert [line for line in out.splitlines() if line.startswith("clips skipped: ")], out
 
 
-def test_a_sac_runs_actors_are_refused_in_one_line(tmp_path):
-    """sac's actor outputs a mean and a log σ per action: render and export refuse it."""
-    cfg = config.load(SMOKE, {"agent.algorithm": "sac"})
-    params = {"params": {"MLP_0": {"Affine_0": {"w": np.zeros((2, 8, 4), np.float32)}}}}
-    policy.write(str(tmp_path), cfg, cfg.agents, 1, params, 4, 5, 2)
-    with pytest.raises(policy.PolicyFileError, match=r"'sac' run.*allowed agent\.algorithm: \['ddpg', 'td3'\]"):
-        policy.load(str(tmp_path))
-    res = _cli("export", str(tmp_path), "--out", str(tmp_path / "exp"))
-    assert res.returncode == 2 and "'sac' run" in res.stderr and "Traceback" not in res.stderr
+def test_an_actors_file_of_format_1_reads_or_is_refused_in_one_line(run_dir, tmp_path):
+    """Format 1 (no ``greedy`` key, fewer env fields) reads where its actors are in the
+    greedy form; an actor of another width (a Gaussian actor's mean and log σ) is refused."""
+    import json
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(run_dir, old, ignore=shutil.ignore_patterns("checkpoints"))
+    with np.load(old / policy.FILE, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files if k != "meta"}
+        meta = json.loads(str(npz["meta"]))
+    meta = {k: v for k, v in meta.items() if k != "greedy"}
+    meta["format"] = 1
+    meta["env"] = {k: meta["env"][k] for k in ("step_mode", "goal", "observation", "collision", "max_steps",
+                                               "time_limit_quirk")}
+    np.savez(old / policy.FILE, meta=np.asarray(json.dumps(meta)), **arrays)
+    got, want = policy.load(str(old), "ddpg", 1), policy.load(run_dir, "ddpg", 1)
+    for a, b in zip(policy.layers(got.params), policy.layers(want.params)):
+        np.testing.assert_array_equal(a, b)
+    assert policy.env_options(got.meta) == config.load(SMOKE).env
+    meta["algorithm"] = "sac"
+    wide = {k: (np.concatenate([v, v], axis=-1) if k.endswith("Affine_2/w") else v) for k, v in arrays.items()}
+    np.savez(old / policy.FILE, meta=np.asarray(json.dumps(meta)), **wide)
+    with pytest.raises(policy.PolicyFileError, match=r"'sac' run \(format 1\): its actor has 6 outputs; allowed: "
+                                                      r"a greedy actor with 3"):
+        policy.load(str(old))
+    res = _cli("export", str(old), "--out", str(tmp_path / "exp"))
+    assert res.returncode == 2 and "its actor has 6 outputs" in res.stderr and "Traceback" not in res.stderr
+    meta["format"] = 3
+    np.savez(old / policy.FILE, meta=np.asarray(json.dumps(meta)), **arrays)
+    with pytest.raises(policy.PolicyFileError, match=r"format 3; allowed: \[1, 2\]"):
+        policy.load(str(old))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import glob
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import config, io_utils
+from apfjax import agents, config, io_utils
 from apfjax.host import provenance, runner
 from apfjax.errors import UserError
 from apfjax.training.train import train as pure_train
@@ -204,13 +205,13 @@ def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
         runner.train(bad, str(tmp_path / "nan"), progress=False)
 
 
-# ----------------------------------------------------------------------------- TD3, SAC
+# ----------------------------------------------------------------------------- every registered agent
 
-# Each new agent's program compiles once (its 3-episode chunk serves both runs below).
+# Each agent's program compiles once (its 3-episode chunk serves both runs below).
 AGENT_SMOKE = {"train.seeds": 1, "train.episodes": 6, "train.chunk_episodes": 3, "apf.min_trajectories": 2}
 
 
-@pytest.fixture(scope="module", params=["td3", "sac"])
+@pytest.fixture(scope="module", params=list(agents.REGISTRY))
 def agent_run(request, smoke_cfg, tmp_path_factory):
     cfg = smoke_cfg.replace(**{"agent.algorithm": request.param, **AGENT_SMOKE})
     out = str(tmp_path_factory.mktemp(request.param))
@@ -232,6 +233,13 @@ def test_each_agent_trains_on_the_smoke_task_with_and_without_apf(agent_run):
         learning = np.cumsum(m["length"][a, 0]) >= cfg.agent.batch_size
         assert learning.sum() >= 4
         assert np.all(m["critic_loss"][a, 0][learning] > 0) and np.all(m["critic_loss"][a, 0][~learning] == 0)
+    # the final greedy actors, which export (and render) take for every agent
+    from apfjax.policies import actors, export
+
+    assert actors.read_meta(out)["episodes_done"] == 6
+    greedy = actors.load(out, f"apf_{algorithm}", 0)
+    with np.load(export.export(out, os.path.join(out, "exported"), f"apf_{algorithm}", 0)["weights"]) as npz:
+        np.testing.assert_array_equal(npz["w0"], actors.layers(greedy.params)[0][:6])
 
 
 def test_each_agent_gives_the_same_numbers_for_the_same_seed(agent_run, tmp_path):
@@ -266,7 +274,7 @@ def test_agent_names_follow_the_algorithm(tmp_path):
     for bad in ([], [True, True], ["on"], [1]):
         with pytest.raises(config.ConfigError, match=r"train\.apf=.*\[false, true\]"):
             config.load(SMOKE, {"train.apf": bad})
-    with pytest.raises(config.ConfigError, match=r"agent\.algorithm='ppo'.*\['ddpg', 'td3', 'sac'\]"):
+    with pytest.raises(config.ConfigError, match=r"agent\.algorithm='ppo'.*" + re.escape(str(list(agents.REGISTRY)))):
         config.load(SMOKE, {"agent.algorithm": "ppo"})
     with pytest.raises(config.ConfigError, match=r"sac\.log_std_min=2\.0 must be < sac\.log_std_max=2\.0"):
         config.load(SMOKE, {"sac.log_std_min": 2.0})
