@@ -742,6 +742,10 @@ def test_same_key_same_trajectory_bitwise(box, kin):
         ({"max_steps": 0}, ["max_steps"]),
         ({"time_limit_quirk": "yes"}, ["time_limit_quirk"]),
         ({"collision_check": "sometimes"}, ["collision_check", "every_substep", "final_pose"]),
+        ({"action_scale": 0.0}, ["action_scale", "> 0.0"]),
+        ({"substeps": 0}, ["substeps", ">= 1"]),
+        ({"joint_speed_limit": -1.5}, ["joint_speed_limit", "> 0.0"]),
+        ({"speed": 1.0}, ["speed", "joint_speed_limit"]),
     ],
 )
 def test_bad_options_raise(overrides, words):
@@ -749,6 +753,38 @@ def test_bad_options_raise(overrides, words):
         envs.make("baxter_reach", **overrides)
     for w in words:
         assert w in str(err.value), (w, str(err.value))
+
+
+def test_options_from_the_config_reach_every_consumer(tmp_path):
+    """env.action_scale, env.substeps and env.joint_speed_limit, set in a config, reach
+    the MJX env, the Gymnasium env, the actors file and the numpy export."""
+    import dataclasses
+
+    from apfjax import config
+    from apfjax.policies import actors, export
+    from apfjax.training.train import make_env
+    from envs.gym import BaxterReachEnv
+
+    scale = math.pi / 32
+    cfg = config.load(None, {"env.action_scale": scale, "env.substeps": 3, "env.joint_speed_limit": 1.0,
+                             "env.step_mode": "dynamic"})
+    env = make_env(cfg)
+    assert env.options == cfg.env and (env.action_scale, env.substeps, env.joint_speed_limit) == (scale, 3, 1.0)
+    gym_env = BaxterReachEnv(dataclasses.replace(cfg.env, step_mode="kinematic"))
+    gym_env.reset(seed=0)
+    gym_env.step(np.array([1.0, -0.5, 0.0], np.float32))
+    np.testing.assert_allclose(gym_env.data.qpos[CTRL], [scale, -scale / 2, 0.0], atol=1e-7)
+    actors.write(str(tmp_path), cfg, cfg.agents, 1, None, (), 0, 6, 3)
+    meta = actors.read_meta(str(tmp_path))
+    assert actors.env_options(meta) == cfg.env
+    text = export.readme(meta, "ddpg", 0, str(tmp_path))
+    assert "0.15 s" in text and "1 rad/s" in text and f"a·{scale!r}" in text and "π/16" not in text
+    model = br.load_model()
+    source = export.module_source(export.arm_chain(model), actors.env_options(meta), model.jnt_range[:, 0],
+                                  model.jnt_range[:, 1], br.FIXED_GOAL)
+    namespace: dict = {"__file__": str(tmp_path / export.MODULE)}
+    exec(compile(source, export.MODULE, "exec"), namespace)
+    np.testing.assert_allclose(namespace["joint_targets"](np.zeros(7), [1.0, 0.0, 0.0])[0], scale)
 
 
 def test_unknown_env_name():
