@@ -167,7 +167,7 @@ def interrupted(root):
     out = root / "interrupted"
     driver = (
         "import os, signal, sys\n"
-        "from apfjax import checkpoint\n"
+        "from apfjax.host import checkpoint\n"
         "real = checkpoint.save\n"
         "def save(*a, **k):\n"
         "    os.kill(os.getpid(), signal.SIGINT)\n"

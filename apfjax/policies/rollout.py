@@ -181,7 +181,7 @@ def _evaluator_key(cfg: config.Config):
     """What the evaluation program depends on: the env, the agent's own sections and
     the matmul precision (not the APF or replay settings, nor the episodes)."""
     keyed = config.program_key(cfg)
-    return keyed.env, keyed.agent, getattr(keyed, cfg.agent.algorithm), cfg.train.matmul_precision
+    return keyed.env, keyed.agent, keyed.own, cfg.train.matmul_precision
 
 
 # XLA:CPU (jaxlib 0.10) stalls, idle, when one call steps about 1,800 or more
