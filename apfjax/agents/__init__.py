@@ -1,9 +1,11 @@
 """Off-policy agents behind one small interface (``Agent``), found by name.
 
-An agent is one module here that exports ``CONFIG`` (the dataclass of its own config
-section, named like the algorithm) and ``make(cfg, obs_size, action_size) -> Agent``;
-``REGISTRY`` maps ``agent.algorithm`` to it. The config, the per-run hyperparameters
-and the training loop learn everything else from those two names.
+An agent is one module (here, or anywhere importable) that exports ``CONFIG`` (the
+dataclass of its own config section, which the config names like its registry key)
+and ``make(cfg, obs_size, action_size) -> Agent``; ``REGISTRY`` maps
+``agent.algorithm`` to it. The config, the per-run hyperparameters, the training
+loop, the actors file, render and export learn everything else from those two names
+and the ``Agent`` they return (``base.py``: its functions, greedy actor and info keys).
 """
 
 from __future__ import annotations
