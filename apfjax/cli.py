@@ -5,8 +5,8 @@
   python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
   python run.py sweep FILE [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K] [--out DIR] [--resume]
   python run.py report SWEEP_DIR
-  python run.py render RUN_DIR [--agent NAME] [--seed N] [--episodes K] [--out FILE]
-  python run.py export RUN_DIR [--agent NAME] [--seed N] --out DIR
+  python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--out FILE]
+  python run.py export RUN_DIR [--agent NAME] [--seed ID] --out DIR
   python run.py config --list
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
@@ -306,13 +306,15 @@ def _sweep_summary(out: str, rows: list, notes: list) -> None:
 def _pick(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir")
     p.add_argument("--agent", help="agent name in the run (default: the last one, e.g. apf_ddpg)")
-    p.add_argument("--seed", type=int, default=0, help="seed index (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed id: train.seed onwards, as metrics.csv and the report name seeds (default: the run's "
+                        "first)")
 
 
 def _render_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
     p.add_argument("--episodes", type=int, default=1, help="greedy episodes to show (default 1)")
-    p.add_argument("--out", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedN.mp4)")
+    p.add_argument("--out", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedID.mp4)")
 
 
 @command("render", "a video of one run's final greedy policy", _render_arguments)

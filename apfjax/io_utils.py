@@ -10,7 +10,7 @@ import tempfile
 
 import numpy as np
 
-from apfjax.metric_names import AGENTS, GREEDY as GREEDY_NAMES, NAMES as METRIC_NAMES, dtype as _dtype
+from apfjax.metric_names import AGENTS, GREEDY as GREEDY_NAMES, NAMES as METRIC_NAMES, SEED_IDS, dtype as _dtype
 
 
 @contextlib.contextmanager
@@ -49,9 +49,12 @@ def write_json(path: str, obj, **dumps_kwargs) -> None:
 
 
 def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True,
-                  greedy: dict | None = None) -> None:
+                  greedy: dict | None = None, seed_ids=None) -> None:
     """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
     ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
+    ``seed_ids`` (seeds,): the seed id of each position on the seed axis (see
+    ``apfjax.seeds``; default 0, 1, ...), saved as the ``seed_ids`` array and written
+    in the CSV files' ``seed`` column.
     The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
     end and only the npz after every chunk.
 
@@ -61,21 +64,25 @@ def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_t
     ``metrics.csv`` stays per episode."""
     arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(_dtype(k)) for k in METRIC_NAMES}
     extra = {k: np.asarray(greedy[k]).astype(_dtype(k)) for k in GREEDY_NAMES} if greedy is not None else {}
+    n_seeds = arrays[METRIC_NAMES[0]].shape[1]
+    ids = np.arange(n_seeds, dtype=np.int32) if seed_ids is None else np.asarray(seed_ids, np.int32)
+    if ids.shape != (n_seeds,):
+        raise ValueError(f"seed_ids has shape {ids.shape}; the metrics have {n_seeds} seeds")
     with atomic_path(os.path.join(out_dir, "metrics.npz")) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, **{AGENTS: np.asarray(agents)}, **arrays, **extra)
+            np.savez(fh, **{AGENTS: np.asarray(agents), SEED_IDS: ids}, **arrays, **extra)
     if not csv_too:
         return
-    write_text(os.path.join(out_dir, "metrics.csv"), _csv(agents, "episode", arrays, METRIC_NAMES))
+    write_text(os.path.join(out_dir, "metrics.csv"), _csv(agents, ids, "episode", arrays, METRIC_NAMES))
     greedy_csv = os.path.join(out_dir, "greedy.csv")
     if extra:
-        write_text(greedy_csv, _csv(agents, "goal", extra, GREEDY_NAMES))
+        write_text(greedy_csv, _csv(agents, ids, "goal", extra, GREEDY_NAMES))
     elif os.path.exists(greedy_csv):  # of other policies than these metrics' final ones
         os.remove(greedy_csv)
 
 
-def _csv(agents, last_axis: str, arrays: dict, names) -> str:
-    """One row per agent, seed and index of the arrays' last axis (named ``last_axis``)."""
+def _csv(agents, seed_ids, last_axis: str, arrays: dict, names) -> str:
+    """One row per agent, seed (its id) and index of the arrays' last axis (named ``last_axis``)."""
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(["agent", "seed", last_axis, *names])
@@ -84,7 +91,7 @@ def _csv(agents, last_axis: str, arrays: dict, names) -> str:
         for s in range(n_seeds):
             cols = [arrays[k][a, s] for k in names]
             for e in range(n_last):
-                writer.writerow([agents[a], s, e, *(_fmt(c[e]) for c in cols)])
+                writer.writerow([agents[a], int(seed_ids[s]), e, *(_fmt(c[e]) for c in cols)])
     return buf.getvalue()
 
 

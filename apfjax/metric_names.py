@@ -1,7 +1,8 @@
 """The arrays of a run's ``metrics.npz``: their names and dtypes (no jax, no numpy).
 
 The per-episode arrays are shaped (agents, seeds, episodes); the file also holds
-``agents``, the run names in config order. The trainer's per-episode metrics start
+``agents``, the run names in config order, and ``seed_ids`` (seeds,), the seed id of
+each position on the seed axis (``apfjax.seeds``). The trainer's per-episode metrics start
 with these fields, the run directory writer saves them, and the analysis reads them.
 
 A finished run also holds the greedy evaluation of its final policies (see
@@ -10,6 +11,7 @@ episode ended at the goal, and the tip-goal distance after its last step (m).
 """
 
 AGENTS = "agents"
+SEED_IDS = "seed_ids"
 # (agents, seeds, episodes) each, in this order.
 NAMES = ("env_return", "shaped_return", "length", "success", "collision", "final_distance", "apf_updates")
 # (agents, seeds, goals) each; present once a run has reached train.episodes.

@@ -140,10 +140,7 @@ for entry in "${runs[@]}"; do
   [ $? = 99 ] && continue
   cat "/tmp/runs/$name/run_info.json" >> "$out/$name.log" 2>/dev/null
   # actors.npz of a 40-run paper protocol is ~43 MB: keep the best, worst and first seed of each agent
-  python3 -c "import numpy as np, sys; d = sys.argv[1]; m = np.load(d + '/metrics.npz'); last = m['env_return'][..., -100:].mean(-1)
-keep = {f'{a}/{s}/' for i, a in enumerate(m['agents']) for s in (0, int(last[i].argmax()), int(last[i].argmin()))}
-z = np.load(d + '/actors.npz'); np.savez_compressed(sys.argv[2], **{k: z[k] for k in z.files if k == 'meta' or k.startswith(tuple(keep))})" \
-    "/tmp/runs/$name" "$out/${name}_actors.npz" 2>/dev/null
+  python3 benchmarks/gpu_tools.py actors "/tmp/runs/$name" "$out/${name}_actors.npz" >/dev/null 2>&1
   tar czf "$out/$name.tgz" --exclude=checkpoints --exclude=actors.npz -C /tmp/runs "$name" 2>/dev/null
 done
 cat "$log"

@@ -7,11 +7,12 @@
                                                         # (and those the image has)
   python benchmarks/gpu_tools.py state RUN_DIR          # done, unfinished or missing
   python benchmarks/gpu_tools.py pack RUN_DIR [--best-actors]   # shrink a run directory for the trip back
+  python benchmarks/gpu_tools.py actors RUN_DIR DEST    # actors.npz of the first, best and worst seed of each agent
 
 ``pack`` leaves what a study keeps: ``metrics.npz`` compressed (every array kept),
 no ``metrics.csv`` (``metrics.npz`` holds the same numbers), and ``actors.npz`` only
 with ``--best-actors``, then holding the seed with the best last-window mean return
-of each agent (``meta.kept_seeds`` names them). Checkpoints stay; gpu.sh leaves them
+of each agent (``meta.kept_seeds`` names them by seed id). Checkpoints stay; gpu.sh leaves them
 out of the archive.
 """
 
@@ -155,12 +156,28 @@ def cmd_state(args) -> int:
     return 0
 
 
+def seed_picks(run_dir: str, which=("best",)) -> dict:
+    """{agent: [seed ids]} of ``run_dir``: per agent, its first seed and/or those with
+    the best and the worst mean return over the last ``report.last_window`` episodes."""
+    import numpy as np
+
+    sys.path.insert(0, ROOT)
+    from apfjax import io_utils, seeds
+
+    metrics = io_utils.load_metrics(run_dir)
+    ids = seeds.of_metrics(metrics, _config_ids(run_dir), metrics["env_return"].shape[1])
+    last = metrics["env_return"][..., -_window(run_dir):].mean(-1)  # (agents, seeds)
+    pick = {"first": lambda row: 0, "best": lambda row: int(np.argmax(row)), "worst": lambda row: int(np.argmin(row))}
+    return {str(a): sorted({ids[pick[w](last[i])] for w in which}) for i, a in enumerate(metrics["agents"])}
+
+
 def pack(run_dir: str, best_actors: bool) -> list[str]:
     """Shrink ``run_dir`` in place as the module docstring says; returns what it did."""
     import numpy as np
 
     sys.path.insert(0, ROOT)
     from apfjax import io_utils
+    from apfjax.policies import actors as policy
 
     done, best = [], {}
     path = os.path.join(run_dir, "metrics.npz")
@@ -170,9 +187,7 @@ def pack(run_dir: str, best_actors: bool) -> list[str]:
         with io_utils.atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         done.append(f"metrics.npz compressed ({os.path.getsize(path) / MIB:.2f} MiB)")
-        window = _window(run_dir)
-        last = arrays["env_return"][..., -window:].mean(-1)  # (agents, seeds)
-        best = {str(a): int(last[i].argmax()) for i, a in enumerate(arrays["agents"])}
+        best = seed_picks(run_dir, ("best",))
     csv = os.path.join(run_dir, "metrics.csv")
     if os.path.exists(csv):
         os.remove(csv)
@@ -182,15 +197,33 @@ def pack(run_dir: str, best_actors: bool) -> list[str]:
         os.remove(actors)
         done.append("actors.npz removed")
     elif os.path.exists(actors) and best:
-        with np.load(actors) as npz:
-            meta = json.loads(str(npz["meta"]))
-            keep = tuple(f"{a}/{s}/" for a, s in best.items())
-            kept = {k: npz[k] for k in npz.files if k.startswith(keep)}
-        meta["kept_seeds"] = {a: [s] for a, s in best.items()}
-        with io_utils.atomic_path(actors) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta=np.asarray(json.dumps(meta)), **kept)
-        done.append(f"actors.npz: the best seed of each agent ({best})")
+        policy.prune(actors, actors, best)
+        done.append(f"actors.npz: the best seed of each agent (seed ids {best})")
     return done
+
+
+def cmd_actors(args) -> int:
+    """The first, best and worst seed of each agent of RUN_DIR/actors.npz into DEST."""
+    sys.path.insert(0, ROOT)
+    from apfjax.policies import actors as policy
+
+    keep = seed_picks(args.run_dir, ("first", "best", "worst"))
+    policy.prune(os.path.join(args.run_dir, "actors.npz"), args.dest, keep)
+    print(f"{args.dest}: seed ids {keep}")
+    return 0
+
+
+def _config_ids(run_dir: str) -> list[int] | None:
+    """The seed ids run_dir's config.yaml gives (for a metrics.npz without them)."""
+    import yaml
+
+    from apfjax import seeds
+
+    try:
+        with open(os.path.join(run_dir, "config.yaml")) as fh:
+            return seeds.of_raw_config(yaml.safe_load(fh))
+    except (OSError, yaml.YAMLError):
+        return None
 
 
 def _window(run_dir: str) -> int:
@@ -227,6 +260,10 @@ def main(argv=None) -> int:
     s.add_argument("run_dir")
     s.add_argument("--best-actors", action="store_true", help="keep the best seed of each agent in actors.npz")
     s.set_defaults(run=cmd_pack)
+    s = sub.add_parser("actors")
+    s.add_argument("run_dir")
+    s.add_argument("dest")
+    s.set_defaults(run=cmd_actors)
     args = p.parse_args(argv)
     return args.run(args)
 

@@ -486,10 +486,11 @@ def test_metrics_npz_holds_the_named_arrays(tmp_path):
     shape = (2, 3, 4)
     metrics = {k: np.ones(shape) for k in metric_names.NAMES}
     metrics["critic_loss"] = np.zeros(shape)  # the trainer's extras are not saved
-    io_utils.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False)
+    io_utils.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False, seed_ids=[7, 8, 9])
     with np.load(tmp_path / "metrics.npz") as npz:
-        assert npz.files == [metric_names.AGENTS, *metric_names.NAMES]
+        assert npz.files == [metric_names.AGENTS, metric_names.SEED_IDS, *metric_names.NAMES]
         assert len(metric_names.NAMES) == 7
+        assert npz[metric_names.SEED_IDS].tolist() == [7, 8, 9] and npz[metric_names.SEED_IDS].dtype == np.int32
         for k in metric_names.NAMES:
             assert npz[k].dtype == np.dtype(metric_names.dtype(k)) and npz[k].shape == shape
 
@@ -656,6 +657,27 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
     assert lines[0] == ("primary (success < 50% over the last 10): ddpg 2/3 failed, apf_ddpg 0/3; "
                         f"Fisher p = {test['fisher']['p']:.2g}, Boschloo p = {test['boschloo']['p']:.2g}")
     assert lines[1].startswith("the paper's t-test (raw, per-episode): t = ")
+
+
+def test_stats_and_report_name_seeds_by_id(tmp_path):
+    """Seed lists in stats.json and report.md hold seed ids: from metrics.npz's
+    ``seed_ids`` (here non-consecutive, as a pooling of 3 and 7-9 gives), or for a file
+    without them from config.yaml's train.seed; per-seed lists follow ``seed_ids``."""
+    _synthetic_run(tmp_path)  # DDPG's positions 0 and 2 fail
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["train"]["seed"] = 10
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    st = write_report(tmp_path)
+    assert st["seed_ids"] == [10, 11, 12]
+    for section in ("failures", "primary", "never_learned"):
+        assert st[section]["seeds"] == {"ddpg": [10, 12], "apf_ddpg": []}, section
+    assert "Failed seeds (seed ids): DDPG: [10, 12]" in (tmp_path / "report.md").read_text()
+    with np.load(tmp_path / "metrics.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    np.savez(tmp_path / "metrics.npz", **arrays, seed_ids=np.array([3, 7, 9], np.int32))
+    st = write_report(tmp_path)
+    assert st["seed_ids"] == [3, 7, 9] and st["primary"]["seeds"]["ddpg"] == [3, 9]
+    assert st["primary"]["failed"]["ddpg"] == 2 and len(st["final"]["ddpg"]["last_window_mean"]) == 3
 
 
 def test_report_primary_on_return_and_notes(tmp_path, capsys):

@@ -27,16 +27,17 @@ SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    """A 10-episode smoke run (the smoke program, compiled once per session)."""
+    """A 10-episode smoke run of seed ids 3 and 4 (the smoke program, compiled once per
+    session: train.seed is a per-run number)."""
     out = str(tmp_path_factory.mktemp("deploy_run"))
-    runner.train(config.load(SMOKE, {"train.episodes": 10}), out, progress=False)
+    runner.train(config.load(SMOKE, {"train.episodes": 10, "train.seed": 3}), out, progress=False)
     return out
 
 
 @pytest.fixture(scope="module")
 def exported(run_dir, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("exported"))
-    export.export(run_dir, out, "apf_ddpg", 1)
+    export.export(run_dir, out, "apf_ddpg", 4)
     spec = importlib.util.spec_from_file_location("baxter_policy_test", os.path.join(out, export.MODULE))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -48,27 +49,31 @@ def test_actors_file_holds_each_runs_final_actor(run_dir):
 
     meta = policy.read_meta(run_dir)
     assert meta["agents"] == ["ddpg", "apf_ddpg"] and meta["seeds"] == 2 and meta["episodes_done"] == 10
+    assert meta["format"] == 3 and meta["seed_ids"] == [3, 4]
     assert (meta["obs_size"], meta["action_size"], meta["actor_hidden"]) == (6, 3, [32, 32])
     assert meta["env"]["step_mode"] == "kinematic" and meta["env"]["collision_check"] == "every_substep"
-    # the same numbers as the final checkpoint's actors (runs agent-major)
+    # the same numbers as the final checkpoint's actors (runs agent-major), keyed by seed id
     state = ocp.StandardCheckpointer().restore(os.path.join(run_dir, "checkpoints", "10", "state"))
     ckpt = state["agent"]["actor"]["params"]["MLP_0"]
+    with np.load(os.path.join(run_dir, policy.FILE)) as npz:
+        assert {k.split("/")[1] for k in npz.files if k != "meta"} == {"3", "4"}
     for a, agent in enumerate(meta["agents"]):
         for s in range(2):
-            mats = policy.layers(policy.load(run_dir, agent, s).params)
+            mats = policy.layers(policy.load(run_dir, agent, 3 + s).params)
             for i, w in enumerate(mats):
                 np.testing.assert_array_equal(w, np.asarray(ckpt[f"Affine_{i}"]["w"][a * 2 + s]))
     size = os.path.getsize(os.path.join(run_dir, policy.FILE))
     assert size < 60_000, size
     with pytest.raises(policy.PolicyFileError, match="allowed"):
         policy.load(run_dir, "td3", 0)
-    with pytest.raises(policy.PolicyFileError, match="allowed: 0..1"):
+    with pytest.raises(policy.PolicyFileError, match=r"--seed 2 is not a seed of this run; allowed: 3\.\.4"):
         policy.load(run_dir, "ddpg", 2)
+    assert policy.load(run_dir, "ddpg").seed == 3  # the run's first seed by default
 
 
 def test_numpy_actor_equals_the_jax_actor(run_dir, exported):
     _, bp = exported
-    actor = policy.load(run_dir, "apf_ddpg", 1)
+    actor = policy.load(run_dir, "apf_ddpg", 4)
     obs = np.random.default_rng(0).normal(0.0, 1.0, (256, 6)).astype(np.float32)
     want = np.asarray(Actor(actor.hidden, 3).apply(jax.tree.map(jnp.asarray, actor.params), jnp.asarray(obs)))
     np.testing.assert_allclose(bp.act(obs), want, atol=1e-5)
@@ -109,6 +114,21 @@ def test_exported_module_is_numpy_only_and_the_readme_shows_the_loop(exported):
     assert res.stdout.split("\n")[:2] == ["(3,)", "[]"], res.stdout
 
 
+def test_files_a_user_reads_name_the_seed_by_its_id(run_dir, exported):
+    """Seed ids 3 and 4 (train.seed=3): metrics.csv, greedy.csv, the export's README and
+    policy.json say 4 for the exported seed, not its position 1."""
+    import csv
+    import json
+
+    out, _ = exported
+    for name in ("metrics.csv", "greedy.csv"):
+        with open(os.path.join(run_dir, name)) as fh:
+            assert {int(row["seed"]) for row in csv.DictReader(fh)} == {3, 4}, name
+    assert open(os.path.join(out, "README.md")).read().startswith("# Exported policy: apf_ddpg, seed 4\n")
+    with open(os.path.join(out, "policy.json")) as fh:
+        assert json.load(fh)["seed"] == 4
+
+
 def test_export_readme_says_how_the_arm_moved_in_training():
     env = {"observation": "authors_code", "goal": "box", "step_mode": "dynamic", "collision_check": "final_pose"}
     text = export.readme({"episodes_done": 5, "env": env}, "apf_ddpg", 0, "/runs/a")
@@ -124,7 +144,7 @@ def test_export_readme_says_how_the_arm_moved_in_training():
 def test_numpy_policy_reproduces_the_jax_tip_path(run_dir, exported):
     _, bp = exported
     cfg = rollout.run_config(run_dir)
-    actor = policy.load(run_dir, "apf_ddpg", 1)
+    actor = policy.load(run_dir, "apf_ddpg", 4)
     eps = rollout.greedy_episodes(cfg, actor, 1)
     n = int(eps["length"][0])
     assert n >= 1
@@ -162,7 +182,7 @@ def test_render_draws_the_scene_and_writes_a_clip(run_dir, tmp_path):
     from apfjax.policies import render
 
     cfg = rollout.run_config(run_dir)
-    eps = rollout.greedy_episodes(cfg, policy.load(run_dir, "ddpg", 0), 1)
+    eps = rollout.greedy_episodes(cfg, policy.load(run_dir, "ddpg", 3), 1)
     frames = render.frames(cfg, eps, 64, 48, max_frames=3)
     assert len(frames) == 3 and frames[0].shape == (48, 64, 3) and frames[0].dtype == np.uint8
     assert frames[0].std() > 5  # a scene, not a blank buffer
@@ -188,6 +208,9 @@ def test_cli_user_errors_are_one_line_with_status_2(run_dir, tmp_path):
     assert res.returncode == 2 and "allowed: ['ddpg', 'apf_ddpg']" in res.stderr and "Traceback" not in res.stderr
     res = _cli("render", run_dir, "--out", str(tmp_path / "a.avi"))
     assert res.returncode == 2 and ".mp4 and .gif" in res.stderr
+    res = _cli("export", run_dir, "--seed", "1", "--out", str(tmp_path / "y"))  # a position, not an id
+    assert res.returncode == 2 and "--seed 1 is not a seed of this run; allowed: 3..4" in res.stderr
+    assert "Traceback" not in res.stderr and not os.path.exists(tmp_path / "y")
 
 
 def test_config_list_names_every_field_with_its_default():
@@ -259,8 +282,8 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     assert len(paths) == 4 and all(os.path.getsize(p) > 0 for p in paths)
     md = (work / "report.md").read_text()
     for a, agent in enumerate(["ddpg", "apf_ddpg"]):
-        assert f"{agent} best seed {int(np.argmax(returns[a]))} " in md
-        assert f"{agent} worst seed {int(np.argmin(returns[a]))} " in md
+        assert f"{agent} best seed {3 + int(np.argmax(returns[a]))} " in md  # seed ids 3, 4
+        assert f"{agent} worst seed {3 + int(np.argmin(returns[a]))} " in md
     # without an actors file the report still comes out, with one line about the clips
     os.remove(work / "actors.npz")
     assert cli.main(["report", str(work), "--clips"]) == 0
@@ -269,22 +292,27 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
 
 
 def test_an_actors_file_of_format_1_reads_or_is_refused_in_one_line(run_dir, tmp_path):
-    """Format 1 (no ``greedy`` key, fewer env fields) reads where its actors are in the
-    greedy form; an actor of another width (a Gaussian actor's mean and log σ) is refused."""
+    """Format 1 (no ``greedy`` key, fewer env fields, seeds keyed by position, no
+    ``seed_ids``) reads where its actors are in the greedy form, its seed ids from the
+    run's config.yaml; an actor of another width (a Gaussian actor's mean and log σ) is
+    refused."""
     import json
     import shutil
 
     old = tmp_path / "old"
     shutil.copytree(run_dir, old, ignore=shutil.ignore_patterns("checkpoints"))
     with np.load(old / policy.FILE, allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files if k != "meta"}
         meta = json.loads(str(npz["meta"]))
-    meta = {k: v for k, v in meta.items() if k != "greedy"}
+        by_id = {k: npz[k] for k in npz.files if k != "meta"}
+    position = {str(i): str(p) for p, i in enumerate(meta["seed_ids"])}
+    arrays = {"/".join([a, position[s], *rest]): v for (a, s, *rest), v in ((k.split("/"), v) for k, v in by_id.items())}
+    meta = {k: v for k, v in meta.items() if k not in ("greedy", "seed_ids")}
     meta["format"] = 1
     meta["env"] = {k: meta["env"][k] for k in ("step_mode", "goal", "observation", "collision", "max_steps",
                                                "time_limit_quirk")}
     np.savez(old / policy.FILE, meta=np.asarray(json.dumps(meta)), **arrays)
-    got, want = policy.load(str(old), "ddpg", 1), policy.load(run_dir, "ddpg", 1)
+    got, want = policy.load(str(old), "ddpg", 4), policy.load(run_dir, "ddpg", 4)
+    assert got.meta["seed_ids"] == [3, 4] and got.seed == 4
     for a, b in zip(policy.layers(got.params), policy.layers(want.params)):
         np.testing.assert_array_equal(a, b)
     assert policy.env_options(got.meta) == config.load(SMOKE).env
@@ -296,7 +324,7 @@ def test_an_actors_file_of_format_1_reads_or_is_refused_in_one_line(run_dir, tmp
         policy.load(str(old))
     res = _cli("export", str(old), "--out", str(tmp_path / "exp"))
     assert res.returncode == 2 and "its actor has 6 outputs" in res.stderr and "Traceback" not in res.stderr
-    meta["format"] = 3
+    meta["format"] = 4
     np.savez(old / policy.FILE, meta=np.asarray(json.dumps(meta)), **arrays)
-    with pytest.raises(policy.PolicyFileError, match=r"format 3; allowed: \[1, 2\]"):
+    with pytest.raises(policy.PolicyFileError, match=r"format 4; allowed: \[1, 2, 3\]"):
         policy.load(str(old))

@@ -120,11 +120,14 @@ def test_pooled_parts_concatenate_their_seeds(smoke_cfg, extended, tmp_path):
     a, b = extended[0], str(tmp_path / "seeds2-3")
     shutil.copytree(a, b)  # the same numbers, labelled as seed ids 2-3
     io_utils.write_text(os.path.join(b, "config.yaml"), config.dump(smoke_cfg.replace(**{"train.seed": 2})))
+    relabelled = dict(io_utils.load_metrics(b), seed_ids=np.asarray([2, 3], np.int32))
+    np.savez(os.path.join(b, "metrics.npz"), **relabelled)
     st = pooling.pool([a, b], str(tmp_path / "pooled"))
     got = io_utils.load_metrics(str(tmp_path / "pooled"))
     for k in GREEDY:
         np.testing.assert_array_equal(got[k], np.concatenate([extended[2][k]] * 2, axis=1), err_msg=k)
     assert st["greedy"]["seeds"] == 4 and st["greedy"]["goals"] == 1
+    assert got["seed_ids"].tolist() == st["seed_ids"] == [0, 1, 2, 3]
 
 
 # ------------------------------------------------------------------------ the evaluation itself

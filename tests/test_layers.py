@@ -12,7 +12,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # lowest first; a module's layer is that of the longest prefix listed
 LAYERS = [
     ("apfjax", "apfjax.errors", "apfjax.fields", "apfjax.metric_names", "apfjax.source", "apfjax.settings",
-     "apfjax.io_utils"),
+     "apfjax.io_utils", "apfjax.seeds"),
     ("apfjax.core",),
     ("apfjax.agents",),
     ("apfjax.config",),

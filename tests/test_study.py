@@ -11,6 +11,7 @@ import os
 import zipfile
 
 import numpy as np
+import pytest
 
 from apfjax import config, io_utils
 from apfjax.policies import actors as policy
@@ -22,9 +23,10 @@ _spec.loader.exec_module(gpu_tools)
 
 
 def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
-    """A finished 2-agent, 3-seed, 5-episode run with metrics.npz, metrics.csv and actors.npz."""
+    """A finished 2-agent, 5-episode run of seed ids 4, 5, 6 with metrics.npz, metrics.csv
+    and actors.npz (greedy actors of 6 inputs, 4 hidden units and 3 outputs)."""
     cfg = config.load(os.path.join(ROOT, "configs", "smoke.yaml"),
-                      {"train.seeds": 3, "train.episodes": 5, "train.chunk_episodes": 5,
+                      {"train.seed": 4, "train.seeds": 3, "train.episodes": 5, "train.chunk_episodes": 5,
                        "report.last_window": last_window})
     rng = np.random.default_rng(0)
     shape = (2, 3, 5)
@@ -33,11 +35,11 @@ def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
     arrays["env_return"][1, 1, :2] += 500.0  # apf_ddpg: seed 1 best early, ...
     arrays["env_return"][1, 0, -last_window:] += 50.0  # ... seed 0 over the last window
     os.makedirs(path)
-    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5)
+    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
     io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
-    actor = {"Dense_0": {"kernel": rng.normal(size=(6, 6, 4)).astype(np.float32),
-                         "bias": rng.normal(size=(6, 4)).astype(np.float32)}}
-    policy.write(str(path), cfg, list(cfg.agents), 3, actor, 5, 6, 3)
+    mlp = {"Affine_0": {"w": rng.normal(size=(6, 8, 4)).astype(np.float32)},
+           "Affine_1": {"w": rng.normal(size=(6, 8, 3)).astype(np.float32)}}
+    policy.write(str(path), cfg, list(cfg.agents), 3, {"params": {"MLP_0": mlp}}, (4,), 5, 6, 3)
     with np.load(os.path.join(path, "metrics.npz")) as npz:
         saved = {k: npz[k] for k in npz.files}
     with np.load(os.path.join(path, "actors.npz")) as npz:
@@ -59,18 +61,40 @@ def test_pack_compresses_metrics_drops_the_csv_and_keeps_the_best_actors(tmp_pat
     with np.load(tmp_path / "run" / "actors.npz") as npz:
         kept = {k: npz[k] for k in npz.files}
     meta = json.loads(str(kept.pop("meta")))
-    assert meta["kept_seeds"] == {"ddpg": [2], "apf_ddpg": [0]}  # by the last-window mean return
-    assert sorted(kept) == sorted(k for k in actors if k.startswith(("ddpg/2/", "apf_ddpg/0/")))
+    # by the last-window mean return: positions 2 and 0 on the seed axis, seed ids 6 and 4
+    assert meta["kept_seeds"] == {"ddpg": [6], "apf_ddpg": [4]}
+    assert sorted(kept) == sorted(k for k in actors if k.startswith(("ddpg/6/", "apf_ddpg/4/")))
     for k in kept:
         np.testing.assert_array_equal(kept[k], actors[k])
-    np.testing.assert_array_equal(policy.load(str(tmp_path / "run"), "ddpg", 2).params["Dense_0"]["kernel"],
-                                  actors["ddpg/2/Dense_0/kernel"])
+    np.testing.assert_array_equal(policy.layers(policy.load(str(tmp_path / "run"), "ddpg", 6).params)[0],
+                                  actors["ddpg/6/params/MLP_0/Affine_0/w"])
+    with pytest.raises(policy.PolicyFileError, match=r"--seed 5 is not a seed of this run; allowed: 6 .*keeps"):
+        policy.load(str(tmp_path / "run"), "ddpg", 5)
     assert gpu_tools.run_state(str(tmp_path / "run")) == "done"
 
     _run_dir(tmp_path / "other")
     gpu_tools.pack(str(tmp_path / "other"), best_actors=False)
     assert sorted(os.listdir(tmp_path / "other")) == ["config.yaml", "metrics.npz"]
     assert gpu_tools.run_state(str(tmp_path / "missing")) == "missing"
+
+
+def test_the_gpu_jobs_actors_file_keeps_the_first_best_and_worst_seed_by_id(tmp_path):
+    """benchmarks/gpu.sh's NAME_actors.npz (``gpu_tools.py actors``): per agent the seed
+    ids of its first seed and of its best and worst last-window mean return, as the
+    CSV and the report name them."""
+    saved, actors = _run_dir(tmp_path / "run")
+    import csv
+
+    with open(tmp_path / "run" / "metrics.csv") as fh:
+        assert {int(row["seed"]) for row in csv.DictReader(fh)} == {4, 5, 6}
+    last = saved["env_return"][..., -3:].mean(-1)
+    want = {a: sorted({4, 4 + int(last[i].argmax()), 4 + int(last[i].argmin())}) for i, a in enumerate(["ddpg", "apf_ddpg"])}
+    assert gpu_tools.main(["actors", str(tmp_path / "run"), str(tmp_path / "kept.npz")]) == 0
+    with np.load(tmp_path / "kept.npz") as npz:
+        meta = json.loads(str(npz["meta"]))
+        keys = sorted(k for k in npz.files if k != "meta")
+    assert meta["kept_seeds"] == want and meta["seed_ids"] == [4, 5, 6]
+    assert keys == sorted(k for k in actors if k.split("/")[0] in want and int(k.split("/")[1]) in want[k.split("/")[0]])
 
 
 def test_the_size_check_counts_what_travels_and_refuses_above_the_limit(tmp_path, monkeypatch, capsys):

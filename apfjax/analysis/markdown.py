@@ -208,7 +208,7 @@ def _primary_section(st: Mapping) -> list[str]:
                       f"{_reading(t, cfg['alpha'])} |")
     md += [""]
     if any(pr["seeds"][a] for a in st["agents"]):
-        md += ["Failed seed indices: " + "; ".join(
+        md += ["Failed seeds (seed ids): " + "; ".join(
             f"{label(a)}: {pr['seeds'][a] or 'none'}"
             + (f" (never learned {nl['seeds'][a] or 'none'}, collapsed {co['seeds'][a] or 'none'})"
                if pr["seeds"][a] else "")
@@ -260,7 +260,7 @@ def _return_failures_section(st: Mapping) -> list[str]:
                       f"{fmt(c['fisher']['odds_ratio'], missing='undefined (a zero cell)')} |")
     md += [""]
     if any(fa["seeds"][a] for a in st["agents"]):
-        md += ["Failed seed indices: " + "; ".join(
+        md += ["Failed seeds (seed ids): " + "; ".join(
             f"{label(a)}: {fa['seeds'][a] or 'none'}" for a in st["agents"]) + ".", ""]
     return md
 

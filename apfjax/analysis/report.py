@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from apfjax import config as config_lib, metric_names
+from apfjax import config as config_lib, metric_names, seeds
 from apfjax.io_utils import write_text
 
 from . import endpoints, greedy, plots, stats
@@ -52,8 +52,10 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
 
     Returns (agents, metrics, config): agents as a list of str; metrics maps each
     metrics.npz array present in the file to an array of shape (agents, seeds,
-    episodes), or (agents, seeds, goals) for the greedy evaluation's; config is the
-    YAML mapping as a plain dict ({} when the file is missing or empty).
+    episodes), or (agents, seeds, goals) for the greedy evaluation's, and ``seed_ids``
+    to the (seeds,) seed ids (``apfjax.seeds.of_metrics``: the file's, else the
+    config's); config is the YAML mapping as a plain dict ({} when the file is missing
+    or empty).
     """
     run_dir = Path(run_dir)
     with np.load(run_dir / "metrics.npz", allow_pickle=False) as npz:
@@ -63,6 +65,7 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
         agents = [str(a) for a in np.atleast_1d(npz[metric_names.AGENTS])]
         metrics = {k: np.asarray(npz[k]) for k in (*metric_names.NAMES, *metric_names.GREEDY)
                    if k in npz.files}
+        stored_ids = {k: np.asarray(npz[k]) for k in (metric_names.SEED_IDS,) if k in npz.files}
     if not agents:
         raise ValueError("metrics.npz lists no agents")
     if len(set(agents)) != len(agents):
@@ -84,6 +87,10 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
         config = yaml.safe_load(cfg_path.read_text()) or {}
         if not isinstance(config, dict):
             raise ValueError(f"{cfg_path} must hold a YAML mapping")
+    ids = seeds.of_metrics(stored_ids, seeds.of_raw_config(config), shape[1])
+    if len(ids) != shape[1]:
+        raise ValueError(f"metrics.npz:seed_ids has {len(ids)} ids for {shape[1]} seeds")
+    metrics[metric_names.SEED_IDS] = np.asarray(ids)
     return agents, metrics, config
 
 
@@ -239,14 +246,22 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
                   settings: Mapping, notes: Sequence[str] = ()) -> dict:
     """All numbers of the report as a JSON-ready dict (NaN / undefined -> None).
 
-    metrics arrays: (agents, seeds, episodes); settings: from report_settings();
-    notes: caveats about the run, copied to ``notes``. ``ttest``, ``welch``,
-    ``boschloo``, ``log_rank`` and ``power`` repeat the first pair's entries of
-    ``comparisons``; ``primary["pairs"]`` holds each pair's primary tests.
+    metrics arrays: (agents, seeds, episodes), and optionally ``seed_ids`` (seeds,)
+    (default 0, 1, ...); settings: from report_settings(); notes: caveats about the
+    run, copied to ``notes``. ``ttest``, ``welch``, ``boschloo``, ``log_rank`` and
+    ``power`` repeat the first pair's entries of ``comparisons``;
+    ``primary["pairs"]`` holds each pair's primary tests.
+
+    Seeds: ``seed_ids`` lists the seed id of each position on the seed axis, the
+    order of every per-seed list (``*_per_seed``, ``last_window_mean``,
+    ``time_to_success`` episodes, ...). The lists that name seeds,
+    ``failures.seeds``, ``primary.seeds``, ``never_learned.seeds`` and
+    ``collapsed.seeds``, hold seed ids (those of ``seed_ids``), not positions.
     """
     agents = list(agents)
     env = stats.check_finite("metrics.npz:env_return", metrics["env_return"])
     n_agents, n_seeds, n_eps = env.shape
+    seed_ids = [int(i) for i in metrics.get(metric_names.SEED_IDS, range(n_seeds))]
     sw = min(settings["smooth_window"], n_eps)
     lw = min(settings["last_window"], n_eps)
     aw = min(settings["auc_episodes"], n_eps)
@@ -257,6 +272,7 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
         "notes": list(notes),
         "agents": agents,
         "seeds": n_seeds,
+        "seed_ids": seed_ids,
         "episodes": n_eps,
         "windows": {
             "smooth": {"configured": settings["smooth_window"], "used": sw},
@@ -321,6 +337,9 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
         out["boschloo"] = {"p": None, "note": note}
         out["log_rank"] = {"statistic": None, "p": None, "note": note}
         out["power"] = {"note": note}
+
+    for section in (failures, primary, never, collapsed):  # positions -> seed ids, once every test has run
+        section["seeds"] = {a: [seed_ids[i] for i in positions] for a, positions in section["seeds"].items()}
 
     final = {}
     for i, a in enumerate(agents):

@@ -2,7 +2,8 @@
 
 ``pool([A, B], OUT)`` writes OUT/metrics.npz with the parts' seeds concatenated in
 the order given (arrays (agents, seeds_A + seeds_B, episodes), and the greedy evaluation's
-(agents, seeds_A + seeds_B, goals) when every part has it; compressed), OUT/config.yaml
+(agents, seeds_A + seeds_B, goals) when every part has it; ``seed_ids``, the parts' seed
+ids in that order; compressed), OUT/config.yaml
 (the parts' config with ``train.seeds`` summed, and ``pooled_from`` naming each part
 and its seed ids), OUT/command.txt, and then the report of OUT. A run with
 ``train.seed=s, seeds=n`` holds seed ids s..s+n-1 (see ``experiment``), so parts
@@ -18,10 +19,10 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from apfjax import config, io_utils
+from apfjax import config, io_utils, seeds
 from apfjax.host import provenance, rundir
 from apfjax.errors import UserError
-from apfjax.metric_names import AGENTS
+from apfjax.metric_names import AGENTS, SEED_IDS
 
 SEED_FIELDS = ("train.seed", "train.seeds")  # the fields pooled parts may differ in
 
@@ -45,11 +46,15 @@ def read_metrics(run_dir: str) -> dict:
     shape = metrics["env_return"].shape
     if len(shape) != 3 or shape[0] != len(metrics["agents"]):
         raise UserError(f"{path}: env_return has shape {shape}; allowed: (agents, seeds, episodes)")
+    if SEED_IDS in metrics and metrics[SEED_IDS].shape != shape[1:2]:
+        raise UserError(f"{path}: seed_ids has shape {metrics[SEED_IDS].shape}; allowed: ({shape[1]},), one id "
+                        "per seed")
     return metrics
 
 
-def _ids(cfg: config.Config) -> range:
-    return range(cfg.train.seed, cfg.train.seed + cfg.train.seeds)
+def _ids(cfg: config.Config, metrics: dict) -> list[int]:
+    """A part's seed ids: its metrics.npz's, or (a file written without them) its config's."""
+    return [int(i) for i in metrics[SEED_IDS]] if SEED_IDS in metrics else seeds.of_config(cfg)
 
 
 def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict]]:
@@ -74,12 +79,12 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
         if diff:
             raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)
                             + f" (allowed to differ: {', '.join(SEED_FIELDS)})")
+    ids = [_ids(c, m) for c, m in zip(cfgs, parts)]
     for i in range(len(cfgs)):
         for j in range(i):
-            a, b = _ids(cfgs[j]), _ids(cfgs[i])
-            if max(a.start, b.start) < min(a.stop, b.stop):
-                raise UserError(f"{run_dirs[i]} (seed ids {b.start}..{b.stop - 1}) overlaps {run_dirs[j]} "
-                                f"(seed ids {a.start}..{a.stop - 1}); allowed: disjoint seed ranges "
+            if set(ids[i]) & set(ids[j]):
+                raise UserError(f"{run_dirs[i]} (seed ids {seeds.shown(ids[i])}) overlaps {run_dirs[j]} "
+                                f"(seed ids {seeds.shown(ids[j])}); allowed: disjoint seed ranges "
                                 "(train.seed .. train.seed + train.seeds - 1)")
     return cfgs, parts
 
@@ -100,8 +105,9 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *
     cfgs, parts = check_parts(run_dirs)
     agents = [str(a) for a in parts[0][AGENTS]]
     # every array with a seed axis, e.g. a greedy evaluation's (agents, seeds, goals) too
-    shared = [k for k in parts[0] if k != AGENTS and all(k in m for m in parts[1:])]
+    shared = [k for k in parts[0] if k not in (AGENTS, SEED_IDS) and all(k in m for m in parts[1:])]
     pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in shared}
+    seed_ids = np.asarray([i for c, m in zip(cfgs, parts) for i in _ids(c, m)], np.int32)
     cfg = cfgs[0].replace(**{"train.seeds": sum(c.train.seeds for c in cfgs)})
     names = [os.path.abspath(d) for d in run_dirs] if recorded is None else list(recorded)
     raw = {"pooled_from": [{"dir": name, "train.seed": c.train.seed, "train.seeds": c.train.seeds}
@@ -112,9 +118,9 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *
     os.makedirs(out, exist_ok=True)
     if csv:  # metrics.csv, greedy.csv when the parts have a greedy evaluation (and a first npz)
         greedy = {k: pooled[k] for k in io_utils.GREEDY_NAMES} if set(io_utils.GREEDY_NAMES) <= set(pooled) else None
-        io_utils.write_metrics(out, agents, pooled, cfg.train.episodes, greedy=greedy)
+        io_utils.write_metrics(out, agents, pooled, cfg.train.episodes, greedy=greedy, seed_ids=seed_ids)
     with io_utils.atomic_path(os.path.join(out, "metrics.npz")) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **{AGENTS: np.asarray(agents)}, **pooled)
+        np.savez_compressed(fh, **{AGENTS: np.asarray(agents), SEED_IDS: seed_ids}, **pooled)
     io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
     provenance.record_command(out, list(sys.argv if argv is None else argv),
                               rerun="python run.py report " + " ".join(run_dirs) + " --out NEW_DIR")

@@ -15,7 +15,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from apfjax import config, io_utils
+from apfjax import config, io_utils, seeds
 from apfjax.host import checkpoint, provenance
 
 
@@ -43,7 +43,8 @@ def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, 
     checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
                     progress)
     arrays = {k: point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
-    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy)
+    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy,
+                           seed_ids=seeds.of_config(plan.cfg))
     provenance.write_run_info(plan.out, segments, per_point, done)
 
 
@@ -69,7 +70,8 @@ def write_points(layout, out_dirs, metrics: dict, done: int, greedy: list | None
     """Each point's metrics.npz and metrics.csv (and greedy.csv: ``greedy``, per point
     its greedy evaluation's arrays, or None)."""
     for p, (out, arrays) in enumerate(zip(out_dirs, point_arrays(layout, metrics))):
-        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p])
+        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p],
+                               seed_ids=seeds.of_config(layout.points[p]))
 
 
 def write_actors(layout, out_dirs, program, state, done: int) -> None:

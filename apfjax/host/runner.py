@@ -132,9 +132,9 @@ def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str |
     if bad.size == 0:
         return None
     e, r = bad[np.lexsort((bad[:, 1], bad[:, 0]))][0]
-    p, agent, seed = layout.index(int(r))
+    p, agent, _ = layout.index(int(r))
     where = f" (sweep point {p})" if len(layout.points) > 1 else ""
-    return f"NaN/inf in training: agent {agent}, seed {seed}, episode {episode0 + int(e)}{where}"
+    return f"NaN/inf in training: agent {agent}, seed {layout.seed_id(int(r))}, episode {episode0 + int(e)}{where}"
 
 
 class Loop(NamedTuple):

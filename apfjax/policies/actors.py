@@ -11,15 +11,19 @@ Layout of ``actors.npz`` (numpy only, ``allow_pickle=False``):
 
   meta                      JSON string: format, algorithm, greedy (false: the agent
                             has no greedy actor and the file holds no arrays),
-                            actor_hidden, obs_size, action_size, agents, seeds,
+                            actor_hidden, obs_size, action_size, agents, seeds (how
+                            many), seed_ids (their ids, ``apfjax.seeds``),
                             episodes_done, env (the run's ``EnvOptions``, every field)
-  <agent>/<seed>/<path>     float32 array of one actor parameter, ``path`` being its
+  <agent>/<seed id>/<path>  float32 array of one actor parameter, ``path`` being its
                             flax tree path, e.g. ``params/MLP_0/Affine_0/w``
 
 Each ``w`` is an (padded_rows(in), out) matrix [kernel; bias; zero rows] (see
-``networks.Affine``); the greedy action is tanh of the MLP's output. Format 1 files
-(no ``greedy`` key, ``env`` without the fields added since) read the same way when
-their last layer has ``action_size`` outputs; others are refused in one line.
+``networks.Affine``); the greedy action is tanh of the MLP's output. Files of formats
+1 and 2 name a seed by its position 0, 1, ... instead of its id and have no
+``seed_ids``: their ids are read from the run's config.yaml (``train.seed`` onwards;
+0 onwards without one). Format 1 files (no ``greedy`` key, ``env`` without the fields
+added since) read the same way when their last layer has ``action_size`` outputs;
+others are refused in one line. A file may hold some seeds only (``kept_seeds``).
 """
 
 from __future__ import annotations
@@ -32,12 +36,14 @@ from typing import NamedTuple
 import numpy as np
 
 FILE = "actors.npz"
-FORMAT = 2
-READS = (1, 2)  # the formats ``load`` reads
+FORMAT = 3
+READS = (1, 2, 3)  # the formats ``load`` reads
+BY_POSITION = (1, 2)  # formats whose keys name a seed by its position, not its id
 
 
 class RunActor(NamedTuple):
-    """One run's greedy actor: params as a nested dict of numpy arrays, and its sizes."""
+    """One run's greedy actor: params as a nested dict of numpy arrays, and its sizes;
+    ``seed`` is its seed id."""
 
     agent: str
     seed: int
@@ -78,6 +84,9 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, hidden, episodes_
 
     from apfjax.io_utils import atomic_path
 
+    from apfjax.seeds import of_config
+
+    ids = of_config(cfg)
     arrays = {}
     if actor_params is not None:
         flat = _flatten(jax.device_get(actor_params))
@@ -85,7 +94,7 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, hidden, episodes_
             for s in range(seeds):
                 run = a * seeds + s
                 for path, value in flat.items():
-                    arrays[f"{agent}/{s}/{path}"] = np.ascontiguousarray(value[run])
+                    arrays[f"{agent}/{ids[s]}/{path}"] = np.ascontiguousarray(value[run])
     meta = {
         "format": FORMAT,
         "algorithm": cfg.agent.algorithm,
@@ -95,6 +104,7 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, hidden, episodes_
         "action_size": int(action_size),
         "agents": list(agents),
         "seeds": int(seeds),
+        "seed_ids": ids,
         "episodes_done": int(episodes_done),
         "env": dataclasses.asdict(cfg.env),
     }
@@ -132,17 +142,74 @@ class PolicyFileError(ValueError):
 
 
 def read_meta(run_dir: str) -> dict:
+    """The actors file's meta, with ``seed_ids`` filled in for a file of format 1 or 2
+    (see the module doc)."""
     path = os.path.join(run_dir, FILE)
     if not os.path.exists(path):
         raise PolicyFileError(f"{path} not found: train into this directory first (the runner writes {FILE} "
                               "at the end of training)")
     with np.load(path, allow_pickle=False) as npz:
-        return json.loads(str(npz["meta"]))
+        meta = json.loads(str(npz["meta"]))
+    if "seed_ids" not in meta and isinstance(meta.get("seeds"), int):
+        first = _first_seed_id(run_dir)
+        meta["seed_ids"] = list(range(first, first + meta["seeds"]))
+    return meta
 
 
-def load(run_dir: str, agent: str | None = None, seed: int = 0) -> RunActor:
-    """One run's actor from ``run_dir/actors.npz``; ``agent`` defaults to the last
-    agent of the run (``apf_ddpg`` in the paper's experiment)."""
+def _key(meta: dict, seed_id: int) -> str:
+    """How the file names seed ``seed_id`` in its keys (its id; its position in formats 1, 2)."""
+    return str(meta["seed_ids"].index(seed_id) if meta["format"] in BY_POSITION else seed_id)
+
+
+def kept_ids(meta: dict, agent: str) -> list[int]:
+    """The seed ids of ``agent`` that the file holds: all of ``seed_ids``, or those its
+    ``kept_seeds`` names (a pruned file; positions in formats 1 and 2)."""
+    kept = meta.get("kept_seeds")
+    if not isinstance(kept, dict) or agent not in kept:
+        return list(meta["seed_ids"])
+    if meta["format"] in BY_POSITION:
+        return [meta["seed_ids"][k] for k in kept[agent]]
+    return [int(k) for k in kept[agent]]
+
+
+def prune(src: str, dest: str, keep: dict) -> dict:
+    """Write to ``dest`` the actors file ``src`` (format 3) with only the seed ids
+    ``keep[agent]`` of each agent, recorded as ``kept_seeds``. Returns the meta written."""
+    from apfjax.io_utils import atomic_path
+
+    with np.load(src, allow_pickle=False) as npz:
+        meta = json.loads(str(npz["meta"]))
+        if meta.get("format") != FORMAT:
+            raise PolicyFileError(f"{src} has format {meta.get('format')!r}; prune reads format {FORMAT}")
+        prefixes = tuple(f"{a}/{int(s)}/" for a, ids in keep.items() for s in ids)
+        arrays = {k: npz[k] for k in npz.files if k.startswith(prefixes)}
+    meta["kept_seeds"] = {a: sorted({int(s) for s in ids}) for a, ids in keep.items()}
+    with atomic_path(dest) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, meta=np.asarray(json.dumps(meta)), **arrays)
+    return meta
+
+
+def _first_seed_id(run_dir: str) -> int:
+    """``train.seed`` of the run's config.yaml (0 without a readable one)."""
+    import yaml
+
+    from apfjax.seeds import of_raw_config
+
+    try:
+        with open(os.path.join(run_dir, "config.yaml")) as fh:
+            ids = of_raw_config(yaml.safe_load(fh))
+    except (OSError, ValueError, yaml.YAMLError):
+        return 0
+    return ids[0] if ids else 0
+
+
+def load(run_dir: str, agent: str | None = None, seed: int | None = None) -> RunActor:
+    """One run's actor from ``run_dir/actors.npz``: agent ``agent`` (default: the last
+    agent of the run, ``apf_ddpg`` in the paper's experiment), seed id ``seed``
+    (default: the run's first)."""
+    from apfjax.errors import UserError
+    from apfjax.seeds import index
+
     meta = read_meta(run_dir)
     if meta.get("format") not in READS:
         raise PolicyFileError(f"{FILE} in {run_dir} has format {meta.get('format')!r}; allowed: {list(READS)}")
@@ -152,11 +219,18 @@ def load(run_dir: str, agent: str | None = None, seed: int = 0) -> RunActor:
     agent = meta["agents"][-1] if agent is None else agent
     if agent not in meta["agents"]:
         raise PolicyFileError(f"--agent {agent!r} is not in {FILE}; allowed: {meta['agents']}")
-    if not 0 <= seed < meta["seeds"]:
-        raise PolicyFileError(f"--seed {seed} is out of range; allowed: 0..{meta['seeds'] - 1}")
-    prefix = f"{agent}/{seed}/"
+    ids = kept_ids(meta, agent)
+    seed = ids[0] if seed is None else int(seed)
+    try:
+        index(ids, seed)
+    except UserError as err:
+        kept = " (the seeds this file keeps)" if ids != meta["seed_ids"] else ""
+        raise PolicyFileError(f"{err}{kept}") from None
+    prefix = f"{agent}/{_key(meta, seed)}/"
     with np.load(os.path.join(run_dir, FILE), allow_pickle=False) as npz:
         flat = {k[len(prefix):]: np.asarray(npz[k]) for k in npz.files if k.startswith(prefix)}
+    if not flat:
+        raise PolicyFileError(f"{FILE} in {run_dir} holds no actor of {agent!r} seed {seed}")
     params = _unflatten(flat)
     outputs = layers(params)[-1].shape[1]
     if outputs != meta["action_size"]:  # a format 1 file of an actor that is not in the greedy form

@@ -1,6 +1,6 @@
 """Export one run's greedy policy for a robot: plain weights, a numpy-only module, a README.
 
-``export(run_dir, out_dir, agent, seed)`` writes into ``out_dir``:
+``export(run_dir, out_dir, agent, seed)`` (``seed``: a seed id) writes into ``out_dir``:
 
   actor.npz         kernel ``w{i}`` (in, out) and bias ``b{i}`` (out,) of layer i,
                     float32; ReLU between layers, tanh after the last
@@ -254,9 +254,10 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     """)
 
 
-def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) -> dict:
-    """Write actor.npz, baxter_policy.py and README.md for one run into ``out_dir``.
-    Returns {"weights", "module", "readme"} paths."""
+def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int | None = None) -> dict:
+    """Write actor.npz, baxter_policy.py and README.md for one run (``agent``, seed id
+    ``seed``; defaults as ``actors.load``) into ``out_dir``. Returns {"weights",
+    "module", "readme"} paths."""
     from envs.baxter_reach import FIXED_GOAL, load_model
 
     actor = policy.load(run_dir, agent, seed)
@@ -273,6 +274,6 @@ def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) 
     write_text(module, module_source(arm_chain(model), options, model.jnt_range[:, 0], model.jnt_range[:, 1],
                                      FIXED_GOAL))
     note = os.path.join(out_dir, "README.md")
-    write_text(note, readme(meta, actor.agent, seed, run_dir))
-    write_json(os.path.join(out_dir, "policy.json"), {"agent": actor.agent, "seed": seed, **meta})
+    write_text(note, readme(meta, actor.agent, actor.seed, run_dir))
+    write_json(os.path.join(out_dir, "policy.json"), {"agent": actor.agent, "seed": actor.seed, **meta})
     return {"weights": weights, "module": module, "readme": note}

@@ -150,16 +150,23 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
     return gif
 
 
-def render_run(run_dir: str, agent: str | None = None, seed: int = 0, episodes: int = 1, out: str | None = None,
-               width: int = WIDTH, height: int = HEIGHT, max_frames: int | None = None) -> tuple[str, dict]:
-    """Greedy episodes of one run of ``run_dir`` as a clip; returns (path, episodes)."""
+def default_path(run_dir: str, agent: str, seed_id: int) -> str:
+    """Where ``render`` writes without ``--out``: RUN_DIR/render_AGENT_seedID.mp4."""
+    return os.path.join(run_dir, f"render_{agent}_seed{seed_id}.mp4")
+
+
+def render_run(run_dir: str, agent: str | None = None, seed: int | None = None, episodes: int = 1,
+               out: str | None = None, width: int = WIDTH, height: int = HEIGHT,
+               max_frames: int | None = None) -> tuple[str, dict]:
+    """Greedy episodes of one run of ``run_dir`` (``agent``, seed id ``seed``; defaults
+    as ``actors.load``) as a clip; returns (path, episodes)."""
     from apfjax.policies import actors as policy, rollout
 
     actor = policy.load(run_dir, agent, seed)
     cfg = rollout.run_config(run_dir)
     eps = rollout.greedy_episodes(cfg, actor, episodes)
-    out = out or os.path.join(run_dir, f"render_{actor.agent}_seed{seed}.mp4")
-    clip = frames(cfg, eps, width, height, max_frames, title=f"{actor.agent} seed {seed}  ")
+    out = out or default_path(run_dir, actor.agent, actor.seed)
+    clip = frames(cfg, eps, width, height, max_frames, title=f"{actor.agent} seed {actor.seed}  ")
     return write_clip(clip, out), eps
 
 
@@ -167,18 +174,20 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
     """One greedy episode of the best and the worst seed of each agent (by the mean
     env return over the last ``report.last_window`` episodes) as clips beside the
     report's figures; appends a "Clips" section to report.md if it exists."""
-    from apfjax import io_utils
+    from apfjax import io_utils, seeds
     from apfjax.policies import actors as policy, rollout
 
     cfg = rollout.run_config(run_dir)
     meta = policy.read_meta(run_dir)
-    returns = io_utils.load_metrics(run_dir)["env_return"]  # (agents, seeds, episodes)
+    metrics = io_utils.load_metrics(run_dir)
+    returns = metrics["env_return"]  # (agents, seeds, episodes)
+    ids = seeds.of_metrics(metrics, seeds.of_config(cfg), returns.shape[1])
     window = min(last_window or cfg.report.last_window, returns.shape[-1])
     score = returns[..., -window:].mean(-1)
     picks = []
     for a, agent in enumerate(meta["agents"]):
         best, worst = int(np.argmax(score[a])), int(np.argmin(score[a]))
-        picks += [(agent, "best", best, score[a, best]), (agent, "worst", worst, score[a, worst])]
+        picks += [(agent, "best", ids[best], score[a, best]), (agent, "worst", ids[worst], score[a, worst])]
     # one actor per call: the same compiled rollout as ``render`` (and any seed count)
     episodes = [rollout.greedy_episodes(cfg, policy.load(run_dir, agent, seed), 1) for agent, _, seed, _ in picks]
     paths = []

@@ -33,11 +33,16 @@ class Layout(NamedTuple):
         return len(self.points) * len(self.agents) * self.seeds
 
     def index(self, run: int) -> tuple[int, str, int]:
-        """Run index -> (point, agent name, seed)."""
+        """Run index -> (point, agent name, seed index)."""
         per_point = len(self.agents) * self.seeds
         p, rest = divmod(run, per_point)
         a, s = divmod(rest, self.seeds)
         return p, self.agents[a], s
+
+    def seed_id(self, run: int) -> int:
+        """The seed id of run ``run``: its point's train.seed + its seed index."""
+        p, _, s = self.index(run)
+        return self.points[p].train.seed + s
 
     def split(self, array: np.ndarray) -> list[np.ndarray]:
         """(R, ...) -> one (A, S, ...) array per point."""
