@@ -11,7 +11,9 @@
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
 --resume and no --config, it continues the run in --out with its own config.yaml.
-A refused command (exit status 2, one line naming what is wrong) writes nothing.
+A refused command (exit status 2, one line naming what is wrong) writes nothing. Training
+that goes NaN/inf stops with one line and exit status 3; the run directory keeps its
+config, command.txt and the metrics of the episodes before (it can't be resumed).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import time
 from typing import Callable, NamedTuple
 
 from apfjax import settings  # importing apfjax applies the XLA flags and the compile cache
-from apfjax.errors import Interrupted, UserError
+from apfjax.errors import Interrupted, TrainingDiverged, UserError
 
 HERE = settings.ROOT
 SMOKE = os.path.join("configs", "smoke.yaml")
@@ -405,6 +407,9 @@ def main(argv=None) -> int:
     except UserError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except TrainingDiverged as err:  # the run directory keeps what came before (see runner)
+        print(f"error: {err}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:  # outside training (which handles Ctrl-C itself): nothing was written
         print("[apfjax] interrupted before training started; nothing was written", file=sys.stderr)
         return 130

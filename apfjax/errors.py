@@ -1,7 +1,9 @@
-"""The one exception type for mistakes in a command's input.
+"""The exceptions a command ends with on purpose.
 
-The command line prints a ``UserError`` as its one-line message and exits with
-status 2; any other exception is a bug and keeps its traceback.
+The command line prints a ``UserError`` (a mistake in the command's input) as its
+one-line message and exits with status 2, ``TrainingDiverged`` in one line with
+status 3, and stops on ``Interrupted`` with status 130; any other exception is a bug
+and keeps its traceback.
 """
 
 
@@ -16,3 +18,13 @@ class Interrupted(Exception):
     def __init__(self, episodes_saved: int | None):
         super().__init__(episodes_saved)
         self.episodes_saved = episodes_saved
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss or return became NaN/inf: training stopped. The message is one line naming
+    the agent, seed id and episode, and what the run directory keeps; ``out``: that
+    directory. The command line prints it and exits with status 3."""
+
+    def __init__(self, message: str, out: str | None = None):
+        super().__init__(message)
+        self.out = out

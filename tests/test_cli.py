@@ -302,6 +302,57 @@ def test_resume_of_a_finished_run_changes_only_report_fields_and_notes_devices(b
     assert yaml.safe_load((out / "config.yaml").read_text())["report"]["last_window"] == 3
 
 
+# ------------------------------------------------------------------------ NaN
+@pytest.fixture(scope="module")
+def diverged(root):
+    """Learning rates of 1e30: a run, its resume, and a sweep's point 'hot' (of two,
+    run alone with --points) and the sweep's resume, in one process."""
+    sweep = root / "hot.yaml"
+    sweep.write_text(f"base: {SMOKE}\npoints:\n  - {{name: calm}}\n"
+                     "  - {name: hot, agent.critic_lr: 1.0e+30, agent.actor_lr: 1.0e+30}\n")
+    small = ["--set", "train.seeds=1", "--set", "train.chunk_episodes=2", "--set", "train.episodes=4", "--quiet"]
+    run, swept = root / "nan", root / "nan_sweep"
+    procs = cli_steps(root / "nan_output",
+                      ["--config", SMOKE, *TINY, "--set", "train.episodes=4", "--set", "agent.critic_lr=1e30",
+                       "--set", "agent.actor_lr=1e30", "--out", run, "--quiet"],
+                      ["--out", run, "--resume", "--quiet"],
+                      ["sweep", sweep, *small, "--points", "hot", "--out", swept],
+                      ["sweep", sweep, *small, "--points", "hot", "--out", swept, "--resume"])
+    return run, swept, procs
+
+
+def _one_line(proc, status: int) -> str:
+    err = proc.stderr.strip()
+    assert proc.returncode == status, (proc.returncode, err[-2000:])
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    return err
+
+
+def test_a_nan_stop_is_one_line_with_status_3_and_keeps_the_run_directory(diverged):
+    run, _, (train, resume, _, _) = diverged
+    err = _one_line(train, 3)
+    assert err.startswith("error: NaN/inf in training: agent ddpg, seed 0, episode 0;") and str(run) in err, err
+    assert sorted(os.listdir(run)) == ["command.txt", "config.yaml", "metrics.csv", "metrics.npz", "run_info.json"]
+    assert metrics(run)["env_return"].shape == (2, 1, 0)  # it diverged in the first episode
+    assert run_info(run)["diverged"] == {"agent": "ddpg", "seed": 0, "episode": 0}
+    assert "command: " in (run / "command.txt").read_text()
+    assert yaml.safe_load((run / "config.yaml").read_text())["agent"]["critic_lr"] == 1e30
+    before = tree(run)
+    assert "stopped on NaN/inf in training (agent ddpg, seed 0, episode 0)" in _one_line(resume, 2)
+    assert tree(run) == before
+
+
+def test_a_nan_in_a_sweep_stops_it_naming_the_point(diverged):
+    _, swept, (_, _, sweep, resume) = diverged
+    err = _one_line(sweep, 3)
+    assert err.startswith("error: sweep point 1 (hot): NaN/inf in training: agent ddpg, seed 0, episode 0;"), err
+    assert run_info(swept / "hot")["diverged"]["episode"] == 0 and not (swept / "calm").exists()
+    before = tree(swept)
+    err = _one_line(resume, 2)
+    assert "sweep point 1 (hot)" in err and "stopped on NaN/inf" in err, err
+    assert tree(swept) == before
+
+
 # ------------------------------------------------------------------------ refusals
 def _refusal_cases(root, base_dir):
     """name -> (argv, expected substrings, directories that must not change)."""

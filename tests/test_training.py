@@ -8,6 +8,7 @@ reuse it through the persistent compile cache set up in conftest.py)."""
 from __future__ import annotations
 
 import glob
+import json
 import os
 import re
 import signal
@@ -203,6 +204,47 @@ def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
     bad = smoke_cfg.replace(**{"agent.critic_lr": 1e38, "agent.actor_lr": 1e38})
     with pytest.raises(runner.TrainingDiverged, match=r"agent (ddpg|apf_ddpg), seed \d+, episode \d+"):
         runner.train(bad, str(tmp_path / "nan"), progress=False)
+
+
+def test_a_nan_mid_chunk_keeps_the_episodes_before_it_and_refuses_a_resume(smoke_cfg, tmp_path, monkeypatch):
+    """The second chunk's flags say run 1 (DDPG, seed id 6 of ids 5, 6) went NaN in its
+    4th episode, episode 13: the directory keeps checkpoint 10, config.yaml,
+    command.txt and the metrics of episodes 0..12, exactly as the chunks returned
+    them; run_info.json names the place; a resume or a new run there is refused."""
+    cfg = smoke_cfg.replace(**{"train.seed": 5})
+    real, seen = runner.parallel.fetch_metrics, []
+
+    def fetch(m):
+        got = real(m)
+        if seen:
+            finite = np.array(got.finite)
+            finite[3, 1] = False
+            got = got._replace(finite=finite)
+        seen.append(got)
+        return got
+
+    monkeypatch.setattr(runner.parallel, "fetch_metrics", fetch)
+    out = str(tmp_path / "nan")
+    with pytest.raises(runner.TrainingDiverged) as stop:
+        runner.train(cfg, out, progress=False)
+    assert str(stop.value).startswith(f"NaN/inf in training: agent ddpg, seed 6, episode 13; {out} keeps "
+                                      "config.yaml, command.txt and the metrics of episodes 0..12")
+    assert "\n" not in str(stop.value) and stop.value.out == out
+    saved = io_utils.load_metrics(out)
+    for k in KEYS:
+        chunks = np.concatenate([np.asarray(getattr(c, k)) for c in seen]).T  # (runs, episodes)
+        np.testing.assert_array_equal(saved[k].reshape(4, -1), chunks[:, :13].astype(saved[k].dtype), err_msg=k)
+    assert saved["seed_ids"].tolist() == [5, 6]
+    with open(os.path.join(out, "run_info.json")) as fh:
+        assert json.load(fh)["diverged"] == {"agent": "ddpg", "seed": 6, "episode": 13}
+    assert sorted(os.listdir(out)) == ["checkpoints", "command.txt", "config.yaml", "metrics.csv", "metrics.npz",
+                                       "run_info.json"]
+    assert os.listdir(os.path.join(out, "checkpoints")) == ["10"]
+    with pytest.raises(UserError, match=r"^--resume: .* stopped on NaN/inf in training \(agent ddpg, seed 6, "
+                                        r"episode 13\).*would diverge again"):
+        runner.train(cfg, out, progress=False, resume=True)
+    with pytest.raises(UserError, match=r"stopped on NaN/inf.*choose another --out"):
+        runner.train(cfg, out, progress=False)
 
 
 # ----------------------------------------------------------------------------- every registered agent

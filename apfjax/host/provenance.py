@@ -164,10 +164,15 @@ def read_notes(out_dir: str) -> list:
     return notes if isinstance(notes, list) else []
 
 
-def write_run_info(out_dir: str, segments: list[dict], runs: int, episodes_done: int) -> None:
-    """Write ``run_info.json``; the ``notes`` already there are kept."""
+def write_run_info(out_dir: str, segments: list[dict], runs: int, episodes_done: int,
+                   diverged: dict | None = None) -> None:
+    """Write ``run_info.json``; the ``notes`` already there are kept. ``diverged``
+    (agent, seed id, episode): where training stopped on NaN/inf, which makes the
+    directory one that can't be resumed (``rundir.check_resume``)."""
     info = run_info(segments, runs, episodes_done)
     notes = read_notes(out_dir)
     if notes:
         info["notes"] = notes
+    if diverged is not None:
+        info["diverged"] = dict(diverged)
     write_json(os.path.join(out_dir, "run_info.json"), info)

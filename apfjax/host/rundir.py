@@ -48,10 +48,30 @@ def describe(out: str) -> str:
     return f"{out} holds a run ({'config.yaml, ' if has_cfg else ''}{ck})"
 
 
+def diverged(out: str) -> dict | None:
+    """run_info.json's ``diverged`` record (agent, seed, episode) of a run that stopped
+    on NaN/inf, or None."""
+    try:
+        with open(os.path.join(out, "run_info.json")) as fh:
+            record = json.load(fh).get("diverged")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _diverged_text(out: str, record: dict) -> str:
+    return (f"{out} holds a run that stopped on NaN/inf in training (agent {record.get('agent')}, seed "
+            f"{record.get('seed')}, episode {record.get('episode')}): continued with its config, it would diverge "
+            "again")
+
+
 def check_new(out: str) -> None:
     """A new run goes into a missing or empty directory."""
     check_writable(out)
     if os.path.isdir(out) and os.listdir(out):
+        record = diverged(out)
+        if record is not None:
+            raise UserError(f"{_diverged_text(out, record)}; choose another --out for a new run")
         raise UserError(f"{describe(out)}; pass --resume to continue it, or choose another --out")
 
 
@@ -63,6 +83,10 @@ def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]
         raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
     if not os.path.exists(os.path.join(out, "config.yaml")):
         raise UserError(f"--resume: {out} holds no run (no config.yaml); allowed: a run directory with checkpoints")
+    record = diverged(out)
+    if record is not None:
+        raise UserError(f"--resume: {_diverged_text(out, record)}; allowed: a run that did not diverge (start a new "
+                        "one with another config in another --out)")
     old = read_run_config(out)
     conflicts = config.resume_conflicts(old, cfg)
     if conflicts:

@@ -23,13 +23,31 @@ def first_write(plan, argv) -> Any:
     """This command's first writes to a directory (``plan``: a ``runner.Plan``):
     config.yaml, command.txt, and the checkpoints newer than the restored one
     (unreadable) out of the way. Returns the directory's checkpoint manager."""
+    _command_files(plan, argv)
+    return checkpoint.manager(os.path.join(plan.out, "checkpoints"))
+
+
+def _command_files(plan, argv) -> None:
     os.makedirs(plan.out, exist_ok=True)
     io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
     provenance.record_command(plan.out, argv)
     ckpt_dir = os.path.join(plan.out, "checkpoints")
     for step in plan.stale:
         shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
-    return checkpoint.manager(ckpt_dir)
+
+
+def save_diverged(plan, mngr, argv, i: int, layout, metrics: dict, segments: list, record: dict) -> None:
+    """Point ``i`` went NaN/inf at episode ``record["episode"]``: its directory keeps
+    config.yaml and command.txt (written now if this command has not written them,
+    ``mngr`` None), metrics.npz and metrics.csv of the episodes before that one, and
+    run_info.json with ``diverged`` = ``record`` (agent, seed id, episode). Its
+    checkpoints stay as they are."""
+    if mngr is None:
+        _command_files(plan, argv)
+    keep = record["episode"]
+    arrays = {k: v[..., :keep] for k, v in point_arrays(layout, metrics)[i].items() if k in io_utils.METRIC_NAMES}
+    io_utils.write_metrics(plan.out, layout.agents, arrays, keep, seed_ids=seeds.of_config(plan.cfg))
+    provenance.write_run_info(plan.out, segments, plan.n_runs, keep, diverged=record)
 
 
 def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, done: int, segment: dict,

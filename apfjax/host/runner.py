@@ -6,7 +6,8 @@ A run directory holds one config's runs (agents × seeds): ``config.yaml``,
 reads its newest readable checkpoint, writing nothing; ``run_plans`` then trains one
 or more prepared directories whose configs differ only in vmappable fields as a
 single batch of runs (points × agents × seeds). After every chunk it checks for NaN
-and writes, per directory, a checkpoint, the metrics and the run info; the first of
+(a point that has one keeps the metrics of the episodes before it and stops the batch:
+``TrainingDiverged``) and writes, per directory, a checkpoint, the metrics and the run info; the first of
 these writes is also the first write of the command, so a command stopped before it
 leaves the disk as it was. Once the runs reach ``train.episodes`` (a fresh run, or a
 resume that trains more chunks), one jitted call rolls out their final policies
@@ -36,13 +37,9 @@ from apfjax.host.rundir_write import finish_without_training  # noqa: E402,F401 
 from apfjax.core import compaction  # noqa: E402
 from apfjax import config  # noqa: E402
 from apfjax.training import parallel  # noqa: E402
-from apfjax.errors import Interrupted  # noqa: E402
+from apfjax.errors import Interrupted, TrainingDiverged  # noqa: E402,F401 (TrainingDiverged: this module's API)
 from apfjax.training.experiment import Layout, make_layout, run_inputs  # noqa: E402
 from apfjax.training.train import EpisodeMetrics, Train, make_train  # noqa: E402
-
-
-class TrainingDiverged(RuntimeError):
-    """A loss or return became NaN/inf."""
 
 
 _PROGRAMS: dict = {}
@@ -127,14 +124,21 @@ def _state_like(cfg: config.Config, n_runs: int):
 
 
 # ------------------------------------------------------------------------ training
-def _first_nonfinite(finite: np.ndarray, layout: Layout, episode0: int) -> str | None:
-    bad = np.argwhere(~finite)
-    if bad.size == 0:
-        return None
-    e, r = bad[np.lexsort((bad[:, 1], bad[:, 0]))][0]
-    p, agent, _ = layout.index(int(r))
-    where = f" (sweep point {p})" if len(layout.points) > 1 else ""
-    return f"NaN/inf in training: agent {agent}, seed {layout.seed_id(int(r))}, episode {episode0 + int(e)}{where}"
+def _first_nonfinite(finite: np.ndarray, layout: Layout) -> list:
+    """Per point of ``layout``, the first (episode of the chunk, run) whose flag in
+    ``finite`` (episodes, runs; padded runs after ``layout.n_runs``) is False, earliest
+    episode first, then lowest run; None for a point whose runs are all finite."""
+    finite = np.asarray(finite, bool)[:, :layout.n_runs]
+    per = len(layout.agents) * layout.seeds
+    out = []
+    for p in range(len(layout.points)):
+        bad = np.argwhere(~finite[:, p * per:(p + 1) * per])
+        if bad.size == 0:
+            out.append(None)
+            continue
+        e, r = bad[np.lexsort((bad[:, 1], bad[:, 0]))][0]
+        out.append((int(e), p * per + int(r)))
+    return out
 
 
 class Loop(NamedTuple):
@@ -230,9 +234,10 @@ def _train_loop(loop: Loop):
             m = parallel.fetch_metrics(m)._asdict()
             if chunks_run == 0:
                 first_chunk_s = time.time() - t_start
-            message = _first_nonfinite(np.asarray(m["finite"]).astype(bool), layout, done)
-            if message is not None:
-                raise TrainingDiverged(message)
+            diverged = _first_nonfinite(m["finite"], layout)
+            if any(diverged):
+                guard.saving = True  # Ctrl-C waits for what the stop writes
+                raise _stop_diverged(loop, diverged, m, done, segment, managers)
             for k, v in m.items():
                 metrics[k][:, done:done + n] = np.asarray(v, np.float32).T
             done += n
@@ -265,6 +270,33 @@ def _train_loop(loop: Loop):
     rundir_write.write_actors(layout, out_dirs, _program(cfg0), state, done)
     return [{**rundir_write.point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})}
             for p in range(len(plans))]
+
+
+def _stop_diverged(loop: Loop, diverged: list, m: dict, done: int, segment: dict, managers: list) -> TrainingDiverged:
+    """A chunk went NaN/inf (``diverged``: ``_first_nonfinite``'s list): each point with
+    such a run keeps, in its directory, the metrics of the episodes before its first bad
+    one, config.yaml and command.txt, and ``diverged`` in run_info.json (a resume is
+    refused: the same config diverges again). The other points stay as their last
+    checkpoint left them. Returns the exception to raise, naming the batch's first bad run."""
+    layout, metrics = loop.layout, loop.metrics
+    for k, v in m.items():  # the chunk's episodes before a point's first bad one are finished ones
+        metrics[k][:, done:done + len(v)] = np.asarray(v, np.float32).T
+    said = None
+    for i, (plan, first) in enumerate(zip(loop.plans, diverged)):
+        if first is None:
+            continue
+        episode, run = first
+        record = {"agent": layout.index(run)[1], "seed": layout.seed_id(run), "episode": done + episode}
+        rundir_write.save_diverged(plan, managers[i] if managers else None, loop.argv, i, layout, metrics,
+                                   plan.segments + [dict(segment)], record)
+        if said is None or episode < said[1]["episode"] - done:
+            said = (plan.out, record)
+    out, record = said
+    keep = record["episode"]
+    what = f"the metrics of episodes 0..{keep - 1}" if keep else "no episode's metrics (the first one diverged)"
+    return TrainingDiverged(f"NaN/inf in training: agent {record['agent']}, seed {record['seed']}, episode {keep}; "
+                            f"{out} keeps config.yaml, command.txt and {what}; a resume would diverge again: "
+                            "change the config (e.g. lower learning rates) and start a new run", out)
 
 
 def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, first_chunk_s, compile_s) -> dict:

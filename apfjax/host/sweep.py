@@ -57,7 +57,7 @@ from apfjax import io_utils
 from apfjax.host import comparison, provenance, rundir
 from apfjax import config
 from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
-from apfjax.errors import UserError
+from apfjax.errors import TrainingDiverged, UserError
 
 SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description")
 POINT_KEYS = ("name", "config", "parts")  # a point entry's own keys; the others are dotted overrides
@@ -446,7 +446,11 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
                 for plan in same_start:
                     runner.finish_without_training(plan, argv)
                 continue
-            runner.run_plans(same_start, argv=argv, progress=progress, n_devices=n_devices)
+            try:
+                runner.run_plans(same_start, argv=argv, progress=progress, n_devices=n_devices)
+            except TrainingDiverged as err:  # the sweep stops here, naming the point
+                unit = next(u for u in batch if u.dir == err.out)
+                raise TrainingDiverged(f"{_label(all_points, unit)}: {err}", err.out) from None
     trained = {u.point for u in todo}
     rows, _ = _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
     return rows
