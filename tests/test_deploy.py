@@ -114,6 +114,46 @@ def test_exported_module_is_numpy_only_and_the_readme_shows_the_loop(exported):
     assert res.stdout.split("\n")[:2] == ["(3,)", "[]"], res.stdout
 
 
+def _control_step(readme: str, folder: str, q7) -> dict:
+    """Run the README's control-loop snippet as written, from ``folder`` (where
+    baxter_policy.py is), with stub robot I/O: ``read_joint_angles`` returns ``q7``,
+    ``send_joint_positions`` records the targets. Returns the snippet's variables."""
+    import re
+
+    blocks = re.findall(r"```python\n(.*?)```", readme, re.S)
+    assert len(blocks) == 1, blocks
+    sent = []
+    namespace = {"read_joint_angles": lambda: list(q7), "send_joint_positions": sent.append}
+    sys.path.insert(0, folder)
+    try:
+        sys.modules.pop("baxter_policy", None)
+        exec(compile(blocks[0], "README.md", "exec"), namespace)
+    finally:
+        sys.path.remove(folder)
+        sys.modules.pop("baxter_policy", None)
+    namespace["sent"] = sent
+    return namespace
+
+
+def test_the_readmes_control_step_runs_as_written(run_dir, exported, tmp_path):
+    """The exported README's snippet, executed: it sends the module's joint targets for
+    the policy's action at the goal it names, for a fixed-goal run (the scene's goal)
+    and, with the README a box-goal run gets, for a goal of the user's."""
+    out, bp = exported
+    q7 = np.array([0.1, -0.2, 0.0, 0.3, 0.0, 0.0, 0.0])
+    ns = _control_step(open(os.path.join(out, "README.md")).read(), out, q7)
+    np.testing.assert_array_equal(ns["goal"], bp.FIXED_GOAL)
+    want = bp.joint_targets(q7, bp.act(bp.observation(q7, bp.FIXED_GOAL)))
+    assert len(ns["sent"]) == 1
+    np.testing.assert_array_equal(ns["sent"][0], want)
+    assert ns["done"] == (np.linalg.norm(bp.tip_position(want) - bp.FIXED_GOAL) < 0.1)
+    meta = policy.read_meta(run_dir)
+    box = export.readme(dict(meta, env=dict(meta["env"], goal="box")), "apf_ddpg", 4, run_dir)
+    ns = _control_step(box, out, q7)
+    assert ns["goal"].shape == (3,) and not np.array_equal(ns["goal"], bp.FIXED_GOAL)
+    np.testing.assert_array_equal(ns["sent"][0], bp.joint_targets(q7, bp.act(bp.observation(q7, ns["goal"]))))
+
+
 def test_files_a_user_reads_name_the_seed_by_its_id(run_dir, exported):
     """Seed ids 3 and 4 (train.seed=3): metrics.csv, greedy.csv, the export's README and
     policy.json say 4 for the exported seed, not its position 1."""

@@ -212,7 +212,7 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     from envs.baxter_reach import load_model
 
     env = policy.env_options(meta)
-    goal_line = ("goal = FIXED_GOAL  # the scene's goal; this policy was trained on it"
+    goal_line = ("goal = bp.FIXED_GOAL  # the scene's goal; this policy was trained on it"
                  if env.goal == "fixed" else "goal = np.array([0.4, -0.6, 0.6])  # your goal, origin frame, m")
     scale, scale_code = _scale_text(env.action_scale, "π"), _scale_text(env.action_scale)
     if env.step_mode == "kinematic":
