@@ -376,11 +376,14 @@ def _clips(run_dir: str) -> None:
     try:
         from apfjax.policies import render
 
-        paths = render.report_clips(run_dir)
+        record = render.report_clips(run_dir)
     except Exception as err:  # no GL backend, no actors file: the report itself stands
         print(f"clips skipped: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
         return
-    print("clips: " + ", ".join(paths))
+    from apfjax.analysis import clips
+
+    clips.add_to_report(run_dir, record)
+    print("clips: " + ", ".join(os.path.join(run_dir, c["file"]) for c in record["clips"]))
 
 
 # ---------------------------------------------------------------------------- main

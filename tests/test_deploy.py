@@ -303,9 +303,14 @@ def test_wheel_build_puts_the_configs_inside_the_package(tmp_path):
 
 
 def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsys):
+    """report --clips: a clip of the best and the worst seed (by id) of each agent; a
+    later rewrite of report.md (a resume of the finished run, report, report --clips
+    again) keeps one Clips section listing the clips on disk."""
     import shutil
 
     from apfjax import cli, io_utils
+    from apfjax.analysis import clips
+    from apfjax.analysis.report import write_report
 
     why = _gl_available()
     if why:
@@ -314,21 +319,29 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
 
     work = tmp_path / "run"
     shutil.copytree(run_dir, work, ignore=shutil.ignore_patterns("checkpoints"))
-    from apfjax.analysis.report import write_report
-
     write_report(str(work))
-    paths = render.report_clips(str(work), 32, 24)
+    record = render.report_clips(str(work), 32, 24)
+    clips.add_to_report(str(work), record)
+    paths = [work / c["file"] for c in record["clips"]]
     returns = io_utils.load_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
     assert len(paths) == 4 and all(os.path.getsize(p) > 0 for p in paths)
     md = (work / "report.md").read_text()
     for a, agent in enumerate(["ddpg", "apf_ddpg"]):
         assert f"{agent} best seed {3 + int(np.argmax(returns[a]))} " in md  # seed ids 3, 4
         assert f"{agent} worst seed {3 + int(np.argmin(returns[a]))} " in md
+    assert "of the policies after 10 training episodes" in md
+    write_report(str(work))  # what a resume of the finished run, or `report`, does
+    assert (work / "report.md").read_text() == md
+    os.remove(paths[0])
+    write_report(str(work))
+    again = (work / "report.md").read_text()
+    assert again.count("## Clips") == 1 and paths[0].name not in again and f"]({paths[1].name})" in again
     # without an actors file the report still comes out, with one line about the clips
     os.remove(work / "actors.npz")
     assert cli.main(["report", str(work), "--clips"]) == 0
     out = capsys.readouterr().out
     assert [line for line in out.splitlines() if line.startswith("clips skipped: ")], out
+    assert (work / "report.md").read_text() == again
 
 
 def test_an_actors_file_of_format_1_reads_or_is_refused_in_one_line(run_dir, tmp_path):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from . import plots
+from . import clips, plots
 from .greedy import greedy_lines
 
 __all__ = ["PAPER", "fmt", "summary_lines", "render_markdown"]
@@ -375,8 +375,9 @@ def _power_section(st: Mapping) -> list[str]:
     return md + [""]
 
 
-def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str:
-    """report.md text from compute_stats() output; figures are paths relative to it."""
+def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str], clips_record: Mapping | None = None) -> str:
+    """report.md text from compute_stats() output; figures are paths relative to it;
+    ``clips_record`` (``clips.read``): the Clips section's, last, if given."""
     comps = st["comparisons"]
     md = _notes_banner(st) + [_title(st), "", "## Configuration", ""]
     md += _config_lines(config, st) + [""]
@@ -397,4 +398,4 @@ def render_markdown(st: Mapping, config: Mapping, figures: Sequence[str]) -> str
     md += ["## Figures", ""]
     for rel in rest:
         md += [f"![{Path(rel).stem}]({rel})", ""]
-    return "\n".join(md).rstrip() + "\n"
+    return clips.with_section("\n".join(md).rstrip() + "\n", clips_record)

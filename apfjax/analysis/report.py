@@ -4,7 +4,8 @@ Input (OUT/): metrics.npz (``agents`` and arrays shaped (agents, seeds, episodes
 see apfjax.metric_names), config.yaml (the resolved config; only its ``report``
 section is read, and a missing section or file means ReportConfig's defaults) and
 run_info.json, whose optional ``notes`` (a list of strings, caveats about the run)
-head report.md and are copied into stats.json.
+head report.md and are copied into stats.json, and clips.json (``report --clips``),
+whose clips still on disk end report.md (``clips``).
 
 Each agent ``X`` is compared with its APF variant ``apf_X`` when the run has both;
 an agent without a partner gets its own statistics only.
@@ -27,7 +28,7 @@ import yaml
 from apfjax import config as config_lib, metric_names, seeds
 from apfjax.io_utils import write_text
 
-from . import endpoints, greedy, plots, stats
+from . import clips, endpoints, greedy, plots, stats
 from .markdown import PAPER, render_markdown, summary_lines
 
 __all__ = [
@@ -418,7 +419,8 @@ def write_report(out_dir, report_dir=None) -> dict:
 
     _write_text(dest / "stats.json", json.dumps(st, indent=2, allow_nan=False) + "\n")
     pngs = [p.name for p in figs if p.suffix == ".png"]
-    _write_text(dest / "report.md", render_markdown(st, config, pngs))
+    kept = clips.read(str(out_dir)) if dest.resolve() == Path(out_dir).resolve() else None  # report --clips
+    _write_text(dest / "report.md", render_markdown(st, config, pngs, kept))
     return st
 
 

@@ -170,10 +170,12 @@ def render_run(run_dir: str, agent: str | None = None, seed: int | None = None, 
     return write_clip(clip, out), eps
 
 
-def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window: int | None = None) -> list[str]:
+def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window: int | None = None) -> dict:
     """One greedy episode of the best and the worst seed of each agent (by the mean
     env return over the last ``report.last_window`` episodes) as clips beside the
-    report's figures; appends a "Clips" section to report.md if it exists."""
+    report's figures. Returns their record for ``analysis.clips`` (which writes
+    clips.json and the report's Clips section): the window, the policies' training
+    episodes and per clip agent, which, seed id, score, greedy return, length, file."""
     from apfjax import io_utils, seeds
     from apfjax.policies import actors as policy, rollout
 
@@ -190,19 +192,11 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
         picks += [(agent, "best", ids[best], score[a, best]), (agent, "worst", ids[worst], score[a, worst])]
     # one actor per call: the same compiled rollout as ``render`` (and any seed count)
     episodes = [rollout.greedy_episodes(cfg, policy.load(run_dir, agent, seed), 1) for agent, _, seed, _ in picks]
-    paths = []
-    lines = ["", "## Clips", "", f"One greedy episode per clip; best / worst = highest / lowest mean return over "
-             f"the last {window} training episodes.", ""]
+    clips = []
     for (agent, which, seed, s), eps in zip(picks, episodes):
         clip = frames(cfg, eps, width, height, title=f"{agent} s{seed}  ")
         path = write_clip(clip, os.path.join(run_dir, f"clip_{agent}_{which}.mp4"))
-        paths.append(path)
-        lines.append(f"- {agent} {which} seed {seed} (last-{window} mean return {s:.1f}; greedy episode: "
-                     f"return {eps['env_return'][0]:.1f}, {eps['length'][0]} steps): "
-                     f"[{os.path.basename(path)}]({os.path.basename(path)})")
-    md = os.path.join(run_dir, "report.md")
-    if os.path.exists(md):
-        with open(md) as fh:
-            text = fh.read()
-        io_utils.write_text(md, text.rstrip("\n") + "\n" + "\n".join(lines) + "\n")
-    return paths
+        clips.append({"agent": agent, "which": which, "seed": int(seed), "score": float(s),
+                      "return": float(eps["env_return"][0]), "length": int(eps["length"][0]),
+                      "file": os.path.basename(path)})
+    return {"window": int(window), "episodes_done": int(meta["episodes_done"]), "clips": clips}
