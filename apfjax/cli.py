@@ -3,7 +3,8 @@
   python run.py [train] [--config FILE] [--set key=value ...] [--out DIR] [--resume]
   python run.py report RUN_DIR [--clips]
   python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
-  python run.py sweep FILE [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K] [--out DIR] [--resume]
+  python run.py sweep FILE [--config FILE] [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K]
+                   [--out DIR] [--resume]
   python run.py report SWEEP_DIR
   python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--out FILE]
   python run.py export RUN_DIR [--agent NAME] [--seed ID] --out DIR
@@ -102,13 +103,17 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     _run_flags(p)
 
 
-def _cpu_warning(cfg) -> None:
+def _cpu_warning(configs, what: str = "this protocol", quick: str = f"python run.py --config {SMOKE}") -> None:
+    """One line when ``configs`` (about to train) take hours without a GPU."""
     import jax
 
-    runs = len(cfg.agents) * cfg.train.seeds
-    if jax.default_backend() == "cpu" and runs * cfg.train.episodes * cfg.env.max_steps > CPU_WARN_RUN_STEPS:
-        _say(f"warning: no GPU found; this protocol ({runs} runs x {cfg.train.episodes} episodes) takes hours on "
-             f"the CPU (for a quick check: python run.py --config {SMOKE}); continuing")
+    runs = sum(len(c.agents) * c.train.seeds for c in configs)
+    steps = sum(len(c.agents) * c.train.seeds * c.train.episodes * c.env.max_steps for c in configs)
+    if jax.default_backend() == "cpu" and steps > CPU_WARN_RUN_STEPS:
+        episodes = sorted({c.train.episodes for c in configs})
+        each = f"{episodes[0]}" if len(episodes) == 1 else f"{episodes[0]}-{episodes[-1]}"
+        _say(f"warning: no GPU found; {what} ({runs} runs x {each} episodes) takes hours on the CPU (for a quick "
+             f"check: {quick}); continuing")
 
 
 def _devices_note(out: str, n_devices: int) -> None:
@@ -152,7 +157,7 @@ def cmd_train(args, argv) -> int:
         runner.finish_without_training(plan, argv)
         _say(f"{out}: all {plan.start} episodes are done; nothing to train")
     else:
-        _cpu_warning(cfg)
+        _cpu_warning([cfg])
         t0 = time.time()
         try:
             runner.run_plans([plan], argv=argv, progress=not args.quiet, n_devices=args.devices)
@@ -254,6 +259,9 @@ def cmd_report(args, argv) -> int:
 # ---------------------------------------------------------------------------- sweep
 def _sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="a config file (or shipped preset, e.g. configs/smoke.yaml) in place of the sweep file's "
+                        "base: (points with their own config: keep it)")
     p.add_argument("--points", default=None,
                    help="run only these points: comma-separated numbers or names, e.g. 0,3 or paper,td3")
     p.add_argument("--part", type=int, default=None, metavar="K",
@@ -274,27 +282,33 @@ def cmd_sweep(args, argv) -> int:
         _check_devices(args.devices)
     name = os.path.splitext(os.path.basename(args.file))[0]
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
+    quick = f"python run.py sweep {args.file} --config {SMOKE} ..."
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
-                         overrides=overrides, points=args.points, part=args.part, argv=argv)
+                         overrides=overrides, points=args.points, part=args.part, argv=argv, base=args.config,
+                         before_training=lambda cfgs: _cpu_warning(cfgs, "this sweep", quick))
     except Interrupted as stop:
-        again = " ".join(["python run.py sweep", args.file, *(f"--set {s}" for s in args.set),
-                          *(["--points", args.points] if args.points else []),
+        again = " ".join(["python run.py sweep", args.file, *(["--config", args.config] if args.config else []),
+                          *(f"--set {s}" for s in args.set), *(["--points", args.points] if args.points else []),
                           *(["--part", str(args.part)] if args.part is not None else []), "--out", out])
-        if stop.episodes_saved is None and not args.resume:
-            _say(f"interrupted before the first checkpoint of these runs. Start again with: {again}")
+        kept = stop.checkpointed
+        if not kept:
+            _say("interrupted before any run directory of this command held a checkpoint. Start again with: "
+                 f"{again}{' --resume' if args.resume else ''}")
         else:
-            _say(f"interrupted; run directories keep their last checkpoints. Resume with: {again} --resume")
+            names = ", ".join(os.path.basename(d) for d in kept)
+            _say(f"interrupted; {len(kept)} run director{'y holds' if len(kept) == 1 else 'ies hold'} checkpoints "
+                 f"({names}). Resume with: {again} --resume")
         return 130
-    _sweep_summary(out, rows, _incomplete(args.file, overrides, out))
+    _sweep_summary(out, rows, _incomplete(args.file, overrides, out, args.config))
     return 0
 
 
-def _incomplete(file: str, overrides: dict, out: str) -> list[str]:
+def _incomplete(file: str, overrides: dict, out: str, base: str | None = None) -> list[str]:
     """One line per point of the sweep without a complete result in ``out``."""
     from apfjax.host import sweep
 
-    return [n for n in (sweep.incomplete(p, out) for p in sweep.load_sweep(file, overrides)) if n]
+    return [n for n in (sweep.incomplete(p, out) for p in sweep.load_sweep(file, overrides, base)) if n]
 
 
 def _sweep_summary(out: str, rows: list, notes: list) -> None:

@@ -13,11 +13,14 @@ class UserError(ValueError):
 
 class Interrupted(Exception):
     """Ctrl-C during training: it stopped after finishing any checkpoint save under way.
-    ``episodes_saved``: episodes in the newest checkpoint (None if this command saved none)."""
+    ``episodes_saved``: episodes in the newest checkpoint (None if this command saved
+    none); ``checkpointed``: for a sweep, its command's run directories that hold a
+    checkpoint (set by ``sweep.run_sweep``)."""
 
     def __init__(self, episodes_saved: int | None):
         super().__init__(episodes_saved)
         self.episodes_saved = episodes_saved
+        self.checkpointed: list[str] = []
 
 
 class TrainingDiverged(RuntimeError):

@@ -49,12 +49,12 @@ def write_json(path: str, obj, **dumps_kwargs) -> None:
 
 
 def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True,
-                  greedy: dict | None = None, seed_ids=None) -> None:
+                  greedy: dict | None = None, *, seed_ids) -> None:
     """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
     ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
     ``seed_ids`` (seeds,): the seed id of each position on the seed axis (see
-    ``apfjax.seeds``; default 0, 1, ...), saved as the ``seed_ids`` array and written
-    in the CSV files' ``seed`` column.
+    ``apfjax.seeds``), saved as the ``seed_ids`` array and written in the CSV files'
+    ``seed`` column.
     The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
     end and only the npz after every chunk.
 
@@ -65,7 +65,7 @@ def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_t
     arrays = {k: np.asarray(metrics[k][..., :episodes_done]).astype(_dtype(k)) for k in METRIC_NAMES}
     extra = {k: np.asarray(greedy[k]).astype(_dtype(k)) for k in GREEDY_NAMES} if greedy is not None else {}
     n_seeds = arrays[METRIC_NAMES[0]].shape[1]
-    ids = np.arange(n_seeds, dtype=np.int32) if seed_ids is None else np.asarray(seed_ids, np.int32)
+    ids = np.asarray(seed_ids, np.int32)
     if ids.shape != (n_seeds,):
         raise ValueError(f"seed_ids has shape {ids.shape}; the metrics have {n_seeds} seeds")
     with atomic_path(os.path.join(out_dir, "metrics.npz")) as tmp:

@@ -721,7 +721,8 @@ def test_compaction_work_hand_count(tmp_path, capsys):
     length = np.array([[[3, 1], [1, 1], [2, 4]]])  # (agents=1, seeds=3, episodes=2)
     metrics = {k: np.zeros(length.shape) for k in metric_names.NAMES}
     metrics["length"] = length
-    io_utils.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False)
+    io_utils.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False,
+                           seed_ids=range(metrics["env_return"].shape[1]))
     w = work.run_work(tmp_path, [(0.5,), (0.5, 0.25)])
     assert (w["runs"], w["episodes"]) == (3, 2)
     assert w["taken"] == pytest.approx(12 / 21)

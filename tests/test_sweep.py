@@ -249,7 +249,8 @@ def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA 
     arrays.update(success=rng.random(shape) < 0.5, collision=rng.random(shape) < 0.1,
                   length=rng.integers(1, 30, shape), apf_updates=np.zeros(shape, int))
     os.makedirs(run_dir)
-    io_utils.write_metrics(str(run_dir), list(cfg.agents), arrays, cfg.train.episodes)
+    io_utils.write_metrics(str(run_dir), list(cfg.agents), arrays, cfg.train.episodes,
+                           seed_ids=range(cfg.train.seed, cfg.train.seed + cfg.train.seeds))
     io_utils.write_text(os.path.join(run_dir, "config.yaml"), config.dump(cfg))
     segment = {"episodes": [0, cfg.train.episodes], "wall_s": wall_s, "device_kind": device}
     provenance.write_run_info(str(run_dir), [segment], len(cfg.agents) * cfg.train.seeds, cfg.train.episodes)
@@ -352,3 +353,63 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     np.testing.assert_array_equal(pooled["env_return"][:, 2:], io_utils.load_metrics(str(out / "split_part1"))["env_return"])
     assert not [n for n in os.listdir(out) if n.startswith(".")]  # no staging directory left behind
     assert (out / "command.txt").read_text().count("command: ") == 4
+
+
+def test_config_replaces_the_sweep_files_base_only(tmp_path):
+    """``sweep FILE --config FILE``: the points start from the given config (a shipped
+    preset's name works too) instead of ``base:``; a point with its own ``config:``
+    keeps it; the directory's copy of the sweep expands to the same points."""
+    smoke = os.path.join(ROOT, "configs", "smoke.yaml")
+    (tmp_path / "own.yaml").write_text(f"extends: {smoke}\nagent:\n  gamma: 0.95\n")
+    path = tmp_path / "s.yaml"
+    path.write_text(f"base: {os.path.join(ROOT, 'configs', 'paper.yaml')}\nseed: 3\nset: {{train.seeds: 1}}\n"
+                    "points:\n  - {name: tau, agent.tau: 0.01}\n  - {name: own, config: own.yaml}\n")
+    tau, own = sweep.load_sweep(str(path), base="smoke.yaml")
+    overrides = {"train.seed": 3, "train.seeds": 1}
+    assert tau.cfg == sweep.config.load(smoke, {**overrides, "agent.tau": 0.01})
+    assert own.cfg == sweep.config.load(str(tmp_path / "own.yaml"), overrides)
+    assert sweep.load_sweep(str(path))[0].cfg.train.episodes == 2000  # without it: the file's base
+    copy = tmp_path / "copy.yaml"
+    copy.write_text(yaml.safe_dump(sweep.self_contained(str(path), base="smoke.yaml")))
+    assert [p.cfg for p in sweep.load_sweep(str(copy))] == [tau.cfg, own.cfg]
+    no_base = tmp_path / "no_base.yaml"  # a base is needed only for points without their own config
+    no_base.write_text("points:\n  - {name: a, agent.tau: 0.01}\n")
+    with pytest.raises(sweep.config.ConfigError, match="needs 'base:'"):
+        sweep.load_sweep(str(no_base))
+    assert sweep.load_sweep(str(no_base), base=smoke)[0].cfg.preset == "smoke"
+
+
+def test_a_full_size_sweep_warns_on_the_cpu_and_an_interruption_names_what_holds_checkpoints(tmp_path, monkeypatch,
+                                                                                             capsys):
+    """The README's full-size sweep without a GPU: the CPU warning before training;
+    interrupted while it compiles (here: the training call raises as Ctrl-C would), it
+    says that no run directory holds a checkpoint, also with --resume; when one does,
+    it names it and says how to resume."""
+    from apfjax import cli
+    from apfjax.errors import Interrupted
+    from apfjax.host import runner
+
+    made = []
+
+    def interrupted(plans, **_):
+        if len(made) == 2:  # the third call: interrupted after its first checkpoint
+            os.makedirs(os.path.join(plans[0].out, "checkpoints", "10"))
+        made.append(1)
+        raise Interrupted(None)
+
+    monkeypatch.setattr(runner, "run_plans", interrupted)
+    out = str(tmp_path / "g")
+    argv = ["sweep", os.path.join(ROOT, "configs", "sweeps", "gamma_f.yaml"), "--points", "0", "--out", out]
+    assert cli.main(argv) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2, err
+    assert err[0].startswith("[apfjax] warning: no GPU found; this sweep (40 runs x 2000 episodes) takes hours")
+    assert "--config configs/smoke.yaml" in err[0]
+    assert "before any run directory of this command held a checkpoint" in err[1] and "--resume" not in err[1]
+    assert cli.main([*argv, "--resume"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "before any run directory of this command held a checkpoint" in err and err.endswith("--resume"), err
+    assert cli.main([*argv, "--resume"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "interrupted; 1 run directory holds checkpoints (gamma_f=1.0). Resume with: " in err, err
+    assert err.endswith(f"--points 0 --out {out} --resume")

@@ -57,7 +57,7 @@ from apfjax import io_utils
 from apfjax.host import comparison, provenance, rundir
 from apfjax import config
 from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
-from apfjax.errors import TrainingDiverged, UserError
+from apfjax.errors import Interrupted, TrainingDiverged, UserError
 
 SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description")
 POINT_KEYS = ("name", "config", "parts")  # a point entry's own keys; the others are dotted overrides
@@ -84,8 +84,9 @@ def _name(overrides: dict) -> str:
     return ",".join(parts) or "base"
 
 
-def read_sweep(path: str) -> dict:
-    """The sweep file as a checked mapping (keys, types), not yet expanded."""
+def read_sweep(path: str, has_base: bool = False) -> dict:
+    """The sweep file as a checked mapping (keys, types), not yet expanded
+    (``has_base``: a ``--config`` stands in for ``base:``)."""
     raw = config.read_yaml_file(path, "sweep file")
     if raw is None:
         raw = {}
@@ -113,7 +114,7 @@ def read_sweep(path: str) -> dict:
             raise config.ConfigError(f"{where}: parts={parts!r}; allowed: an integer >= 1")
     if "base" in raw and not isinstance(raw["base"], (str, dict)):
         raise config.ConfigError(f"sweep file {path}: base={raw['base']!r}; allowed: a config file or a mapping")
-    if "base" not in raw and not all("config" in e for e in entries):
+    if "base" not in raw and not has_base and not all("config" in e for e in entries):
         raise config.ConfigError(f"sweep file {path}: needs 'base:' (a config file, or a config mapping), "
                                  "unless every point names its own 'config:'")
     grid = raw.get("grid") or {}
@@ -130,7 +131,13 @@ def _config_mapping(source, path: str) -> dict:
     return config._read_yaml(os.path.join(os.path.dirname(os.path.abspath(path)), source))
 
 
-def _base(raw: dict, path: str) -> dict | None:
+def _base(raw: dict, path: str, base: str | None = None) -> dict | None:
+    """The config the points start from: the file ``base`` (``--config``: a path, or a
+    shipped preset's name; it replaces the sweep file's ``base:``), else ``base:``."""
+    if base is not None:
+        from apfjax.config import presets
+
+        return config._read_yaml(presets.find_config(base))
     return _config_mapping(raw["base"], path) if "base" in raw else None
 
 
@@ -162,16 +169,18 @@ def part_config(point: Point, k: int) -> config.Config:
     return point.cfg.replace(**{"train.seed": point.cfg.train.seed + first, "train.seeds": count})
 
 
-def load_sweep(path: str, overrides: dict | None = None) -> list[Point]:
+def load_sweep(path: str, overrides: dict | None = None, base: str | None = None) -> list[Point]:
     """Expand a sweep file into its points (validated configs). ``overrides`` (dotted
-    keys, as from ``--set``) apply to every point; a key the sweep varies is refused."""
-    raw = read_sweep(path)
+    keys, as from ``--set``) apply to every point; a key the sweep varies is refused.
+    ``base`` (``--config``): a config file in place of the sweep file's ``base:``;
+    points that name their own ``config:`` keep it."""
+    raw = read_sweep(path, has_base=base is not None)
     overrides = dict(overrides or {})
     clash = sorted(set(overrides) & _varied(raw))
     if clash:
         raise config.ConfigError(f"--set {clash[0]}: the sweep {path} varies this key between points; "
                                  "allowed: keys the sweep does not vary")
-    base = _base(raw, path)
+    base = _base(raw, path, base)
     shared = _shared(raw, overrides)
     grid = raw.get("grid") or {}
     points, names = [], set()
@@ -221,14 +230,14 @@ def _check_directory_names(points: list[Point], path: str) -> None:
             owner[d] = p.name
 
 
-def self_contained(path: str, overrides: dict | None = None) -> dict:
-    """The sweep file with every config inline (``base`` and each point's ``config``)
-    and ``overrides`` merged into ``set``: the copy a sweep directory keeps, which
-    expands to the same points."""
-    raw = read_sweep(path)
+def self_contained(path: str, overrides: dict | None = None, base: str | None = None) -> dict:
+    """The sweep file with every config inline (``base`` (or the ``base`` file given)
+    and each point's ``config``) and ``overrides`` merged into ``set``: the copy a
+    sweep directory keeps, which expands to the same points."""
+    raw = read_sweep(path, has_base=base is not None)
     out = {k: raw[k] for k in ("description",) if k in raw}
-    if "base" in raw:
-        out["base"] = _resolved(_base(raw, path))
+    if "base" in raw or base is not None:
+        out["base"] = _resolved(_base(raw, path, base))
     shared = dict(raw.get("set") or {})
     shared.update({k: v for k, v in (overrides or {}).items() if k != "train.seed"})
     out["seed"] = (overrides or {}).get("train.seed", raw.get("seed", 0))
@@ -386,20 +395,25 @@ def _check_pooled_dirs(out_dir: str, points: list[Point]) -> None:
 
 def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool = True,
               n_devices: int | None = None, report: bool = True, overrides: dict | None = None,
-              points: str | Sequence[int] | None = None, part: int | None = None, argv=None) -> list[dict]:
+              points: str | Sequence[int] | None = None, part: int | None = None, argv=None,
+              base: str | None = None, before_training=None) -> list[dict]:
     """Train the sweep's points (all, or ``points``: indices or a ``--points`` text;
     part ``part`` of each, or every part) into ``out_dir``, pool every split point whose
     parts have all finished, and write the comparison (``comparison.md``, ``.csv``,
     ``.json``, ``fig_sweep.png``) over every point with a complete result. Returns the
-    comparison rows (one per point and agent).
+    comparison rows (one per point and agent). ``base``: a config file in place of the
+    sweep file's ``base:`` (``--config``); ``before_training(configs)``: called with
+    the configs about to train once every check has passed (the CLI's CPU warning).
 
     Every check (the file, the directory, each run directory) runs before anything is
-    written; a refusal raises ``UserError`` and changes nothing."""
+    written; a refusal raises ``UserError`` and changes nothing. Ctrl-C raises
+    ``Interrupted`` with ``checkpointed``: the run directories of this command that
+    hold a checkpoint then; NaN/inf raises ``TrainingDiverged`` naming the point."""
     import sys
 
     argv = list(sys.argv if argv is None else argv)
-    all_points = load_sweep(path, overrides)
-    copy = self_contained(path, overrides)
+    all_points = load_sweep(path, overrides, base)
+    copy = self_contained(path, overrides, base)
     names = [p.name for p in all_points]
     picked = parse_points(points, names) if isinstance(points, (str, type(None))) else list(points)
     picked = list(range(len(all_points))) if picked is None else picked
@@ -433,10 +447,27 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
         except UserError as err:
             raise UserError(f"{_label(all_points, u)}: {err}") from None
 
+    if before_training is not None:
+        before_training([plans[u.dir].cfg for u in todo if not plans[u.dir].finished])
     # every check has passed: from here on, write
     os.makedirs(out_dir, exist_ok=True)
     io_utils.write_text(os.path.join(out_dir, "sweep.yaml"), _yaml_dump(copy))
     provenance.record_command(out_dir, argv, rerun=provenance.RERUN_SWEEP)
+    try:
+        _train_units(todo, plans, all_points, argv, progress, n_devices)
+    except Interrupted as stop:
+        stop.checkpointed = [u.dir for u in todo if rundir.checkpoint_steps(u.dir)]
+        raise
+    trained = {u.point for u in todo}
+    rows, _ = _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
+    return rows
+
+
+def _train_units(todo: list[Unit], plans: dict, all_points: list[Point], argv, progress: bool,
+                 n_devices: int | None) -> None:
+    """Train the run directories ``todo`` (their ``plans``), batch after batch."""
+    from apfjax.host import runner
+
     for batch in _batches(todo):
         by_start: dict = {}
         for u in batch:
@@ -451,9 +482,6 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
             except TrainingDiverged as err:  # the sweep stops here, naming the point
                 unit = next(u for u in batch if u.dir == err.out)
                 raise TrainingDiverged(f"{_label(all_points, unit)}: {err}", err.out) from None
-    trained = {u.point for u in todo}
-    rows, _ = _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
-    return rows
 
 
 def _batches(todo: list[Unit]) -> list[list[Unit]]:
