@@ -289,6 +289,24 @@ def test_shipped_configs_are_found_from_any_directory(tmp_path, monkeypatch):
     assert presets.default_config() == str(inside / "paper.yaml")
 
 
+def test_extends_takes_a_path_next_to_the_file_then_a_shipped_preset(tmp_path, monkeypatch):
+    """``extends: smoke.yaml`` in a user's file: the shipped preset (from any working
+    directory); a file of that name next to it wins; neither is one line naming both."""
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "mine.yaml"
+    smoke = config.load(SMOKE)
+    for name in ("smoke.yaml", "smoke", "configs/smoke.yaml"):
+        mine.write_text(f"extends: {name}\nagent:\n  tau: 0.01\n")
+        assert config.load(str(mine)) == smoke.replace(**{"agent.tau": 0.01}), name
+    (tmp_path / "smoke.yaml").write_text(f"extends: {SMOKE}\ntrain:\n  seeds: 3\n")  # beside it: this one
+    mine.write_text("extends: smoke.yaml\n")
+    assert config.load(str(mine)) == smoke.replace(**{"train.seeds": 3})
+    mine.write_text("extends: nowhere.yaml\n")
+    with pytest.raises(config.ConfigError, match=r"extends: nowhere.yaml is neither a file next to it nor a shipped "
+                                                 r"preset"):
+        config.load(str(mine))
+
+
 def test_wheel_build_puts_the_configs_inside_the_package(tmp_path):
     """setup.py's build_py copies configs/ (sweeps included) into apfjax/configs."""
     res = subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(tmp_path)], cwd=ROOT,

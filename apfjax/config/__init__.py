@@ -344,7 +344,8 @@ def _agents_as_apf_flags(raw: dict) -> dict:
 
 
 def _read_yaml(path: str, seen: tuple = ()) -> dict:
-    """Read a config file, resolving ``extends: other.yaml`` (relative to the file)."""
+    """Read a config file, resolving ``extends: other.yaml``: a path relative to the
+    file, else a shipped preset's name (``smoke.yaml``, ``configs/smoke.yaml``, ``smoke``)."""
     path = os.path.abspath(path)
     if path in seen:
         raise ConfigError(f"config 'extends' loops back to {path}")
@@ -354,7 +355,17 @@ def _read_yaml(path: str, seen: tuple = ()) -> dict:
     parent = raw.pop("extends", None)
     if parent is None:
         return raw
-    base = _read_yaml(os.path.join(os.path.dirname(path), parent), seen + (path,))
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: extends={parent!r}; allowed: a config file or a shipped preset's name")
+    beside = os.path.join(os.path.dirname(path), parent)
+    if not os.path.exists(beside):
+        from apfjax.config import presets
+
+        beside = presets.shipped(parent)
+        if beside is None:
+            raise ConfigError(f"{path}: extends: {parent} is neither a file next to it nor a shipped preset; "
+                              "allowed: a path relative to the file, or a preset name such as smoke.yaml")
+    base = _read_yaml(beside, seen + (path,))
     return deep_merge(_drop_shadowed(base, raw), raw)
 
 

@@ -3,7 +3,8 @@ wheel carries inside the package (``apfjax/configs``, see setup.py).
 
 ``find_config`` lets ``--config configs/smoke.yaml`` (or ``smoke.yaml``, ``smoke``)
 work from any directory and in an installed package: a path that exists is taken
-as it is, else it is looked up among the shipped configs.
+as it is, else it is looked up among the shipped configs. A config's ``extends:``
+resolves the same way, its path taken relative to the file (``shipped``).
 """
 
 from __future__ import annotations
@@ -35,12 +36,18 @@ def find_config(path: str) -> str:
     ``x.yaml`` or ``x``); else ``path`` unchanged (the loader then reports it)."""
     if os.path.exists(path):
         return path
-    rel = path[len("configs/"):] if path.startswith("configs/") else path
+    return shipped(path) or path
+
+
+def shipped(name: str) -> str | None:
+    """The shipped config that ``name`` names (``configs/x.yaml``, ``x.yaml`` or ``x``),
+    or None."""
+    rel = name[len("configs/"):] if name.startswith("configs/") else name
     if not rel.endswith((".yaml", ".yml")):
         rel += ".yaml"
     try:
-        shipped = os.path.join(config_dir(), rel)
+        found = os.path.join(config_dir(), rel)
     except FileNotFoundError:
-        return path
-    return shipped if os.path.isfile(shipped) else path
+        return None
+    return found if os.path.isfile(found) else None
 
