@@ -72,7 +72,10 @@ def add(buffer: Replay, item: Transition, mask: jax.Array) -> Replay:
     ptr = buffer.ptr
     row = pack(item)
     chex.assert_shape(row, buffer.rows.shape[1:])
-    rows = buffer.rows.at[ptr].set(jnp.where(mask, row, buffer.rows[ptr]))
+    # a masked write goes to the row past the end, which the scatter drops: one
+    # scatter, no read of the slot it would overwrite
+    slot = jnp.where(mask, ptr, capacity(buffer))
+    rows = buffer.rows.at[slot].set(row, mode="drop", unique_indices=True)
     step = jnp.asarray(mask).astype(jnp.int32)
     return Replay(rows, (ptr + step) % capacity(buffer), jnp.minimum(buffer.size + step, capacity(buffer)))
 
