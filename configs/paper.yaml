@@ -52,6 +52,8 @@ train:
   chunk_episodes: 100         # our choice: episodes per jitted call and per checkpoint
   compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
                               # step only those (not yet timed on a GPU; see the README)
+  adam_layout: leaves         # our choice: Adam and the Polyak update leaf by leaf; flat (one vector per network)
+                              # gives the same numbers, its speed on a GPU is measured by benchmarks/gpu.sh
   matmul_precision: highest   # paper's text: an Nvidia 2080 Ti, which has no tf32, so full fp32. GPU only (the CPU
                               # computes fp32 either way); tensorfloat32 is faster on Ampere and later GPUs
 report:

@@ -19,7 +19,7 @@ import optax
 
 from apfjax.agents.base import Agent, behaviour_action
 from apfjax.core.networks import Actor, Critic
-from apfjax.core.optim import init_with_lr, make_optimizer
+from apfjax.core.optim import init_with_lr, make_optimizer, polyak
 from apfjax.core.pytrees import select
 
 
@@ -44,7 +44,8 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     """DDPG for ``cfg`` (a Config): exploration and network sizes are static."""
     a_cfg = cfg.agent
     actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer(a_cfg.adam)
+    layout = cfg.train.adam_layout
+    tx = make_optimizer(a_cfg.adam, layout)
 
     def init(rng, hp) -> DDPGState:
         k_actor, k_critic = jax.random.split(rng)
@@ -86,8 +87,8 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = DDPGState(
             actor=actor_params,
             critic=critic_params,
-            target_actor=optax.incremental_update(actor_params, state.target_actor, tau),
-            target_critic=optax.incremental_update(critic_params, state.target_critic, tau),
+            target_actor=polyak(actor_params, state.target_actor, tau, layout),
+            target_critic=polyak(critic_params, state.target_critic, tau, layout),
             actor_opt=actor_opt,
             critic_opt=critic_opt,
         )

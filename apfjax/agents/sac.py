@@ -38,7 +38,7 @@ import optax
 from apfjax.agents.base import Agent
 from apfjax.fields import setting
 from apfjax.core.networks import MLP, Critic
-from apfjax.core.optim import init_with_lr, make_optimizer
+from apfjax.core.optim import init_with_lr, make_optimizer, polyak
 from apfjax.core.pytrees import select
 
 
@@ -108,7 +108,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     a_cfg, s_cfg = cfg.agent, cfg.sac
     actor = GaussianActor(tuple(a_cfg.actor_hidden), action_size, s_cfg.log_std_min, s_cfg.log_std_max)
     critic = Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer(a_cfg.adam)
+    tx = make_optimizer(a_cfg.adam, cfg.train.adam_layout)
 
     def init(rng, hp) -> SACState:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
@@ -167,7 +167,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = SACState(
             actor=optax.apply_updates(state.actor, a_upd),
             critics=critics,
-            target_critics=optax.incremental_update(critics, state.target_critics, tau),
+            target_critics=polyak(critics, state.target_critics, tau, cfg.train.adam_layout),
             log_alpha=optax.apply_updates(state.log_alpha, t_upd),
             actor_opt=actor_opt,
             critic_opt=critic_opt,

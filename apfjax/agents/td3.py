@@ -27,7 +27,7 @@ import optax
 from apfjax.agents.base import Agent, behaviour_action
 from apfjax.fields import setting
 from apfjax.core.networks import Actor, Critic
-from apfjax.core.optim import init_with_lr, make_optimizer
+from apfjax.core.optim import init_with_lr, make_optimizer, polyak
 from apfjax.core.pytrees import select
 
 
@@ -55,7 +55,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
     """TD3 for ``cfg`` (a Config): exploration and network sizes are static."""
     a_cfg = cfg.agent
     actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer(a_cfg.adam)
+    tx = make_optimizer(a_cfg.adam, cfg.train.adam_layout)
 
     def init(rng, hp) -> TD3State:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
@@ -98,12 +98,12 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
             actor=optax.apply_updates(state.actor, a_upd),
             critics=critics,
             target_actor=None,
-            target_critics=optax.incremental_update(critics, state.target_critics, tau),
+            target_critics=polyak(critics, state.target_critics, tau, cfg.train.adam_layout),
             actor_opt=actor_opt,
             critic_opt=critic_opt,
             updates=updates,
         )
-        delayed = delayed._replace(target_actor=optax.incremental_update(delayed.actor, state.target_actor, tau))
+        delayed = delayed._replace(target_actor=polyak(delayed.actor, state.target_actor, tau, cfg.train.adam_layout))
         critic_only = state._replace(critics=critics, critic_opt=critic_opt, updates=updates)
         actor_step = updates % h.policy_delay == 0
         new = select(actor_step, delayed, critic_only)

@@ -13,6 +13,11 @@ Keras (``keras.optimizers.Adam``, eps = 1e-7; the "ε̂" form of the same paper'
 
 The two differ by ε_optax = ε / √(1 − β2^t), a step-dependent ε no optax transform
 takes, hence ``keras_adam``.
+
+Layouts of the moments (``train.adam_layout``), the same numbers either way:
+``leaves`` keeps them as trees like the parameters, so XLA updates each leaf on its
+own; ``flat`` keeps one vector per network (``jax.flatten_util.ravel_pytree`` order)
+and computes Adam and the Polyak update in one elementwise pass over it.
 """
 
 from __future__ import annotations
@@ -22,8 +27,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import optax
+from jax.flatten_util import ravel_pytree
 
 ADAM_FORMS = ("optax", "keras")
+LAYOUTS = ("leaves", "flat")
 
 
 class KerasAdamState(NamedTuple):
@@ -54,15 +61,45 @@ def keras_adam(learning_rate, b1: float = 0.9, b2: float = 0.999, eps: float = 1
     return optax.GradientTransformation(init_fn, update_fn)
 
 
-def make_optimizer(form: str = "optax") -> optax.GradientTransformation:
+def flat(tx: optax.GradientTransformation) -> optax.GradientTransformation:
+    """``tx`` on the parameters raveled into one vector: its state holds (P,) moments
+    for P parameters, and an update is one elementwise pass over them; the updates
+    come back as a tree like the parameters."""
+
+    def init_fn(params):
+        return tx.init(ravel_pytree(params)[0])
+
+    def update_fn(updates, state, params=None):
+        grads, unravel = ravel_pytree(updates)
+        out, state = tx.update(grads, state, None if params is None else ravel_pytree(params)[0])
+        return unravel(out), state
+
+    return optax.GradientTransformation(init_fn, update_fn)
+
+
+def make_optimizer(form: str = "optax", layout: str = "leaves") -> optax.GradientTransformation:
     """Adam in ``form`` ("optax": ``optax.adam`` defaults; "keras": ``keras_adam``)
     whose learning rate is ``opt_state.hyperparams["learning_rate"]`` (set it per run
-    after ``init``)."""
+    after ``init``), with its moments laid out as ``layout`` (see the module docstring)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"adam_layout={layout!r}; allowed values: {list(LAYOUTS)}")
     if form == "optax":
-        return optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
-    if form == "keras":
-        return optax.inject_hyperparams(keras_adam)(learning_rate=1e-3)
-    raise ValueError(f"adam={form!r}; allowed values: {list(ADAM_FORMS)}")
+        tx = optax.inject_hyperparams(optax.adam)(learning_rate=1e-3)
+    elif form == "keras":
+        tx = optax.inject_hyperparams(keras_adam)(learning_rate=1e-3)
+    else:
+        raise ValueError(f"adam={form!r}; allowed values: {list(ADAM_FORMS)}")
+    return flat(tx) if layout == "flat" else tx
+
+
+def polyak(new, old, tau, layout: str = "leaves"):
+    """Targets tracking ``new`` at rate ``tau``: τ·new + (1 − τ)·old
+    (``optax.incremental_update``), leaf by leaf or, with ``layout="flat"``, in one
+    pass over the raveled trees."""
+    if layout == "flat":
+        new_flat, unravel = ravel_pytree(new)
+        return unravel(optax.incremental_update(new_flat, ravel_pytree(old)[0], tau))
+    return optax.incremental_update(new, old, tau)
 
 
 def init_with_lr(tx: optax.GradientTransformation, params, lr) -> optax.OptState:
