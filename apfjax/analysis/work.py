@@ -29,7 +29,7 @@ import numpy as np
 
 from apfjax import io_utils
 
-__all__ = ["DEFAULT_FRACTIONS", "compaction_work", "per_run_episodes_work", "run_work", "main"]
+__all__ = ["DEFAULT_FRACTIONS", "compaction_work", "parse_schedule", "per_run_episodes_work", "run_work", "main"]
 
 DEFAULT_FRACTIONS = ((0.5,), (0.5, 0.25), (0.5, 0.25, 0.125), (0.75, 0.5, 0.25))
 
@@ -49,7 +49,7 @@ def compaction_work(lengths, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS
     out = {"runs": lengths.shape[0], "episodes": lengths.shape[1],
            "taken": float(lengths.sum() / full), "schedules": []}
     for fractions in fraction_lists:
-        fractions = tuple(float(f) for f in fractions)
+        fractions = tuple(fractions)
         sizes = compaction.sizes(lengths.shape[0], fractions)
         rows = compaction.rows_stepped(lengths, sizes).sum()
         out["schedules"].append({"fractions": list(fractions), "sub_batches": list(sizes),
@@ -97,13 +97,18 @@ def _chunk_episodes(run_dir) -> int | None:
     return config.read_run_config(str(run_dir)).train.chunk_episodes
 
 
-def _fractions(text: str) -> tuple:
+def parse_schedule(text: str) -> tuple:
+    """'0.5,0.25' or '16,4' (run counts) or a mix -> the schedule as train.compaction takes it."""
     try:
-        values = tuple(float(f) for f in text.split(","))
+        values = tuple(int(f) if f.strip().isdigit() else float(f) for f in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of fractions") from None
-    if any(not 0.0 < f < 1.0 for f in values) or any(b >= a for a, b in zip(values, values[1:])):
-        raise argparse.ArgumentTypeError(f"{text!r}: fractions must be strictly decreasing, in (0, 1)")
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of fractions or run counts") from None
+    fractions = [f for f in values if isinstance(f, float)]
+    counts = [f for f in values if isinstance(f, int)]
+    if (any(not 0.0 < f < 1.0 for f in fractions) or any(k < 1 for k in counts)
+            or any(b >= a for kind in (fractions, counts) for a, b in zip(kind, kind[1:]))):
+        raise argparse.ArgumentTypeError(f"{text!r}: fractions in (0, 1) and run counts >= 1, each kind "
+                                         "strictly decreasing")
     return values
 
 
@@ -111,9 +116,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m apfjax.analysis.work",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directory with metrics.npz")
-    parser.add_argument("--fractions", nargs="+", type=_fractions, default=list(DEFAULT_FRACTIONS),
-                        metavar="F1,F2,...", help="compaction schedules to replay "
-                        "(default: 0.5  0.5,0.25  0.5,0.25,0.125  0.75,0.5,0.25)")
+    parser.add_argument("--fractions", nargs="+", type=parse_schedule, default=list(DEFAULT_FRACTIONS),
+                        metavar="F1,F2,...", help="compaction schedules to replay, fractions or run "
+                        "counts (default: 0.5  0.5,0.25  0.5,0.25,0.125  0.75,0.5,0.25)")
     parser.add_argument("--chunk-episodes", type=int, default=None, metavar="N",
                         help="chunk length for the per-run-episode replay (default: the run's train.chunk_episodes)")
     args = parser.parse_args(argv)

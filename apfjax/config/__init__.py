@@ -147,10 +147,15 @@ class TrainConfig:
     seed: int = setting(0, vmap=True, low=0, doc="first seed id: seed i has id seed+i and key fold_in(PRNGKey(0), id)")
     episodes: int = setting(2000, low=1)
     chunk_episodes: int = setting(100, low=1, doc="episodes per jitted call (and per checkpoint)")
-    compaction: tuple = setting((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
-                                   "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
-                                   "that size (fewer masked updates; the same numbers up to last-bit rounding, "
-                                   "see compaction.py); [] = off")
+    compaction: tuple = setting((), doc="sub-batch sizes, each a fraction f in (0, 1) of the batch (ceil(f x batch) "
+                                   "runs) or a run count k >= 1: once the runs still in their episode fit in "
+                                   "one, the episode goes on with a gathered sub-batch of that size (fewer masked "
+                                   "updates; the same numbers up to last-bit rounding, see compaction.py); "
+                                   "[] = off")
+    adam_layout: str = setting("leaves", choices=("leaves", "flat"),
+                          doc="the agents' Adam moments and Polyak targets as trees like the parameters, updated "
+                              "leaf by leaf (leaves), or as one vector per network updated in one pass (flat); "
+                              "the same numbers, a different number of kernels (see optim.py)")
     matmul_precision: str = setting("highest", choices=("highest", "tensorfloat32", "default"),
                                doc="GPU matmuls: highest = full fp32 (the authors' GPU, a 2080 Ti, has no tf32), "
                                    "or tensorfloat32 (tf32: faster on Ampere and later, about 10 mantissa bits); "
@@ -267,10 +272,14 @@ def _check_type(key: str, value, type_str) -> None:
         raise ConfigError(f"{key}={value!r} must be of type {type_str}")
     if str(type_str) == "tuple":
         if key == "train.compaction":
-            ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1 for v in value)
-            if not ok or any(b >= a for a, b in zip(value, value[1:])):
-                raise ConfigError(f"{key}={list(value)!r} must be a list of strictly decreasing fractions in (0, 1), "
-                                  "e.g. [0.5, 0.25], or [] for no compaction")
+            numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            fractions = [v for v in value if numbers and not isinstance(v, int) and 0 < v < 1]
+            counts = [v for v in value if numbers and isinstance(v, int) and v >= 1]
+            decreasing = all(b < a for kind in (fractions, counts) for a, b in zip(kind, kind[1:]))
+            if len(fractions) + len(counts) != len(value) or not decreasing:
+                raise ConfigError(f"{key}={list(value)!r} must be a list of fractions in (0, 1) and/or run counts "
+                                  "(integers >= 1), each kind strictly decreasing, e.g. [0.5, 0.25] or [16, 4], "
+                                  "or [] for no compaction")
         elif key == "train.apf":
             if not value or any(not isinstance(v, bool) for v in value) or len(set(value)) != len(value):
                 raise ConfigError(f"{key}={list(value)!r} must be [false, true], [true, false], [false] or [true] "
