@@ -7,6 +7,11 @@
   deterministic kernels, but XLA autotunes among them (faster; a fresh compile may
   pick other kernels, hence other last bits); ``0`` sets neither. A determinism flag
   already in XLA_FLAGS wins.
+- GPU command buffers (CUDA graphs), by APFJAX_GPU_COMMAND_BUFFER: ``default`` (the
+  default) leaves XLA's own choice; ``off`` sets ``--xla_gpu_enable_command_buffer=``
+  (every kernel launched on its own); ``loops`` adds the ``WHILE`` and ``CONDITIONAL``
+  commands, so that a whole step loop, its body and the compaction branches can run
+  as one graph. A command-buffer flag already in XLA_FLAGS wins.
 - JAX's persistent compilation cache in ~/.cache/apfjax/jax (APFJAX_CACHE_DIR to move
   it, empty to disable): a repeated CLI run skips the tens of seconds of compile.
 
@@ -25,6 +30,12 @@ GPU_DETERMINISM = {
     "autotuned": "--xla_gpu_exclude_nondeterministic_ops=true",
     "0": "",
 }
+COMMAND_BUFFER_TYPES = "FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN"  # XLA's default kinds of command
+GPU_COMMAND_BUFFER = {
+    "default": "",
+    "off": "--xla_gpu_enable_command_buffer=",
+    "loops": f"--xla_gpu_enable_command_buffer={COMMAND_BUFFER_TYPES},WHILE,CONDITIONAL",
+}
 DEFAULT_CACHE = os.path.join(os.path.expanduser("~"), ".cache", "apfjax", "jax")
 CACHE_MIN_COMPILE_S = "2.0"  # programs that compile faster are not worth a cache entry
 
@@ -34,7 +45,8 @@ def apply_before_jax() -> None:
     again changes nothing. XLA reads XLA_FLAGS once, when JAX starts its first backend
     (importing JAX does not start one), so it must run before any JAX computation.
 
-    A bad APFJAX_GPU_DETERMINISTIC stops the process with one line and status 2."""
+    A bad APFJAX_GPU_DETERMINISTIC or APFJAX_GPU_COMMAND_BUFFER stops the process
+    with one line and status 2."""
     flags = os.environ.get("XLA_FLAGS", "")
     mode = os.environ.get("APFJAX_GPU_DETERMINISTIC", "1")
     if mode not in GPU_DETERMINISM:
@@ -43,7 +55,16 @@ def apply_before_jax() -> None:
         raise SystemExit(2)
     user_set = "xla_gpu_deterministic_ops" in flags or "xla_gpu_exclude_nondeterministic_ops" in flags
     if GPU_DETERMINISM[mode] and not user_set:
-        os.environ["XLA_FLAGS"] = f"{flags} {GPU_DETERMINISM[mode]}".strip()
+        flags = f"{flags} {GPU_DETERMINISM[mode]}".strip()
+    graphs = os.environ.get("APFJAX_GPU_COMMAND_BUFFER", "default")
+    if graphs not in GPU_COMMAND_BUFFER:
+        print(f"APFJAX_GPU_COMMAND_BUFFER={graphs!r} is not allowed; allowed values: {sorted(GPU_COMMAND_BUFFER)}",
+              file=sys.stderr)
+        raise SystemExit(2)
+    if GPU_COMMAND_BUFFER[graphs] and "xla_gpu_enable_command_buffer" not in flags:
+        flags = f"{flags} {GPU_COMMAND_BUFFER[graphs]}".strip()
+    if flags != os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = flags
     # APFJAX_CACHE_DIR decides when set (empty: no cache, also in subprocesses that
     # inherit a parent's JAX_COMPILATION_CACHE_DIR); unset, a user's JAX_* setting wins.
     cache = os.environ.get("APFJAX_CACHE_DIR")

@@ -21,7 +21,8 @@ PROBE = (
 
 def _probe(**env_over):
     env = {k: v for k, v in os.environ.items()
-           if k not in ("XLA_FLAGS", "APFJAX_CACHE_DIR", "APFJAX_GPU_DETERMINISTIC", "JAX_COMPILATION_CACHE_DIR")}
+           if k not in ("XLA_FLAGS", "APFJAX_CACHE_DIR", "APFJAX_GPU_DETERMINISTIC", "APFJAX_GPU_COMMAND_BUFFER",
+                        "JAX_COMPILATION_CACHE_DIR")}
     env.update({k: v for k, v in env_over.items() if v is not None})
     proc = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     return proc
@@ -60,6 +61,26 @@ def test_bad_determinism_mode_is_one_line_and_status_2():
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "APFJAX_GPU_DETERMINISTIC='yes' is not allowed; allowed values: ['0', '1', 'autotuned']"]
+
+
+@pytest.mark.parametrize("mode, flag", [
+    ("default", None), ("off", "--xla_gpu_enable_command_buffer="),
+    ("loops", "--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL")])
+def test_command_buffer_modes(mode, flag):
+    proc = _probe(APFJAX_GPU_COMMAND_BUFFER=mode, APFJAX_GPU_DETERMINISTIC="0")
+    assert proc.returncode == 0, proc.stderr
+    assert [f for f in json.loads(proc.stdout)["flags"].split() if "xla_gpu" in f] == ([flag] if flag else [])
+
+
+def test_user_command_buffer_flag_wins_and_bad_mode_is_one_line():
+    proc = _probe(XLA_FLAGS="--xla_gpu_enable_command_buffer=FUSION", APFJAX_GPU_COMMAND_BUFFER="off")
+    flags = json.loads(proc.stdout)["flags"].split()
+    assert [f for f in flags if "command_buffer" in f] == ["--xla_gpu_enable_command_buffer=FUSION"]
+    assert "--xla_gpu_deterministic_ops=true" in flags  # the determinism default still applies
+    proc = _probe(APFJAX_GPU_COMMAND_BUFFER="on")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "APFJAX_GPU_COMMAND_BUFFER='on' is not allowed; allowed values: ['default', 'loops', 'off']"]
 
 
 def test_env_options_are_defined_once():
