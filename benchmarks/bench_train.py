@@ -2,9 +2,10 @@
 
     python benchmarks/bench_train.py [--config configs/paper.yaml] [--set KEY=VALUE ...]
         [--seeds N] [--episodes 3] [--devices N] [--repeats 3] [--replay RUN_DIR]
-        [--profile] [--json PATH]
+        [--profile] [--ab KEY=VALUE ...] [--compaction-costs F1,F2 ...]
+        [--replay-sampling-ab] [--proxy-only] [--skip-naive] [--hlo PATH] [--json PATH]
 
-Three measurements, on the same device and under the same XLA flags:
+Measurements, on the same device and under the same XLA flags:
 
 1. The naive probe: a plain vmapped DDPG update of R runs (R = agents x seeds; batch
    ``agent.batch_size`` from a full replay of ``agent.buffer_size``, the config's nets,
@@ -22,6 +23,24 @@ Three measurements, on the same device and under the same XLA flags:
    episode. Early episodes are the longest, so this is an upper bound; ``--replay
    RUN_DIR`` projects from a finished run's episode lengths instead (its loop steps x
    the measured cost per loop step).
+4. The CPU proxy (any device, one device): from the compiled chunk's optimised HLO,
+   the top-level operations of the step loop's body by kind, the bytes they write,
+   their copies (those shaped like a network parameter flagged), and the bytes of
+   parameters and optimiser state a run-step must touch (``lib/hlo_stats.py``).
+   ``--proxy-only`` compiles and reports this alone.
+
+Options that time variants in the same process, their calls alternating round by round
+so that a shared machine's load falls on them alike:
+- ``--ab KEY=VALUE``: the loop with these overrides beside the base config;
+- ``--replay-sampling-ab``: both values of ``agent.replay_sampling``, in the loop and
+  in ``replay.sample`` alone (``lax.scan`` of ``vmap(replay.sample)`` over R full
+  buffers), with the CPU time of the process beside the wall time;
+- ``--compaction-costs F1,F2 ...``: for each ``train.compaction`` schedule, the compile
+  time of its program and the loop's cost per step at each of its sub-batch sizes (the
+  loop at that many runs), and with ``--replay`` the protocol time projected from the
+  replayed episode lengths: compile + the sum over loop steps of the cost at the batch
+  size in use. Early episodes have every run live, so timing a compacted chunk from
+  the start would measure nothing of compaction.
 
 The persistent compile cache is off here, so compile times are real compiles.
 Writes ``benchmarks/results/train_<device>.json`` (``--json`` to choose) and prints a table.
@@ -30,13 +49,16 @@ Writes ``benchmarks/results/train_<device>.json`` (``--json`` to choose) and pri
 from __future__ import annotations
 
 import argparse
+import functools
 import glob
+import gzip
 import hashlib
 import os
 import sys
 import tempfile
 import time
 from collections import defaultdict
+from typing import Callable, NamedTuple
 
 from apfjax import config  # first: applies the XLA flags before JAX starts
 from apfjax.host import provenance  # first: applies the XLA flags before JAX starts
@@ -49,6 +71,8 @@ from apfjax import agents, io_utils
 from apfjax.core import compaction, replay
 from apfjax.training import experiment, hparams, parallel
 from apfjax.training.train import make_train
+
+from lib import hlo_stats  # benchmarks/lib: support modules of these scripts
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results")
 NAIVE_STEPS = 200
@@ -102,54 +126,132 @@ def digest(tree) -> str:
     return h.hexdigest()[:16]
 
 
-def train_loop(cfg: config.Config, episodes: int, n_devices: int, repeats: int, profile: bool):
-    """(row, program): one chunk of ``episodes`` episodes of every run, timed."""
+class Loop(NamedTuple):
+    """One jitted chunk of every run, ready to call (``call()`` -> (state, metrics))."""
+
+    cfg: config.Config
+    n_runs: int
+    n_pad: int
+    mesh: object
+    state: object
+    call: Callable
+    compile_s: float | None  # the chunk's own compile (one device); else in the first call
+    hlo: str | None  # the compiled chunk's optimised HLO (one device)
+
+
+def build_loop(cfg: config.Config, episodes: int, n_devices: int, run: bool = True) -> Loop:
+    """Compile one chunk of ``episodes`` episodes of every run of ``cfg`` (``run=False``:
+    compile only, the state abstract)."""
     cfg = cfg.replace(**{"train.episodes": episodes, "train.chunk_episodes": episodes})
     layout = experiment.make_layout([cfg])
     program = make_train(cfg)
     mesh = parallel.make_mesh(n_devices)
     n_pad = parallel.padded_size(layout.n_runs, mesh)
-    state = parallel.put(parallel.jit_init(program.init)(*parallel.pad_runs(experiment.run_inputs(layout), n_pad)), mesh)
-    jax.block_until_ready(state)
-    chunk = parallel.jit_chunk(program.run_chunk, episodes, mesh)
+    inputs = parallel.pad_runs(experiment.run_inputs(layout), n_pad)
+    if not run:
+        state = jax.eval_shape(program.init, *inputs)
+    else:
+        state = parallel.put(parallel.jit_init(program.init)(*inputs), mesh)
+        jax.block_until_ready(state)
+    compile_s = hlo = None
+    if mesh is None:  # compile here, so that the compile time and the HLO are the chunk's own
+        t0 = time.perf_counter()
+        fn = jax.jit(functools.partial(program.run_chunk, n_episodes=episodes)).lower(state).compile()
+        compile_s, hlo = time.perf_counter() - t0, fn.as_text()
+    else:
+        fn = parallel.jit_chunk(program.run_chunk, episodes, mesh)
 
     def call():
-        new_state, m = chunk(state)
+        new_state, m = fn(state)
         m = parallel.fetch_metrics(m)
         jax.block_until_ready(new_state)
         return new_state, m
 
-    t0 = time.perf_counter()
-    _, m = call()  # compile + the first run
-    first_s = time.perf_counter() - t0
-    times, digests = [], []
-    for _ in range(max(repeats, 1)):
-        t0 = time.perf_counter()
-        after, m = call()
-        times.append(time.perf_counter() - t0)
-        digests.append(digest(m))
+    return Loop(cfg, layout.n_runs, n_pad, mesh, state, call, compile_s, hlo)
+
+
+def time_rounds(calls: dict, rounds: int) -> dict:
+    """{name: fn} -> {name: [(wall s, CPU s) per round]}: each fn called once per round, in turn."""
+    out = {name: [] for name in calls}
+    for _ in range(max(rounds, 1)):
+        for name, fn in calls.items():
+            w, c = time.perf_counter(), time.process_time()
+            result = fn()
+            jax.block_until_ready(result)
+            out[name].append((time.perf_counter() - w, time.process_time() - c, result))
+    return out
+
+
+def loop_row(loop: Loop, first_s: float, timed: list, profile: bool) -> dict:
+    """The figures of one loop from its first call's time and its timed calls [(wall, cpu, (state, m))]."""
+    times = [w for w, _, _ in timed]
+    after, m = timed[int(np.argmin(times))][2]
+    digests = [digest(r[1]) for _, _, r in timed]
     wall = min(times)
     lengths = np.asarray(m.length).astype(np.int64).T  # (runs incl. padding, episodes)
-    shard = n_pad // parallel.n_devices(mesh)
+    n_pad, episodes = loop.n_pad, lengths.shape[1]
+    shard = n_pad // parallel.n_devices(loop.mesh)
     # each device loops until its own longest run ends; the slowest device sets the wall time
     loop_steps = max(int(lengths[d:d + shard].max(axis=0).sum()) for d in range(0, n_pad, shard))
-    sub_sizes = compaction.sizes(shard, cfg.train.compaction)
+    sub_sizes = compaction.sizes(shard, loop.cfg.train.compaction)
     computed = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum()) for d in range(0, n_pad, shard))
-    taken = int(lengths[: layout.n_runs].sum())
+    taken = int(lengths[: loop.n_runs].sum())
+    compile_s = loop.compile_s if loop.compile_s is not None else max(first_s - wall, 0.0)
     row = {
-        "runs": layout.n_runs, "padded_runs": n_pad, "devices": parallel.n_devices(mesh), "episodes": episodes,
+        "runs": loop.n_runs, "padded_runs": n_pad, "devices": parallel.n_devices(loop.mesh), "episodes": episodes,
         "loop_steps": loop_steps, "run_steps_taken": taken, "run_steps_computed": computed,
         "taken_fraction": taken / computed, "seconds": wall, "call_s": times,
-        "first_call_s": first_s, "compile_s": max(first_s - wall, 0.0),
+        "cpu_s": [c for _, c, _ in timed],
+        "first_call_s": first_s, "compile_s": compile_s,
         "us_per_loop_step": wall / loop_steps * 1e6, "us_per_taken_run_step": wall / taken * 1e6,
         "s_per_episode": wall / episodes,
         # sha256 of the final state and metrics: compare across processes for bitwise equality
         "results_digest": digest((after, m)),
         "repeats_identical": len(set(digests)) == 1,
     }
+    if loop.hlo is not None:
+        row["proxy"] = proxy(loop)
     if profile and jax.devices()[0].platform == "gpu":
-        row["profile"] = profile_call(call, loop_steps)
-    return row, program
+        row["profile"] = profile_call(loop.call, loop_steps)
+    return row
+
+
+def run_loops(loops: dict, repeats: int, profile: bool) -> dict:
+    """{name: Loop} -> {name: loop_row}: a first call of each, then ``repeats`` alternating rounds."""
+    first = {}
+    for name, loop in loops.items():
+        t0 = time.perf_counter()
+        loop.call()  # (compile, on several devices) + the first run
+        first[name] = time.perf_counter() - t0
+    timed = time_rounds({name: loop.call for name, loop in loops.items()}, repeats)
+    return {name: loop_row(loop, first[name], timed[name], profile) for name, loop in loops.items()}
+
+
+def state_bytes(agent_state) -> dict:
+    """Bytes per run of the agent's state that every update reads and writes:
+    parameters, targets and optimiser moments (the leaves of more than one number),
+    and of its gradients (as many as the first moments: one per trained parameter);
+    ``touched`` = 2 x (state + gradients): each read once and written once."""
+    per_run = [(jax.tree_util.keystr(path), int(np.prod(x.shape[1:])) * x.dtype.itemsize)
+               for path, x in jax.tree_util.tree_flatten_with_path(agent_state)[0]
+               if np.issubdtype(x.dtype, np.floating) and np.prod(x.shape[1:]) > 1]
+    state = sum(b for _, b in per_run)
+    grads = sum(b for path, b in per_run if ".mu" in path)
+    return {"state": state, "grads": grads, "touched": 2 * (state + grads)}
+
+
+def proxy(loop: Loop) -> dict:
+    """hlo_stats of the loop's step loop(s), with the bytes a run-step must touch."""
+    agent_state = loop.state.agent
+    param_shapes = {tuple(x.shape[1:]) for x in jax.tree.leaves(agent_state) if np.prod(x.shape[1:]) > 1}
+    stats = hlo_stats.loop_stats(loop.hlo, param_shapes)
+    shard = loop.n_pad // parallel.n_devices(loop.mesh)
+    sizes = (shard,) + compaction.sizes(shard, loop.cfg.train.compaction)
+    for level, size in zip(stats["levels"], sizes):
+        level["batch"] = size
+        level["bytes_written_per_run_step"] = level["bytes_written"] / size
+    stats["bytes_per_run_step"] = state_bytes(agent_state)
+    return stats
 
 
 def profile_call(call, loop_steps: int) -> dict:
@@ -185,13 +287,18 @@ def profile_call(call, loop_steps: int) -> dict:
                              "us_per_loop_step": v[1] / 1e3 / loop_steps} for k, v in top]}
 
 
+def replay_lengths(replay_dir: str) -> np.ndarray:
+    """(runs, episodes) episode lengths of a finished run directory."""
+    lengths = io_utils.load_metrics(replay_dir)["length"].astype(np.int64)
+    return lengths.reshape(-1, lengths.shape[-1])
+
+
 def project(cfg: config.Config, loop: dict, replay_dir: str | None) -> dict:
     """Projected wall time of the config's full protocol (``train.episodes``), compile included."""
     out = {"episodes": cfg.train.episodes,
            "from_measured_episodes_s": loop["compile_s"] + cfg.train.episodes * loop["s_per_episode"]}
     if replay_dir:
-        lengths = io_utils.load_metrics(replay_dir)["length"].astype(np.int64)
-        lengths = lengths.reshape(-1, lengths.shape[-1])  # (runs, episodes)
+        lengths = replay_lengths(replay_dir)
         loop_steps = int(lengths.max(axis=0).sum())
         out.update(replay_dir=replay_dir, replay_runs=lengths.shape[0], replay_episodes=lengths.shape[1],
                    replay_loop_steps=loop_steps, replay_taken_fraction=float(lengths.sum() / (loop_steps * lengths.shape[0])),
@@ -199,25 +306,157 @@ def project(cfg: config.Config, loop: dict, replay_dir: str | None) -> dict:
     return out
 
 
+def compaction_costs(cfg: config.Config, base: dict, schedules: list, episodes: int, repeats: int,
+                     replay_dir: str | None) -> dict:
+    """Per schedule: the compile time (and proxy) of its program, and with ``replay_dir``
+    the protocol time projected from that run's episode lengths (tiled to this run
+    count when it is a multiple of theirs): compile + the sum over loop steps of the
+    measured cost per loop step at the batch size in use. The cost at a sub-batch
+    size s is the plain loop's at s runs (train.seeds = s / agents)."""
+    n, n_agents = base["runs"], len(cfg.train.apf)
+    per_size = {n: base["us_per_loop_step"]}
+    sizes = sorted({s for sched in schedules for s in compaction.sizes(n, sched)}, reverse=True)
+    loops = {}
+    for size in sizes:
+        if size % n_agents:
+            print(f"compaction costs: sub-batch of {size} runs is not a multiple of {n_agents} agents: not timed")
+            continue
+        loops[size] = build_loop(cfg.replace(**{"train.seeds": size // n_agents, "train.compaction": ()}),
+                                 episodes, 1)
+    for size, row in run_loops(loops, repeats, False).items():
+        per_size[size] = row["us_per_loop_step"]
+    lengths = replay_lengths(replay_dir) if replay_dir else None
+    if lengths is not None and n % lengths.shape[0] == 0:
+        lengths = np.tile(lengths, (n // lengths.shape[0], 1))
+    elif lengths is not None:
+        print(f"compaction costs: {n} runs is not a multiple of the replay's {lengths.shape[0]}: no projection")
+        lengths = None
+    out = {"us_per_loop_step_by_batch": {str(k): v for k, v in sorted(per_size.items(), reverse=True)},
+           "schedules": []}
+    full_s = None
+    if lengths is not None:
+        full = compaction.batch_sizes(lengths, ())
+        full_s = base["compile_s"] + (full > 0).sum() * per_size[n] * 1e-6
+        out["no_compaction_from_replay_s"] = full_s
+    for sched in schedules:
+        t0 = time.perf_counter()
+        compiled = build_loop(cfg.replace(**{"train.compaction": tuple(sched)}), episodes, 1, run=False)
+        entry = {"compaction": list(sched), "sub_batches": list(compaction.sizes(n, sched)),
+                 "compile_s": compiled.compile_s, "build_s": time.perf_counter() - t0,
+                 "proxy_ops_by_level": [lv["ops"] for lv in proxy(compiled)["levels"]]}
+        subs = compaction.sizes(n, sched)
+        if lengths is not None and all(s in per_size for s in subs):
+            batch = compaction.batch_sizes(lengths, subs)
+            step_s = sum(per_size[b] * int((batch == b).sum()) for b in per_size) * 1e-6
+            entry.update(run_steps_computed_fraction=float(batch.sum() / full.sum()),
+                         from_replay_s=compiled.compile_s + step_s)
+        out["schedules"].append(entry)
+    return out
+
+
+def sampling_alone(cfg: config.Config, sampling: str, runs: int, obs: int, act: int, steps: int = 1000):
+    """A call of ``lax.scan`` over ``steps`` steps of ``vmap(replay.sample)`` over ``runs``
+    full buffers (the loop samples every run at every step), and its step count."""
+    cap, batch = cfg.agent.buffer_size, cfg.agent.batch_size
+    rows = jax.random.normal(jax.random.PRNGKey(0), (runs, cap, replay.row_width(obs, act)))
+    bufs = replay.Replay(rows, jnp.zeros((runs,), jnp.int32), jnp.full((runs,), cap, jnp.int32))
+
+    @jax.jit
+    def scan(bufs, key):
+        def body(acc, k):
+            b = jax.vmap(lambda buf, kk: replay.sample(buf, kk, batch, obs, sampling))(bufs, jax.random.split(k, runs))
+            return acc + b.reward.sum(), None  # consumes the batch, so it is computed
+        return jax.lax.scan(body, jnp.zeros(()), jax.random.split(key, steps))[0]
+
+    jax.block_until_ready(scan(bufs, jax.random.PRNGKey(1)))  # compile
+    return (lambda: scan(bufs, jax.random.PRNGKey(2))), steps
+
+
+def replay_sampling_ab(cfg: config.Config, episodes: int, rounds: int, obs: int, act: int) -> dict:
+    """Both values of ``agent.replay_sampling``: ``replay.sample`` alone and the loop, per
+    step, fastest wall and CPU time of ``rounds`` alternating calls."""
+    calls, steps = {}, {}
+    for sampling in replay.SAMPLINGS:
+        c = cfg.replace(**{"agent.replay_sampling": sampling})
+        calls[("sample", sampling)], steps[("sample", sampling)] = sampling_alone(
+            c, sampling, experiment.make_layout([c]).n_runs, obs, act)
+        loop = build_loop(c, episodes, 1)
+        _, m = loop.call()
+        steps[("loop", sampling)] = int(np.asarray(m.length).max(axis=1).sum())
+        calls[("loop", sampling)] = loop.call
+    timed = time_rounds(calls, rounds)
+    out = {}
+    for (what, sampling), t in timed.items():
+        n = steps[(what, sampling)]
+        out.setdefault(what, {})[sampling] = {
+            "us_per_step_wall": min(w for w, _, _ in t) / n * 1e6, "us_per_step_cpu": min(c for _, c, _ in t) / n * 1e6,
+            "wall_us": [w / n * 1e6 for w, _, _ in t], "cpu_us": [c / n * 1e6 for _, c, _ in t], "steps_per_call": n}
+    return out
+
+
+def proxy_lines(name: str, row: dict) -> list:
+    lines = []
+    px = row.get("proxy")
+    if not px:
+        return lines
+    b = px["bytes_per_run_step"]
+    for lv in px["levels"]:
+        kinds = ", ".join(f"{k} {v}" for k, v in list(lv["ops_by_kind"].items())[:6])
+        lines.append(f"| {name}, batch {lv['batch']} | {lv['ops']} ({kinds}) | {lv['bytes_written_per_run_step'] / 1e6:,.2f} "
+                     f"| {lv['copies']} / {lv['param_copies']} ({lv['param_copy_bytes'] / lv['batch'] / 1e6:,.2f} MB) "
+                     f"| {b['touched'] / 1e6:,.2f} |")
+    return lines
+
+
 def table(res: dict) -> str:
     naive, loop, proj = res["naive"], res["loop"], res["projection"]
     lines = [f"{res['device']} x{loop['devices']}, {loop['runs']} runs, {res['config']} {' '.join(res['sets'])}",
              f"XLA_FLAGS: {res['xla_flags']}", "",
-             "| what | µs per step | µs per run-step | ratio to naive | compile s |", "|---|---:|---:|---:|---:|",
-             f"| naive vmapped DDPG update, {naive['runs']} runs, unmasked | {naive['us_per_step']:,.1f} "
-             f"| {naive['us_per_run_step']:,.2f} | 1.00x | {naive['compile_s']:.1f} |",
-             f"| our loop, per loop step ({loop['loop_steps']} in {loop['episodes']} episodes) "
-             f"| {loop['us_per_loop_step']:,.1f} | {loop['us_per_loop_step'] / loop['runs']:,.2f} "
-             f"| {res['ratio_loop_step_to_naive']:.2f}x | {loop['compile_s']:.1f} |",
-             f"| our loop, per taken run-step ({loop['run_steps_taken']} taken, "
-             f"{100 * loop['taken_fraction']:.0f}% of computed) | | {loop['us_per_taken_run_step']:,.2f} "
-             f"| {res['ratio_taken_run_step_to_naive']:.2f}x | |", "",
-             f"projected protocol ({proj['episodes']} episodes, compile included): "
-             f"{proj['from_measured_episodes_s']:,.0f} s from the measured episodes"]
-    if "from_replay_s" in proj:
-        lines.append(f"projected from the episode lengths of {proj['replay_dir']} ({proj['replay_runs']} runs, "
-                     f"{proj['replay_episodes']} episodes, {proj['replay_loop_steps']:,} loop steps, "
-                     f"{100 * proj['replay_taken_fraction']:.0f}% of run-steps taken): {proj['from_replay_s']:,.0f} s")
+             "| what | µs per step | µs per run-step | ratio to naive | compile s |", "|---|---:|---:|---:|---:|"]
+    if naive:
+        lines.append(f"| naive vmapped DDPG update, {naive['runs']} runs, unmasked | {naive['us_per_step']:,.1f} "
+                     f"| {naive['us_per_run_step']:,.2f} | 1.00x | {naive['compile_s']:.1f} |")
+    rows = {"our loop": loop, **{f"our loop, {name}": r for name, r in res.get("ab", {}).items()}}
+    for name, r in rows.items():
+        ratio = f"{r['us_per_loop_step'] / naive['us_per_step']:.2f}x" if naive else ""
+        lines.append(f"| {name}, per loop step ({r['loop_steps']} in {r['episodes']} episodes) "
+                     f"| {r['us_per_loop_step']:,.1f} | {r['us_per_loop_step'] / r['runs']:,.2f} "
+                     f"| {ratio} | {r['compile_s']:.1f} |")
+        ratio = f"{r['us_per_taken_run_step'] / naive['us_per_run_step']:.2f}x" if naive else ""
+        lines.append(f"| {name}, per taken run-step ({r['run_steps_taken']} taken, "
+                     f"{100 * r['taken_fraction']:.0f}% of computed) | | {r['us_per_taken_run_step']:,.2f} "
+                     f"| {ratio} | |")
+    if proj:
+        lines += ["", f"projected protocol ({proj['episodes']} episodes, compile included): "
+                  f"{proj['from_measured_episodes_s']:,.0f} s from the measured episodes"]
+        if "from_replay_s" in proj:
+            lines.append(f"projected from the episode lengths of {proj['replay_dir']} ({proj['replay_runs']} runs, "
+                         f"{proj['replay_episodes']} episodes, {proj['replay_loop_steps']:,} loop steps, "
+                         f"{100 * proj['replay_taken_fraction']:.0f}% of run-steps taken): {proj['from_replay_s']:,.0f} s")
+    cc = res.get("compaction_costs")
+    if cc:
+        costs = ", ".join(f"{b} runs {us:,.1f} µs" for b, us in cc["us_per_loop_step_by_batch"].items())
+        lines += ["", f"loop cost per step by batch size: {costs}"]
+        if "no_compaction_from_replay_s" in cc:
+            lines.append(f"  no compaction, from the replay: {cc['no_compaction_from_replay_s']:,.0f} s")
+        for e in cc["schedules"]:
+            extra = (f", {100 * e['run_steps_computed_fraction']:.0f}% of run-steps computed, from the replay "
+                     f"{e['from_replay_s']:,.0f} s" if "from_replay_s" in e else "")
+            lines.append(f"  compaction {e['compaction']} (sub-batches {e['sub_batches']}): compile "
+                         f"{e['compile_s']:.1f} s, ops per level {e['proxy_ops_by_level']}{extra}")
+    proxy_rows = proxy_lines("base", loop) + [x for name, r in res.get("ab", {}).items() for x in proxy_lines(name, r)]
+    if proxy_rows:
+        lines += ["", "CPU proxy (step loop body of the compiled chunk; MB per run-step):",
+                  "| loop | top-level ops per loop step | MB written per run-step | copies / of parameters "
+                  "| MB of state + grads touched per run-step |", "|---|---|---:|---:|---:|", *proxy_rows]
+    rs = res.get("replay_sampling")
+    if rs:
+        with_, without = replay.SAMPLINGS
+        lines += ["", f"| replay_sampling | clock | {with_} µs | {without} µs | difference |", "|---|---|---:|---:|---:|"]
+        for what, r in rs.items():
+            for clock in ("wall", "cpu"):
+                a, b = r[with_][f"us_per_step_{clock}"], r[without][f"us_per_step_{clock}"]
+                lines.append(f"| {what}, per step | {clock} | {a:,.1f} | {b:,.1f} | {b - a:+,.1f} ({100 * (b / a - 1):+.1f}%) |")
     return "\n".join(lines)
 
 
@@ -231,40 +470,83 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="timed calls of each program; the fastest is kept")
     p.add_argument("--replay", metavar="RUN_DIR", help="also project from this finished run's episode lengths")
     p.add_argument("--profile", action="store_true", help="GPU only: kernel table of one chunk call")
+    p.add_argument("--ab", action="append", default=[], metavar="KEY=VALUE",
+                   help="also time the loop with these overrides (repeat for several in one variant), "
+                        "alternating with the base")
+    p.add_argument("--compaction-costs", nargs="+", default=[], metavar="F1,F2",
+                   help="compile each train.compaction schedule and time the loop at its sub-batch sizes")
+    p.add_argument("--replay-sampling-ab", action="store_true",
+                   help="time both agent.replay_sampling values, in the loop and replay.sample alone")
+    p.add_argument("--rounds", type=int, default=15, help="alternating rounds of --replay-sampling-ab")
+    p.add_argument("--proxy-only", action="store_true", help="compile the chunk and report the CPU proxy only")
+    p.add_argument("--skip-naive", action="store_true", help="leave out the naive probe")
+    p.add_argument("--hlo", metavar="PATH", help="write the compiled chunk's optimised HLO text (gzip)")
     p.add_argument("--json", help="output file (default benchmarks/results/train_<device>.json)")
     args = p.parse_args(argv)
+    from apfjax.analysis.work import parse_schedule
+
     try:
         overrides = config.parse_overrides(args.set)
         if args.seeds is not None:
             overrides["train.seeds"] = args.seeds
         cfg = config.load(args.config, overrides)
+        ab = cfg.replace(**config.parse_overrides(args.ab)) if args.ab else None
+        schedules = [parse_schedule(text) for text in args.compaction_costs]
+        for sched in schedules:
+            cfg.replace(**{"train.compaction": tuple(sched)})  # validates
         if args.replay and not os.path.exists(os.path.join(args.replay, "metrics.npz")):
             raise config.ConfigError(f"--replay {args.replay}: no metrics.npz there")
         if not 1 <= args.devices <= len(jax.devices()):
             raise config.ConfigError(f"--devices {args.devices}: allowed 1..{len(jax.devices())}")
-        if args.episodes < 1 or args.repeats < 1:
-            raise config.ConfigError("--episodes and --repeats must be >= 1")
-    except config.ConfigError as err:
+        if min(args.episodes, args.repeats, args.rounds) < 1:
+            raise config.ConfigError("--episodes, --repeats and --rounds must be >= 1")
+        if (args.proxy_only or args.hlo or schedules or args.replay_sampling_ab) and args.devices != 1:
+            raise config.ConfigError("--proxy-only, --hlo, --compaction-costs and --replay-sampling-ab need --devices 1")
+    except (config.ConfigError, argparse.ArgumentTypeError) as err:
         print(f"bench_train: {err}", file=sys.stderr)
         return 2
     jax.config.update("jax_enable_compilation_cache", False)
 
-    loop, program = train_loop(cfg, args.episodes, args.devices, args.repeats, args.profile)
-    naive = naive_probe(cfg, loop["runs"], program.env.observation_size, program.env.action_size, args.repeats)
     res = {
         "device": provenance.device_label(), "config": args.config, "sets": args.set, "seeds": cfg.train.seeds,
         "precision": cfg.train.matmul_precision, "compaction": list(cfg.train.compaction),
+        "adam_layout": cfg.train.adam_layout,
         "command": " ".join(["python", "benchmarks/bench_train.py", *(argv if argv is not None else sys.argv[1:])]),
         "source_digest": provenance.source_digest(), "jax": jax.__version__,
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-        "naive": naive, "loop": loop,
-        "ratio_loop_step_to_naive": loop["us_per_loop_step"] / naive["us_per_step"],
-        "ratio_taken_run_step_to_naive": loop["us_per_taken_run_step"] / naive["us_per_run_step"],
+        "xla_flags": os.environ.get("XLA_FLAGS", ""), "naive": None, "projection": None,
     }
-    res["projection"] = project(cfg, loop, args.replay)
-    print(table(res))
-    for k in res["loop"].get("profile", {}).get("top_kernels", []):
-        print(f"  {k['us_per_loop_step']:8.1f} µs {k['per_loop_step']:6.2f}x  {k['name']}")
+    base = build_loop(cfg, args.episodes, args.devices, run=not args.proxy_only)
+    if args.hlo:
+        with gzip.open(args.hlo, "wt") as fh:
+            fh.write(base.hlo)
+    env = make_train(cfg).env
+    if args.proxy_only:
+        res["loop"] = {"runs": base.n_runs, "devices": 1, "compile_s": base.compile_s, "proxy": proxy(base)}
+        print(f"{res['device']}, {base.n_runs} runs, {args.config} {' '.join(args.set)}: compile {base.compile_s:.1f} s")
+        print("\n".join(["| loop | top-level ops per loop step | MB written per run-step | copies / of parameters "
+                         "| MB of state + grads touched per run-step |", "|---|---|---:|---:|---:|",
+                         *proxy_lines("base", res["loop"])]))
+    else:
+        loops = {"base": base}
+        if ab is not None:
+            loops[" ".join(args.ab)] = build_loop(ab, args.episodes, args.devices)
+        rows = run_loops(loops, args.repeats, args.profile)
+        res["loop"] = loop = rows.pop("base")
+        res["ab"] = rows
+        if not args.skip_naive:
+            res["naive"] = naive = naive_probe(cfg, loop["runs"], env.observation_size, env.action_size, args.repeats)
+            res["ratio_loop_step_to_naive"] = loop["us_per_loop_step"] / naive["us_per_step"]
+            res["ratio_taken_run_step_to_naive"] = loop["us_per_taken_run_step"] / naive["us_per_run_step"]
+        res["projection"] = project(cfg, loop, args.replay)
+        if schedules:
+            res["compaction_costs"] = compaction_costs(cfg, loop, schedules, args.episodes, args.repeats, args.replay)
+        if args.replay_sampling_ab:
+            res["replay_sampling"] = replay_sampling_ab(cfg, args.episodes, args.rounds,
+                                                        env.observation_size, env.action_size)
+        print(table(res))
+        for name, r in {"base": loop, **rows}.items():
+            for k in r.get("profile", {}).get("top_kernels", []):
+                print(f"  {name}: {k['us_per_loop_step']:8.1f} µs {k['per_loop_step']:6.2f}x  {k['name']}")
     path = args.json or os.path.join(RESULTS, f"train_{provenance.device_slug(args.devices)}.json")
     io_utils.write_json(path, res)
     print(f"\nwritten: {path}")

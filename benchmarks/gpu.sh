@@ -18,7 +18,7 @@
 #   runs `python3 run.py sweep configs/sweeps/study.yaml --points POINT [--part K]
 #   --out results/study --quiet` (with --resume if the directory has checkpoints; a
 #   finished one is skipped; an unfinished one without checkpoints starts again).
-#   Then the run directory is packed for the trip back (benchmarks/gpu_tools.py pack:
+#   Then the run directory is packed for the trip back (benchmarks/lib/gpu_tools.py pack:
 #   metrics.npz compressed, no metrics.csv, actors.npz only for points in ACTORS_FOR,
 #   the best seed of each agent) and archived without checkpoints. $OUT receives
 #   NAME.tgz per entry (NAME = POINT_partK or POINT), study_top.tgz (the sweep
@@ -37,6 +37,10 @@
 #   ENV_ARGS    bench_env.py arguments (default: --worlds 40)
 #   TRAIN_ARGS  bench_train.py arguments (default: --config configs/paper.yaml
 #               --replay results/gpu_paper_authors_lr)
+#   TRAIN_JOBS  ';'-separated NAME:[VAR=VALUE ...] BENCH_TRAIN-ARGS: instead of the two
+#               benchmarks (and of RUNS unless set), one bench_train.py process per entry,
+#               with those environment variables (e.g. APFJAX_GPU_COMMAND_BUFFER=off),
+#               writing $OUT/train_NAME.json and NAME.log; up to 300 s each
 #   LIMIT_S     the whole job's budget in seconds (default 560)
 #   BENCH       0 skips the two benchmarks (runs only)
 # It expects jax with CUDA, numpy, scipy, matplotlib, pyyaml and tqdm in the image.
@@ -49,7 +53,7 @@ case "${1:-}" in
   wheels)
     set -e
     mkdir -p .whl
-    # what a study run imports (benchmarks/gpu_tools.py probe) and the GPU image lacks
+    # what a study run imports (benchmarks/lib/gpu_tools.py probe) and the GPU image lacks
     for p in mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 flax==0.12.8 optax==0.2.9 chex==0.1.92 \
         orbax-checkpoint==0.12.13 etils==1.15.0 absl-py glfw trimesh msgpack tensorstore humanize simplejson \
         toolz; do
@@ -59,9 +63,9 @@ case "${1:-}" in
     done
     du -sh .whl
     exit 0 ;;
-  trim) exec "$py" benchmarks/gpu_tools.py trim --image-has "${IMAGE_HAS:-}" ;;
-  size) exec "$py" benchmarks/gpu_tools.py size --limit-mib 60 ;;
-  image) exec python3 benchmarks/gpu_tools.py image ;;
+  trim) exec "$py" benchmarks/lib/gpu_tools.py trim --image-has "${IMAGE_HAS:-}" ;;
+  size) exec "$py" benchmarks/lib/gpu_tools.py size --limit-mib 60 ;;
+  image) exec python3 benchmarks/lib/gpu_tools.py image ;;
   "") ;;
   *) echo "bash benchmarks/gpu.sh [wheels|trim|size|image]: unknown mode '$1'"; exit 2 ;;
 esac
@@ -86,7 +90,7 @@ if [ -d .whl ]; then  # else: the environment has the dependencies already
     || { echo "install failed" | tee -a "$log"; exit 1; }
 fi
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1  # unbuffered: a step cut by timeout keeps its output
-python3 benchmarks/gpu_tools.py probe 2>&1 | tee -a "$log"
+python3 benchmarks/lib/gpu_tools.py probe 2>&1 | tee -a "$log"
 [ "${PIPESTATUS[0]}" = 0 ] || exit 1
 
 if [ -n "${STUDY:-}" ]; then
@@ -101,7 +105,7 @@ if [ -n "${STUDY:-}" ]; then
     point=${entry%%:*}; part=; [ "$entry" != "$point" ] && part=${entry#*:}
     name=$point${part:+_part$part}; dir=results/study/$name
     flags=(--points "$point"); [ -n "$part" ] && flags+=(--part "$part")
-    state=$(python3 benchmarks/gpu_tools.py state "$dir")
+    state=$(python3 benchmarks/lib/gpu_tools.py state "$dir")
     if [ "$state" = done ]; then echo "skip $name: finished already" | tee -a "$log"; continue
     elif [ -d "$dir/checkpoints" ]; then flags+=(--resume)
     elif [ "$state" = unfinished ]; then
@@ -112,7 +116,7 @@ if [ -n "${STUDY:-}" ]; then
     { echo "--- $name output"; cat "$logs/$name.log"; cat "$dir/run_info.json" 2>/dev/null; echo; } >> "$log"
     [ -d "$dir" ] || continue
     keep=(); [[ " ${ACTORS_FOR:-authors_kinematic} " == *" $point "* ]] && keep=(--best-actors)
-    python3 benchmarks/gpu_tools.py pack "$dir" ${keep[@]+"${keep[@]}"} >> "$log" 2>&1
+    python3 benchmarks/lib/gpu_tools.py pack "$dir" ${keep[@]+"${keep[@]}"} >> "$log" 2>&1
     tar czf "$out/$name.tgz" --exclude=checkpoints -C results/study "$name"
     [ -n "$part" ] && [ -f "results/study/$point/config.yaml" ] && pooled+=("$point")
   done
@@ -125,8 +129,21 @@ if [ -n "${STUDY:-}" ]; then
   exit 0
 fi
 
+if [ -n "${TRAIN_JOBS:-}" ]; then
+  IFS=';' read -ra jobs <<< "$TRAIN_JOBS"
+  for entry in "${jobs[@]}"; do
+    name=${entry%%:*}; name=${name// /}; read -ra words <<< "${entry#*:}"
+    vars=(); while [ "${#words[@]}" -gt 0 ] && [[ "${words[0]}" =~ ^[A-Z_][A-Z0-9_]*= ]]; do
+      vars+=("${words[0]}"); words=("${words[@]:1}"); done
+    step "$name" 300 env ${vars[@]+"${vars[@]}"} python3 benchmarks/bench_train.py ${words[@]+"${words[@]}"} \
+      --json "$out/train_$name.json"
+    tail -n 40 "$out/$name.log" >> "$log"
+  done
+  [ -z "${RUNS:-}" ] && { cat "$log"; exit 0; }
+fi
+
 stamp=$(mktemp)
-if [ "${BENCH:-1}" = 1 ]; then
+if [ "${BENCH:-1}" = 1 ] && [ -z "${TRAIN_JOBS:-}" ]; then
   step bench_env 120 python3 benchmarks/bench_env.py ${ENV_ARGS:---worlds 40}
   step bench_train 150 python3 benchmarks/bench_train.py ${TRAIN_ARGS:---config configs/paper.yaml --replay results/gpu_paper_authors_lr}
 fi

@@ -53,7 +53,7 @@ train:
   compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
                               # step only those (not yet timed on a GPU; see the README)
   adam_layout: leaves         # our choice: Adam and the Polyak update leaf by leaf; flat (one vector per network)
-                              # gives the same numbers, its speed on a GPU is measured by benchmarks/gpu.sh
+                              # computes the same formulas up to last-bit rounding; its GPU speed is not yet measured
   matmul_precision: highest   # paper's text: an Nvidia 2080 Ti, which has no tf32, so full fp32. GPU only (the CPU
                               # computes fp32 either way); tensorfloat32 is faster on Ampere and later GPUs
 report:

@@ -1,4 +1,4 @@
-"""What a study part brings back from the GPU machine (benchmarks/gpu_tools.py):
+"""What a study part brings back from the GPU machine (benchmarks/lib/gpu_tools.py):
 compressed metrics with every array, no metrics.csv, the best actor of each agent
 only where asked, and the size check of what travels. No training: the run
 directory is written by hand."""
@@ -17,7 +17,7 @@ from apfjax import config
 from apfjax.policies import actors as policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-_spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "gpu_tools.py"))
+_spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "lib", "gpu_tools.py"))
 gpu_tools = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(gpu_tools)
 

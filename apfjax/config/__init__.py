@@ -154,8 +154,8 @@ class TrainConfig:
                                    "[] = off")
     adam_layout: str = setting("leaves", choices=("leaves", "flat"),
                           doc="the agents' Adam moments and Polyak targets as trees like the parameters, updated "
-                              "leaf by leaf (leaves), or as one vector per network updated in one pass (flat); "
-                              "the same numbers, a different number of kernels (see optim.py)")
+                              "leaf by leaf (leaves), or as one vector per network updated in one pass (flat): "
+                              "the same formulas, fewer kernels, the last bit may differ (see optim.py)")
     matmul_precision: str = setting("highest", choices=("highest", "tensorfloat32", "default"),
                                doc="GPU matmuls: highest = full fp32 (the authors' GPU, a 2080 Ti, has no tf32), "
                                    "or tensorfloat32 (tf32: faster on Ampere and later, about 10 mantissa bits); "

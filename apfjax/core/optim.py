@@ -14,10 +14,14 @@ Keras (``keras.optimizers.Adam``, eps = 1e-7; the "ε̂" form of the same paper'
 The two differ by ε_optax = ε / √(1 − β2^t), a step-dependent ε no optax transform
 takes, hence ``keras_adam``.
 
-Layouts of the moments (``train.adam_layout``), the same numbers either way:
-``leaves`` keeps them as trees like the parameters, so XLA updates each leaf on its
-own; ``flat`` keeps one vector per network (``jax.flatten_util.ravel_pytree`` order)
-and computes Adam and the Polyak update in one elementwise pass over it.
+Layouts of the moments (``train.adam_layout``): ``leaves`` keeps them as trees like
+the parameters, so XLA updates each leaf on its own; ``flat`` keeps one vector per
+network (``jax.flatten_util.ravel_pytree`` order) and computes Adam and the Polyak
+update in one elementwise pass over it. The formulas are the same; XLA:CPU vectorises
+a leaf and the same numbers inside a longer vector differently (which elements take
+the vector loop, which the scalar tail, with or without a fused multiply-add), so on
+the CPU an update can differ in the last bit or two (``tests/test_perf.py``), and RL
+then amplifies that as it does any rounding.
 """
 
 from __future__ import annotations

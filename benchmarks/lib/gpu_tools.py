@@ -1,12 +1,13 @@
-"""Helpers of benchmarks/gpu.sh: what travels to a GPU machine and what comes back.
+"""Helpers of benchmarks/gpu.sh (a support module, not a benchmark): what travels to a
+GPU machine and what comes back.
 
-  python benchmarks/gpu_tools.py size [--limit-mib 60]   # tracked + untracked files + .whl/: one line, exit 1 above
-  python benchmarks/gpu_tools.py probe                  # import what a study run imports; the distributions it loads
-  python benchmarks/gpu_tools.py image                  # on the GPU image, before installing: the wheels it has
-  python benchmarks/gpu_tools.py trim [--image-has A,B] # delete the wheels in .whl/ that the probe does not load
+  python benchmarks/lib/gpu_tools.py size [--limit-mib 60]   # tracked + untracked files + .whl/: one line, exit 1 above
+  python benchmarks/lib/gpu_tools.py probe                  # import what a study run imports; the distributions it loads
+  python benchmarks/lib/gpu_tools.py image                  # on the GPU image, before installing: the wheels it has
+  python benchmarks/lib/gpu_tools.py trim [--image-has A,B] # delete the wheels in .whl/ that the probe does not load
                                                         # (and those the image has)
-  python benchmarks/gpu_tools.py state RUN_DIR          # done, unfinished or missing
-  python benchmarks/gpu_tools.py pack RUN_DIR [--best-actors]   # shrink a run directory for the trip back
+  python benchmarks/lib/gpu_tools.py state RUN_DIR          # done, unfinished or missing
+  python benchmarks/lib/gpu_tools.py pack RUN_DIR [--best-actors]   # shrink a run directory for the trip back
 
 ``pack`` leaves what a study keeps: ``metrics.npz`` compressed (every array kept),
 no ``metrics.csv`` (``metrics.npz`` holds the same numbers), and ``actors.npz`` only
@@ -24,7 +25,7 @@ import re
 import subprocess
 import sys
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
 MIB = 2 ** 20
 
 
