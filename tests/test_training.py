@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import glob
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,8 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import io_utils
-from apfjax import config
+from apfjax import agents, config, io_utils
 from apfjax.host import provenance, runner
 from apfjax.errors import UserError
 from apfjax.training.train import train as pure_train
@@ -152,11 +152,13 @@ def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
     out = str(tmp_path / "resumed")
     part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
     assert part["env_return"].shape[-1] == 10
+    # unfinished: no greedy evaluation yet (that of the final policies comes at the end)
+    assert "greedy_success" not in io_utils.load_metrics(out) and "greedy_success" not in part
     with pytest.raises(UserError, match="pass --resume"):
         runner.train(smoke_cfg, out, progress=False)
     resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
     _same(full, resumed)
-    _same(full, io_utils.load_metrics(out))
+    _same(full, io_utils.load_metrics(out), KEYS + io_utils.GREEDY_NAMES)
     with pytest.raises(UserError, match=r"differs from .* in agent\.actor_lr: 0\.01 -> 0\.5"):
         runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
 
@@ -203,13 +205,13 @@ def test_nan_stops_the_run_naming_agent_seed_and_episode(smoke_cfg, tmp_path):
         runner.train(bad, str(tmp_path / "nan"), progress=False)
 
 
-# ----------------------------------------------------------------------------- TD3, SAC
+# ----------------------------------------------------------------------------- every registered agent
 
-# Each new agent's program compiles once (its 3-episode chunk serves both runs below).
+# Each agent's program compiles once (its 3-episode chunk serves both runs below).
 AGENT_SMOKE = {"train.seeds": 1, "train.episodes": 6, "train.chunk_episodes": 3, "apf.min_trajectories": 2}
 
 
-@pytest.fixture(scope="module", params=["td3", "sac"])
+@pytest.fixture(scope="module", params=list(agents.REGISTRY))
 def agent_run(request, smoke_cfg, tmp_path_factory):
     cfg = smoke_cfg.replace(**{"agent.algorithm": request.param, **AGENT_SMOKE})
     out = str(tmp_path_factory.mktemp(request.param))
@@ -231,6 +233,13 @@ def test_each_agent_trains_on_the_smoke_task_with_and_without_apf(agent_run):
         learning = np.cumsum(m["length"][a, 0]) >= cfg.agent.batch_size
         assert learning.sum() >= 4
         assert np.all(m["critic_loss"][a, 0][learning] > 0) and np.all(m["critic_loss"][a, 0][~learning] == 0)
+    # the final greedy actors, which export (and render) take for every agent
+    from apfjax.policies import actors, export
+
+    assert actors.read_meta(out)["episodes_done"] == 6
+    greedy = actors.load(out, f"apf_{algorithm}", 0)
+    with np.load(export.export(out, os.path.join(out, "exported"), f"apf_{algorithm}", 0)["weights"]) as npz:
+        np.testing.assert_array_equal(npz["w0"], actors.layers(greedy.params)[0][:6])
 
 
 def test_each_agent_gives_the_same_numbers_for_the_same_seed(agent_run, tmp_path):
@@ -265,7 +274,7 @@ def test_agent_names_follow_the_algorithm(tmp_path):
     for bad in ([], [True, True], ["on"], [1]):
         with pytest.raises(config.ConfigError, match=r"train\.apf=.*\[false, true\]"):
             config.load(SMOKE, {"train.apf": bad})
-    with pytest.raises(config.ConfigError, match=r"agent\.algorithm='ppo'.*\['ddpg', 'td3', 'sac'\]"):
+    with pytest.raises(config.ConfigError, match=r"agent\.algorithm='ppo'.*" + re.escape(str(list(agents.REGISTRY)))):
         config.load(SMOKE, {"agent.algorithm": "ppo"})
     with pytest.raises(config.ConfigError, match=r"sac\.log_std_min=2\.0 must be < sac\.log_std_max=2\.0"):
         config.load(SMOKE, {"sac.log_std_min": 2.0})
@@ -374,10 +383,11 @@ def test_sharded_runs_equal_single_device(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(tmp_path / "sharded.npz") as data:
-        got = {n: {k: data[f"{n}_{k}"] for k in KEYS} for n in ("lone", "pairs", "full", "resumed", "padded")}
+        keys = KEYS + io_utils.GREEDY_NAMES  # the greedy evaluation too: each device evaluates its own runs
+        got = {n: {k: data[f"{n}_{k}"] for k in keys} for n in ("lone", "pairs", "full", "resumed", "padded")}
     assert got["lone"]["env_return"].shape == (2, 2, 20)
     for name, reference in (("full", "lone"), ("resumed", "lone"), ("padded", "pairs")):
         try:
-            _same(got[reference], got[name])
+            _same(got[reference], got[name], keys)
         except AssertionError as err:
             raise AssertionError(f"{name} run differs from the {reference} single-device runs: {err}") from None
