@@ -20,6 +20,7 @@ from apfjax.agents import ddpg, td3
 from apfjax.analysis import work
 from apfjax.core import compaction, optim, replay
 from apfjax.training import hparams
+from test_agents import ACT, OBS, _batch  # (B,) batches of one seed each
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _spec = importlib.util.spec_from_file_location("hlo_stats", os.path.join(ROOT, "benchmarks", "lib", "hlo_stats.py"))
@@ -30,28 +31,16 @@ _spec.loader.exec_module(hlo_stats)
 # ----------------------------------------------------------------------------- Adam layouts
 
 
-def _batch(rng, batch_size, obs_size, act_size):
-    return replay.Transition(
-        obs=jnp.asarray(rng.normal(size=(batch_size, obs_size)), jnp.float32),
-        action=jnp.asarray(rng.uniform(-1, 1, (batch_size, act_size)), jnp.float32),
-        env_reward=jnp.zeros(batch_size, jnp.float32),
-        reward=jnp.asarray(rng.normal(size=batch_size), jnp.float32),
-        next_obs=jnp.asarray(rng.normal(size=(batch_size, obs_size)), jnp.float32),
-        terminal=jnp.asarray(rng.random(batch_size) < 0.2, jnp.float32),
-    )
-
-
 def _train(module, cfg, layout, steps=4):
     """A few masked updates of 3 runs (the middle one masked off at step 1)."""
     cfg = cfg.replace(**{"train.adam_layout": layout})
-    obs_size, act_size, runs = 5, 2, 3
+    obs_size, act_size, runs = OBS, ACT, 3
     agent = module.make(cfg, obs_size, act_size)
     hp = hparams.stack([cfg] * runs)
     state = jax.vmap(agent.init)(jax.random.split(jax.random.PRNGKey(0), runs), hp)
     update = jax.jit(jax.vmap(agent.update))
-    rng = np.random.default_rng(1)
     for i in range(steps):
-        batch = jax.tree.map(lambda *x: jnp.stack(x), *[_batch(rng, 8, obs_size, act_size) for _ in range(runs)])
+        batch = jax.tree.map(lambda *x: jnp.stack(x), *[_batch(runs * i + r) for r in range(runs)])
         mask = jnp.asarray([True, i != 1, True])
         state, _ = update(state, batch, hp, mask, jax.random.split(jax.random.PRNGKey(i), runs))
     return state
