@@ -10,9 +10,12 @@ import json
 import os
 import zipfile
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from apfjax import config, io_utils
+from apfjax.core.networks import Actor
 from apfjax.policies import actors as policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,9 +38,8 @@ def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
     os.makedirs(path)
     io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5)
     io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
-    actor = {"Dense_0": {"kernel": rng.normal(size=(6, 6, 4)).astype(np.float32),
-                         "bias": rng.normal(size=(6, 4)).astype(np.float32)}}
-    policy.write(str(path), cfg, list(cfg.agents), 3, actor, 5, 6, 3)
+    actor = jax.vmap(lambda k: Actor((4,), 3).init(k, jnp.zeros((6,))))(jax.random.split(jax.random.PRNGKey(0), 6))
+    policy.write(str(path), cfg, list(cfg.agents), 3, actor, (4,), 5, 6, 3)
     with np.load(os.path.join(path, "metrics.npz")) as npz:
         saved = {k: npz[k] for k in npz.files}
     with np.load(os.path.join(path, "actors.npz")) as npz:
@@ -63,8 +65,8 @@ def test_pack_compresses_metrics_drops_the_csv_and_keeps_the_best_actors(tmp_pat
     assert sorted(kept) == sorted(k for k in actors if k.startswith(("ddpg/2/", "apf_ddpg/0/")))
     for k in kept:
         np.testing.assert_array_equal(kept[k], actors[k])
-    np.testing.assert_array_equal(policy.load(str(tmp_path / "run"), "ddpg", 2).params["Dense_0"]["kernel"],
-                                  actors["ddpg/2/Dense_0/kernel"])
+    np.testing.assert_array_equal(policy.load(str(tmp_path / "run"), "ddpg", 2).params["params"]["MLP_0"]["Affine_0"]["w"],
+                                  actors["ddpg/2/params/MLP_0/Affine_0/w"])
     assert gpu_tools.run_state(str(tmp_path / "run")) == "done"
 
     _run_dir(tmp_path / "other")
