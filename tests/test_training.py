@@ -294,7 +294,7 @@ def test_bad_config_errors_name_the_key_and_allowed_values(tmp_path):
     with pytest.raises(config.ConfigError, match=r"env\.goal='box'.*authors_code"):
         config.load(SMOKE, {"env.goal": "box"})
     for bad in ([0.25, 0.5], [1.0], [0.5, True], "half"):
-        with pytest.raises(config.ConfigError, match=r"train\.compaction=.*(strictly decreasing fractions in \(0, 1\)|type tuple)"):
+        with pytest.raises(config.ConfigError, match=r"train\.compaction=.*(fractions in \(0, 1\).*strictly decreasing|type tuple)"):
             config.load(SMOKE, {"train.compaction": bad})
     assert config.load(SMOKE, {"train.compaction": [0.6, 0.3]}).train.compaction == (0.6, 0.3)
     with pytest.raises(config.ConfigError, match="unknown config key 'trian'"):
