@@ -1,4 +1,4 @@
-"""What a study part brings back from the GPU machine (benchmarks/gpu_tools.py):
+"""What a study part brings back from the GPU machine (benchmarks/lib/gpu_tools.py):
 compressed metrics with every array, no metrics.csv, the best actor of each agent
 only where asked, and the size check of what travels. No training: the run
 directory is written by hand."""
@@ -10,14 +10,17 @@ import json
 import os
 import zipfile
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from apfjax import config, io_utils
+from apfjax.core.networks import Actor
 from apfjax.policies import actors as policy
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-_spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "gpu_tools.py"))
+_spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "lib", "gpu_tools.py"))
 gpu_tools = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(gpu_tools)
 
@@ -37,9 +40,8 @@ def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
     os.makedirs(path)
     io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
     io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
-    mlp = {"Affine_0": {"w": rng.normal(size=(6, 8, 4)).astype(np.float32)},
-           "Affine_1": {"w": rng.normal(size=(6, 8, 3)).astype(np.float32)}}
-    policy.write(str(path), cfg, list(cfg.agents), 3, {"params": {"MLP_0": mlp}}, (4,), 5, 6, 3)
+    actor = jax.vmap(lambda k: Actor((4,), 3).init(k, jnp.zeros((6,))))(jax.random.split(jax.random.PRNGKey(0), 6))
+    policy.write(str(path), cfg, list(cfg.agents), 3, actor, (4,), 5, 6, 3)
     with np.load(os.path.join(path, "metrics.npz")) as npz:
         saved = {k: npz[k] for k in npz.files}
     with np.load(os.path.join(path, "actors.npz")) as npz:
