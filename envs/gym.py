@@ -11,22 +11,35 @@ observation is cast to float32. Both step modes are supported: ``kinematic`` (se
 joints, then FK + collision; matches the MJX env to float32 rounding) and ``dynamic``
 (position servos through ``substeps`` physics steps, the same setpoint rule; C MuJoCo
 and MJX integrate in different precision, so poses agree closely, not to the last bit).
+
+Importing this module registers ``apfjax/BaxterReach-v0``: ``gymnasium.make("apfjax/BaxterReach-v0",
+**options)`` (or ``gymnasium.make("envs.gym:apfjax/BaxterReach-v0", ...)``, which imports it),
+wrapped in a ``TimeLimit`` of the env's own step limit. ``render()`` draws offscreen: on a
+Linux machine without a display, importing this module sets ``MUJOCO_GL=egl`` unless
+``MUJOCO_GL`` is set; the variable counts only if this import is the first of mujoco.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 
-import gymnasium
-import mujoco
-import numpy as np
-from gymnasium import spaces
+if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is first imported
 
-from envs import options as env_options
+import gymnasium  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+
+from envs import options as env_options  # noqa: E402
 from envs.baxter_reach import (
     CARRIED_FIELDS, CONTROLLED_JOINTS, FIXED_GOAL, GOAL_BOX_HIGH, GOAL_BOX_LOW, SUCCESS_RADIUS, _origin_frame, load_model,
 )
-from envs.options import EnvOptions
+from envs.options import EnvOptions  # noqa: E402
+
+ENV_ID = "apfjax/BaxterReach-v0"
 
 
 class BaxterReachEnv(gymnasium.Env):
@@ -36,7 +49,8 @@ class BaxterReachEnv(gymnasium.Env):
     goal and goal="box" draws one from the box with the env's ``np_random``.
 
     Observation (6,) or (9,) float32: tip xyz (origin frame, m), [goal xyz,] q[S0],
-    q[S1], q[E1] (rad). Action (3,) float32 in [-1, 1]: joint deltas of S0, S1, E1 in
+    q[S1], q[E1] (rad), inside ``observation_space`` (bounds from ``observation_bounds``;
+    a goal passed to ``reset`` must lie inside them). Action (3,) float32 in [-1, 1]: joint deltas of S0, S1, E1 in
     units of ``action_scale`` rad. ``info``: distance (m), success, collision, step, tip, goal.
     """
 
@@ -67,8 +81,8 @@ class BaxterReachEnv(gymnasium.Env):
         self._ctrl = np.asarray(CONTROLLED_JOINTS)
         self._low = self.model.jnt_range[:, 0].astype(np.float32)
         self._high = self.model.jnt_range[:, 1].astype(np.float32)
-        n_obs = 6 if observation == "paper" else 9
-        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
+        low, high = observation_bounds(self.model, observation, step_mode, self.joint_speed_limit)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (len(CONTROLLED_JOINTS),), np.float32)
         self._renderer = None
         self._q = np.zeros(self.model.nq, np.float32)
@@ -103,11 +117,19 @@ class BaxterReachEnv(gymnasium.Env):
         c = s = math.sqrt(0.5)  # Rz(+45°)
         return np.array([c * u[0] - s * u[1], s * u[0] + c * u[1], u[2]], np.float32)
 
+    def _checked_goal(self, goal) -> np.ndarray:
+        goal = np.asarray(goal, np.float32).reshape(3)
+        low, high = self.observation_space.low[:3], self.observation_space.high[:3]
+        if not (np.all(goal >= low) and np.all(goal <= high)):
+            raise ValueError(f"goal={goal.tolist()} is outside the arm's reach: each coordinate within "
+                             f"[{low[0]:.4f}, {high[0]:.4f}] m of the shoulder (origin frame)")
+        return goal
+
     # ------------------------------------------------------------------ API
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         goal = (options or {}).get("goal")
-        self._goal = self.sample_goal() if goal is None else np.asarray(goal, np.float32).reshape(3)
+        self._goal = self.sample_goal() if goal is None else self._checked_goal(goal)
         mujoco.mj_resetData(self.model, self.data)
         self._q = self.data.qpos.astype(np.float32)
         self.data.mocap_pos[0] = self._goal @ self._origin_rot.T + self._origin_pos
@@ -185,3 +207,57 @@ class BaxterReachEnv(gymnasium.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def reach_radius(model: mujoco.MjModel) -> float:
+    """An upper bound (m) on the tip's distance from the S0 anchor (the origin) over all
+    joint angles: the lengths of the chain S0 anchor -> S1 anchor -> ... -> W2 anchor -> tip,
+    each fixed whatever the joints do (a joint turns its body about its own anchor, which
+    the parent body carries), summed (the triangle inequality). Measured at q = 0."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    points = np.concatenate([data.xanchor[: model.njnt], data.site_xpos[[model.site("tip").id]]])
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def joint_limit_overshoot(model: mujoco.MjModel, joint_speed_limit: float) -> np.ndarray:
+    """How far (rad, per joint) the dynamic mode's joints may pass their limits: MuJoCo's
+    limits are soft, a critically damped constraint with time constant tau = max(solref
+    timeconst, 2 timesteps) (MuJoCo raises shorter ones to two timesteps). A joint that
+    meets its limit at speed v sinks in by at most v tau / e; the bound takes v tau with v
+    the servo's speed limit (the position setpoint moves no faster), leaving headroom for
+    servo transients."""
+    tau = np.maximum(model.jnt_solref[:, 0], 2.0 * model.opt.timestep)
+    return joint_speed_limit * tau
+
+
+def observation_bounds(model: mujoco.MjModel, observation: str, step_mode: str,
+                       joint_speed_limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of the observation: tip [and goal] within the reach radius of
+    the origin on each axis, the controlled joints within their limits (kinematic mode
+    clips to them exactly) widened in dynamic mode by ``joint_limit_overshoot``."""
+    ctrl = np.asarray(CONTROLLED_JOINTS)
+    # the float32 limits that ``step`` clips to
+    low_q = model.jnt_range[ctrl, 0].astype(np.float32).astype(np.float64)
+    high_q = model.jnt_range[ctrl, 1].astype(np.float32).astype(np.float64)
+    if step_mode == "dynamic":
+        slack = joint_limit_overshoot(model, joint_speed_limit)[ctrl]
+        low_q, high_q = low_q - slack, high_q + slack
+    reach = np.full(3 if observation == "paper" else 6, reach_radius(model))
+    low, high = np.concatenate([-reach, low_q]), np.concatenate([reach, high_q])
+    # to float32, rounded outward: every float64 value inside stays inside
+    low32, high32 = low.astype(np.float32), high.astype(np.float32)
+    low32 = np.where(low32 > low, np.nextafter(low32, np.float32(-np.inf)), low32)
+    high32 = np.where(high32 < high, np.nextafter(high32, np.float32(np.inf)), high32)
+    return low32, high32
+
+
+def make_time_limited(**kwargs) -> gymnasium.Env:
+    """``gymnasium.make``'s entry point: ``BaxterReachEnv(**kwargs)`` in a ``TimeLimit`` of
+    its own step limit (``episode_limit``), so ``env.spec.max_episode_steps`` says it."""
+    env = BaxterReachEnv(**kwargs)
+    return gymnasium.wrappers.TimeLimit(env, env.episode_limit)
+
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(ENV_ID, entry_point=make_time_limited)

@@ -6,6 +6,7 @@ and Gymnasium's own env checker."""
 from __future__ import annotations
 
 import itertools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -306,8 +307,92 @@ def _contact_resolving_dynamic(self, target) -> bool:
     return collided or self._collided()
 
 
-def test_gymnasium_env_checker_passes():
+def test_gymnasium_env_checker_passes_without_warnings():
+    import warnings
+
     from gymnasium.utils.env_checker import check_env
 
-    check_env(BaxterReachEnv(max_steps=5), skip_render_check=True)
-    check_env(BaxterReachEnv(goal="box", observation="authors_code", max_steps=5), skip_render_check=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the checker's advice (e.g. infinite Box bounds) fails the test
+        # made through the registry, so that the checker also tries the other render modes
+        check_env(gymnasium.make("apfjax/BaxterReach-v0", max_steps=5, render_mode="rgb_array").unwrapped)
+        check_env(BaxterReachEnv(goal="box", observation="authors_code", max_steps=5), skip_render_check=True)
+        check_env(BaxterReachEnv(step_mode="dynamic", max_steps=5), skip_render_check=True)
+
+
+@pytest.mark.parametrize("kw", [dict(max_steps=7), dict(max_steps=7, time_limit_quirk=True), {}])
+def test_gymnasium_make_builds_the_registered_env_with_its_own_step_limit(kw):
+    env = gymnasium.make("apfjax/BaxterReach-v0", **kw)
+    limit = BaxterReachEnv(**kw).episode_limit
+    assert limit == kw.get("max_steps", 100) + int(kw.get("time_limit_quirk", False))
+    assert isinstance(env.unwrapped, BaxterReachEnv) and env.spec.max_episode_steps == limit
+    env.reset(seed=0)
+    for t in range(1, limit + 1):
+        *_, terminated, truncated, _ = env.step(np.zeros(3, np.float32))  # stays put, far from the goal
+        assert not terminated and truncated == (t == limit), t
+
+
+def test_observation_bounds_come_from_the_joint_limits_and_the_reach():
+    """Tip within the arm's reach of the origin: 20,000 uniform poses of all seven joints
+    by C MuJoCo's kinematics come within 0.5 % of the bound and never pass it; the joints'
+    bounds are their limits (kinematic mode clips to them)."""
+    import mujoco
+
+    env = BaxterReachEnv(goal="box", observation="authors_code")
+    model, data = env.model, env.data
+    low, high = model.jnt_range.T
+    rng = np.random.default_rng(0)
+    tips = []
+    for q in rng.uniform(low, high, (20000, 7)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        tips.append(env._tip_pos())
+    reach = np.linalg.norm(np.array(tips, np.float64), axis=1).max()
+    box = env.observation_space
+    np.testing.assert_array_equal(box.low[6:], low[[0, 1, 3]].astype(np.float32))
+    np.testing.assert_array_equal(box.high[6:], high[[0, 1, 3]].astype(np.float32))
+    assert np.all(box.high[:6] == box.high[0]) and np.all(box.low[:6] == -box.high[0])
+    assert 0.995 * box.high[0] < reach <= box.high[0], (reach, box.high[0])
+    with pytest.raises(ValueError, match=r"goal=\[2.0, 0.0, 0.0\] is outside the arm's reach"):
+        env.reset(options={"goal": [2.0, 0.0, 0.0]})
+
+
+def test_observations_of_random_episodes_stay_inside_the_box(dynamic_runs):
+    """Kinematic episodes that drift into the joint limits and dynamic ones (the 1,000
+    steps of ``dynamic_runs``, whose joints pass their soft limits by a little)."""
+    env = BaxterReachEnv(goal="box", observation="authors_code", max_steps=40)
+    rng = np.random.default_rng(4)
+    seen = []
+    for e in range(8):
+        obs, _ = env.reset(seed=e)
+        seen.append(obs)
+        drift = np.array([(-1) ** (e >> k) for k in range(3)], np.float32)
+        for _ in range(40):
+            obs, _, te, tr, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32) + drift)
+            seen.append(obs)
+            if te or tr:
+                break
+    seen = np.array(seen)
+    assert all(env.observation_space.contains(o) for o in seen)
+    at_limit = np.isclose(seen[:, 6:], env.observation_space.low[6:]) | np.isclose(seen[:, 6:], env.observation_space.high[6:])
+    assert at_limit.any(axis=0).sum() >= 2, at_limit.any(axis=0)  # the drift reaches the limits
+    dynamic = BaxterReachEnv(step_mode="dynamic").observation_space
+    obs = dynamic_runs["gym"]["every_substep"][1].reshape(-1, 6)
+    assert all(dynamic.contains(o) for o in obs)
+    q = dynamic_runs["gym"]["every_substep"][0][..., [0, 1, 3]].reshape(-1, 3)
+    assert (q < BaxterReachEnv().observation_space.low[3:]).any() or (q > BaxterReachEnv().observation_space.high[3:]).any()
+
+
+def test_render_works_headless_after_importing_envs_gym():
+    """A fresh interpreter without a display and without MUJOCO_GL: importing envs.gym
+    picks EGL before mujoco loads, and render() draws the scene."""
+    import subprocess
+    import sys
+
+    code = ("import os, numpy as np, envs.gym as g; env = g.BaxterReachEnv(render_mode='rgb_array'); "
+            "env.reset(seed=0); f = env.render(); print(os.environ['MUJOCO_GL'], f.shape, f.dtype, int(f.std() > 5))")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env,
+                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["egl", "(240,", "320,", "3)", "uint8", "1"], out.stdout
