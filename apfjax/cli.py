@@ -327,6 +327,21 @@ def _pick(p: argparse.ArgumentParser) -> None:
                         "first)")
 
 
+def _check_writable_file(path: str) -> None:
+    """Refuse, before any work, an output file that could not be written: a directory,
+    or one below a file or in a directory without write permission."""
+    allowed = "allowed: a file path in a directory you can write to (made if missing)"
+    if os.path.isdir(path):
+        raise UserError(f"--out {path}: a directory; {allowed}")
+    above = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(above):
+        above = os.path.dirname(above)
+    if not os.path.isdir(above):
+        raise UserError(f"--out {path}: {above} is a file, not a directory; {allowed}")
+    if not os.access(above, os.W_OK | os.X_OK):
+        raise UserError(f"--out {path}: {above} is not writable; {allowed}")
+
+
 def _render_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
     p.add_argument("--episodes", type=int, default=1, help="greedy episodes to show (default 1)")
@@ -339,6 +354,8 @@ def cmd_render(args, argv) -> int:
         raise UserError(f"--episodes {args.episodes}: allowed values are integers >= 1")
     if args.out and os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
         raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
+    if args.out:
+        _check_writable_file(args.out)
     from apfjax.policies import render  # first: it picks the OpenGL backend before mujoco loads
     from apfjax.policies.actors import PolicyFileError
 

@@ -253,6 +253,43 @@ def test_cli_user_errors_are_one_line_with_status_2(run_dir, tmp_path):
     assert "Traceback" not in res.stderr and not os.path.exists(tmp_path / "y")
 
 
+def test_render_refuses_an_unwritable_out_before_loading_anything(run_dir, tmp_path):
+    """With MUJOCO_GL set to nonsense, importing mujoco (the renderer) fails: the path's
+    one-line refusal shows that --out is checked before any of it."""
+    (tmp_path / "a_file").write_text("")
+    env = dict(os.environ, PYTHONPATH=ROOT, MUJOCO_GL="no_such_backend")
+    for out, why in [(tmp_path / "a_file" / "clip.mp4", "is a file, not a directory"),
+                     (tmp_path / "a_dir.mp4", "a directory")]:
+        if why == "a directory":
+            out.mkdir()
+        res = subprocess.run([sys.executable, os.path.join(ROOT, "run.py"), "render", run_dir, "--out", str(out)],
+                             cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+        assert res.returncode == 2, res.stderr[-1500:]
+        assert res.stderr.splitlines() == [f"error: --out {out}: " + (f"{tmp_path / 'a_file'} " if "file" in why else "")
+                                           + f"{why}; allowed: a file path in a directory you can write to "
+                                           "(made if missing)"], res.stderr
+
+
+def test_mp4_clips_are_encoded_without_jaxs_fork_warning(tmp_path):
+    """JAX warns when the process forks with Python fork hooks running; encoding an MP4
+    after JAX started must not (a fresh interpreter, with warnings shown)."""
+    from apfjax.policies import render
+
+    if not render.video_encoder_available():
+        pytest.skip("no video encoder (pip install 'apfjax[render]')")
+    import imageio_ffmpeg
+
+    clip = tmp_path / "clip.mp4"
+    code = ("import numpy as np, apfjax, jax.numpy as jnp; jnp.ones(3).block_until_ready(); "
+            "from apfjax.policies import render; "
+            f"render.write_clip([np.full((48, 64, 3), 30 * i, np.uint8) for i in range(6)], {str(clip)!r})")
+    res = subprocess.run([sys.executable, "-W", "always", "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ, PYTHONPATH=ROOT))
+    assert res.returncode == 0, res.stderr[-1500:]
+    assert "fork" not in res.stderr, res.stderr
+    assert imageio_ffmpeg.count_frames_and_secs(str(clip))[0] == 6
+
+
 def test_config_list_names_every_field_with_its_default():
     res = _cli("config", "--list", cwd="/")
     assert res.returncode == 0, res.stderr

@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 WIDTH, HEIGHT = 640, 480  # the MJCF's offscreen buffer (visual/global offwidth, offheight)
 FPS = 10
+_NO_PREEXEC = "IMAGEIO_FFMPEG_NO_PREVENT_SIGINT"  # imageio-ffmpeg's switch (see write_clip)
 
 
 class RenderUnavailable(RuntimeError):
@@ -138,9 +139,21 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
     if ext.lower() == ".mp4" and video_encoder_available():
         import imageio.v2 as imageio
 
-        # macro_block_size=1: keep odd sizes as they are instead of resizing them
-        imageio.mimwrite(path, frames_, fps=fps, macro_block_size=1, codec="libx264", pixelformat="yuv420p"
-                         if all(s % 2 == 0 for s in frames_[0].shape[:2]) else "yuv444p")
+        # imageio-ffmpeg starts ffmpeg in its own process group through a Python
+        # preexec_fn, which makes subprocess run the interpreter's fork hooks, and JAX's
+        # warns of a deadlock. Without it ffmpeg starts by a plain fork-exec (no Python
+        # in the child), sharing our process group: a Ctrl-C stops it too.
+        previous = os.environ.get(_NO_PREEXEC)
+        os.environ[_NO_PREEXEC] = "1"
+        try:
+            # macro_block_size=1: keep odd sizes as they are instead of resizing them
+            imageio.mimwrite(path, frames_, fps=fps, macro_block_size=1, codec="libx264", pixelformat="yuv420p"
+                             if all(s % 2 == 0 for s in frames_[0].shape[:2]) else "yuv444p")
+        finally:
+            if previous is None:
+                os.environ.pop(_NO_PREEXEC, None)
+            else:
+                os.environ[_NO_PREEXEC] = previous
         return path
     from PIL import Image
 
