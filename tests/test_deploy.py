@@ -290,6 +290,47 @@ def test_mp4_clips_are_encoded_without_jaxs_fork_warning(tmp_path):
     assert imageio_ffmpeg.count_frames_and_secs(str(clip))[0] == 6
 
 
+def test_only_the_peer_extra_pulls_torch_and_the_readme_says_how_much():
+    """No extra but [peer] requires torch, directly or through what it requires (followed
+    through the installed distributions' metadata); the README's lines on [peer] give
+    its size."""
+    import importlib.metadata as md
+    import re
+    import tomllib
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
+        extras = tomllib.load(fh)["project"]["optional-dependencies"]
+
+    def name(requirement: str) -> str:
+        return re.split(r"[\s<>=!~;\[(]", requirement, maxsplit=1)[0].lower().replace("_", "-")
+
+    def pulls_torch(requirements, seen) -> bool:
+        for req in requirements:
+            if ";" in req and "extra ==" in req:
+                continue  # a dependency's own optional extra
+            dist = name(req)
+            if dist == "torch":
+                return True
+            if dist in seen:
+                continue
+            seen.add(dist)
+            try:
+                deeper = md.requires(dist) or []
+            except md.PackageNotFoundError:
+                continue
+            if pulls_torch(deeper, seen):
+                return True
+        return False
+
+    assert "stable-baselines3" in map(name, extras["peer"])
+    for extra, requirements in extras.items():
+        if extra != "peer":
+            assert not pulls_torch(requirements, set()), extra
+    with open(os.path.join(ROOT, "README.md")) as fh:
+        peer_lines = [line for line in fh if "`[peer]`" in line]
+    assert peer_lines and all(re.search(r"about \d+ GB", line) for line in peer_lines), peer_lines
+
+
 def test_config_list_names_every_field_with_its_default():
     res = _cli("config", "--list", cwd="/")
     assert res.returncode == 0, res.stderr
