@@ -7,7 +7,7 @@
                    [--out DIR] [--resume]
   python run.py report SWEEP_DIR
   python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--out FILE]
-  python run.py export RUN_DIR [--agent NAME] [--seed ID] --out DIR
+  python run.py export RUN_DIR [--agent NAME] [--seed ID] --out DIR [--force]
   python run.py config --list
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
@@ -242,6 +242,7 @@ def cmd_report(args, argv) -> int:
         _report_one(args.run_dirs[0])
         if args.clips:
             _clips(args.run_dirs[0])
+        _record(args.run_dirs[0], argv)
         return 0
     if not args.out:
         raise UserError("report with several run directories pools them: it needs --out POOLED")
@@ -363,6 +364,8 @@ def cmd_render(args, argv) -> int:
         path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out)
     except (PolicyFileError, render.RenderUnavailable) as err:
         raise UserError(str(err)) from None
+    if os.path.samefile(os.path.dirname(os.path.abspath(path)), args.run_dir):
+        _record(args.run_dir, argv)  # the clip went into the run directory
     if args.out and path != args.out:
         print("no video encoder (pip install 'apfjax[render]'): wrote a GIF instead")
     print(f"{path}: {len(eps['length'])} episode(s), lengths {eps['length'].tolist()}, "
@@ -373,13 +376,20 @@ def cmd_render(args, argv) -> int:
 def _export_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--force", action="store_true", help="overwrite the export files that --out already holds")
 
 
 @command("export", "one run's policy as numpy weights, a numpy-only module and a README", _export_arguments)
 def cmd_export(args, argv) -> int:
-    from apfjax.policies.export import export
+    from apfjax.host import rundir
+    from apfjax.policies.export import FILES, export
     from apfjax.policies.actors import PolicyFileError
 
+    rundir.check_writable(args.out)
+    held = [n for n in FILES if os.path.exists(os.path.join(args.out, n))]
+    if held and not args.force:
+        raise UserError(f"--out {args.out} already holds {', '.join(held)} (an export); allowed: another "
+                        "directory, or --force to overwrite them")
     try:
         paths = export(args.run_dir, args.out, args.agent, args.seed)
     except PolicyFileError as err:
@@ -400,6 +410,13 @@ def cmd_config(args, argv) -> int:
         raise UserError("config: pass --list (the only action); allowed: apfjax config --list")
     print(as_text(), end="")
     return 0
+
+
+def _record(run_dir: str, argv) -> None:
+    """Add this command to RUN_DIR/command.txt, which lists every command that wrote there."""
+    from apfjax.host import provenance
+
+    provenance.record_command(run_dir, argv)
 
 
 def _clips(run_dir: str) -> None:
@@ -430,11 +447,19 @@ _WRITE_ERRORS = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQ
 
 
 def main(argv=None) -> int:
+    launched = time.time()
     given = list(sys.argv[1:] if argv is None else argv)
     args_list = given
+    if given and not given[0].startswith("-") and given[0] not in COMMANDS:
+        print(f"error: {given[0]!r} is not a command; allowed: {', '.join(COMMANDS)} "
+              "(without one, train: python run.py --help)", file=sys.stderr)
+        return 2
     if not given or given[0] not in (*COMMANDS, "-h", "--help"):
         args_list = ["train", *given]
     args = _parser().parse_args(args_list)
+    from apfjax.host import provenance
+
+    provenance.mark_launch(launched)  # command.txt's started: (until this command returns)
     record = [sys.argv[0] if sys.argv and sys.argv[0] else "run.py", *given]
     try:
         return COMMANDS[args.command].run(args, record)
@@ -452,3 +477,5 @@ def main(argv=None) -> int:
             raise
         print(f"error: {err.filename or ''}: {err.strerror}; allowed: a path you can write to", file=sys.stderr)
         return 2
+    finally:
+        provenance.mark_launch(None)

@@ -4,11 +4,14 @@ config reference and the shipped configs."""
 
 from __future__ import annotations
 
+import calendar
 import dataclasses
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
+import time
 
 import jax
 import jax.numpy as jnp
@@ -329,6 +332,75 @@ def test_only_the_peer_extra_pulls_torch_and_the_readme_says_how_much():
     with open(os.path.join(ROOT, "README.md")) as fh:
         peer_lines = [line for line in fh if "`[peer]`" in line]
     assert peer_lines and all(re.search(r"about \d+ GB", line) for line in peer_lines), peer_lines
+
+
+def test_command_txt_says_when_the_command_started(tmp_path):
+    """``started:`` is the command's launch (the CLI marks it; here the mark is the epoch),
+    not the time of the first checkpoint, when command.txt is written."""
+    from apfjax.host import provenance
+
+    provenance.mark_launch(0.0)
+    try:
+        runner.train(config.load(SMOKE, {"train.episodes": 10, "train.seed": 3}), str(tmp_path / "run"),
+                     progress=False, argv=["run.py", "--out", "run"])
+    finally:
+        provenance.mark_launch(None)
+    text = (tmp_path / "run" / "command.txt").read_text()
+    assert "\nstarted: 1970-01-01T00:00:00Z\n" in text, text
+
+
+def test_report_clips_and_render_into_the_run_are_recorded_in_command_txt(run_dir, tmp_path, capsys):
+    from apfjax.cli import main
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    before = (run / "command.txt").read_text().count("command: ")
+    commands = [["report", str(run)], ["report", str(run), "--clips"], ["render", str(run)]]
+    if _gl_available():
+        commands.pop()  # render needs OpenGL; report --clips goes on without its clips
+    t0 = time.time()
+    for argv in commands:
+        assert main(argv) == 0, capsys.readouterr()
+    blocks = (run / "command.txt").read_text().split("\n\n")[-len(commands):]
+    assert (run / "command.txt").read_text().count("command: ") == before + len(commands)
+    for argv, block in zip(commands, blocks):
+        line, started = block.splitlines()[:2]
+        assert line.endswith(" ".join(argv)), (line, argv)
+        stamp = calendar.timegm(time.strptime(started, "started: %Y-%m-%dT%H:%M:%SZ"))
+        assert t0 - 1 <= stamp <= time.time(), (started, t0)
+
+
+def test_export_onto_an_export_is_refused_unless_forced(run_dir, exported, tmp_path, capsys):
+    from apfjax.cli import main
+
+    out = tmp_path / "policy"
+    shutil.copytree(exported[0], out)
+    before = {n: (out / n).read_bytes() for n in export.FILES}
+    (out / export.WEIGHTS).write_bytes(b"older")
+    assert main(["export", run_dir, "--seed", "3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"error: --out {out} already holds actor.npz, baxter_policy.py, README.md, policy.json "
+                   "(an export); allowed: another directory, or --force to overwrite them"), err
+    assert (out / export.WEIGHTS).read_bytes() == b"older"
+    assert main(["export", run_dir, "--seed", "4", "--agent", "apf_ddpg", "--out", str(out), "--force"]) == 0
+    assert {n: (out / n).read_bytes() for n in export.FILES} == before  # the same export again
+
+
+def test_an_unknown_command_lists_the_commands(capsys):
+    from apfjax.cli import COMMANDS, main
+
+    assert main(["foo"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("error: 'foo' is not a command; allowed: " + ", ".join(COMMANDS)
+                   + " (without one, train: python run.py --help)"), err
+    assert list(COMMANDS) == ["train", "report", "sweep", "render", "export", "config"]
+
+
+def test_config_list_says_what_ttest_on_compares():
+    row = [r for r in config_reference.fields() if r["key"] == "report.ttest_on"][0]["meaning"]
+    for needle in ("seed-averaged per-episode env return", "report.smooth_window", "trailing mean",
+                   "not a test of the study"):
+        assert needle in row, (needle, row)
 
 
 def test_config_list_names_every_field_with_its_default():

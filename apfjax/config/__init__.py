@@ -156,7 +156,11 @@ class ReportConfig:
     smooth_window: int = setting(100, low=1)
     last_window: int = setting(100, low=1)
     failure_threshold: float = setting(-20.0, doc="a seed fails if its last-window mean return is below this")
-    ttest_on: str = setting("raw", choices=("raw", "smoothed"))
+    ttest_on: str = setting("raw", choices=("raw", "smoothed"),
+                            doc="what the paper's t-test (a comparison with the paper, not a test of the "
+                                "study) compares: the seed-averaged per-episode env return, raw or "
+                                "smoothed (each seed's trailing mean over report.smooth_window episodes), "
+                                "each episode taken as one sample")
     bootstrap_samples: int = setting(2000, low=1)
     ci: float = setting(0.95, low=0.0, high=1.0, low_open=True)
     seed: int = setting(0, low=0, doc="seeds numpy's generator for every bootstrap of the report")

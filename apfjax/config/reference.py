@@ -37,7 +37,6 @@ MEANINGS = {
     "train.episodes": "episodes per run",
     "report.smooth_window": "moving-average window of the learning curves, episodes",
     "report.last_window": "final episodes averaged per seed for the comparison",
-    "report.ttest_on": "the paper's t-test on the raw or the smoothed seed-averaged learning curves",
     "report.bootstrap_samples": "bootstrap resamples for confidence intervals",
     "report.ci": "confidence level of the intervals",
     "report.seed": "seed of the bootstrap",

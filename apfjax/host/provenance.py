@@ -60,17 +60,34 @@ def command_line(argv) -> str:
     return " ".join([os.path.basename(sys.executable), *map(str, argv)])
 
 
+_launched: float | None = None  # the command line's start (``mark_launch``), seconds since the epoch
+
+
+def mark_launch(at: float | None) -> None:
+    """Note when the command started (the CLI does, first thing), for ``started:``;
+    None forgets it (the command has returned)."""
+    global _launched
+    _launched = at
+
+
+def launch_time() -> float:
+    """When the command started (``mark_launch``), else now: the start of a library call."""
+    return time.time() if _launched is None else _launched
+
+
 RERUN_RUN = "python run.py --config DIR/config.yaml --out NEW_DIR"
 RERUN_SWEEP = "python run.py sweep DIR/sweep.yaml --out NEW_DIR"
 
 
-def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None) -> str:
+def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, started: float | None = None) -> str:
     """Text of ``command.txt``: how to rerun from this directory's own files, then one
-    block per command that wrote to it (the command line, commit, source digest,
-    device, XLA_FLAGS). ``previous`` (the file so far) keeps the earlier blocks."""
+    block per command that wrote to it (the command line, when it started (``started``,
+    default ``launch_time()``), commit, source digest, device, XLA_FLAGS). ``previous``
+    (the file so far) keeps the earlier blocks."""
+    started = launch_time() if started is None else started
     block = [
         f"command: {command_line(argv)}",
-        f"started: {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}",
+        f"started: {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime(started))}",
         f"commit: {git_commit()}",
         f"source digest: {source_digest()}  (python -c 'from apfjax.host.provenance import source_digest;"
         " print(source_digest())' in a checkout gives the same for the same code)",
@@ -84,14 +101,14 @@ def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None) -> s
     return "\n".join(head + [""] + block) + "\n"
 
 
-def record_command(out_dir: str, argv, rerun: str = RERUN_RUN) -> None:
-    """Write ``out_dir/command.txt``, appending a block if it exists (a resume)."""
+def record_command(out_dir: str, argv, rerun: str = RERUN_RUN, started: float | None = None) -> None:
+    """Write ``out_dir/command.txt``, appending a block if it exists (a resume, a report)."""
     path = os.path.join(out_dir, "command.txt")
     previous = None
     if os.path.exists(path):
         with open(path) as fh:
             previous = fh.read()
-    write_text(path, command_text(argv, rerun, previous))
+    write_text(path, command_text(argv, rerun, previous, started))
 
 
 class CompileClock:

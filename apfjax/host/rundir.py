@@ -1,6 +1,6 @@
 """What a run directory holds, and the checks made before writing to it (no JAX).
 
-A run directory: ``config.yaml``, ``command.txt``, ``checkpoints/<episodes done>/``,
+A run directory: ``config.yaml``, ``command.txt``, ``checkpoints/<episodes done>/`` (the newest two),
 ``metrics.npz`` (+ ``metrics.csv``, ``greedy.csv``), ``run_info.json`` and the report.
 The checks here read only files and folder names, so a refused command stops in well
 under a second, before JAX starts.

@@ -19,31 +19,33 @@ from apfjax import config, io_utils, seeds
 from apfjax.host import checkpoint, provenance
 
 
-def first_write(plan, argv) -> Any:
+def first_write(plan, argv, started: float) -> Any:
     """This command's first writes to a directory (``plan``: a ``runner.Plan``):
-    config.yaml, command.txt, and the checkpoints newer than the restored one
-    (unreadable) out of the way. Returns the directory's checkpoint manager."""
-    _command_files(plan, argv)
+    config.yaml, command.txt (``started``: when the command started, seconds since the
+    epoch), and the checkpoints newer than the restored one (unreadable) out of the way.
+    Returns the directory's checkpoint manager."""
+    _command_files(plan, argv, started)
     return checkpoint.manager(os.path.join(plan.out, "checkpoints"))
 
 
-def _command_files(plan, argv) -> None:
+def _command_files(plan, argv, started: float) -> None:
     os.makedirs(plan.out, exist_ok=True)
     io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
-    provenance.record_command(plan.out, argv)
+    provenance.record_command(plan.out, argv, started=started)
     ckpt_dir = os.path.join(plan.out, "checkpoints")
     for step in plan.stale:
         shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
 
 
-def save_diverged(plan, mngr, argv, i: int, layout, metrics: dict, segments: list, record: dict) -> None:
+def save_diverged(plan, mngr, argv, started: float, i: int, layout, metrics: dict, segments: list,
+                  record: dict) -> None:
     """Point ``i`` went NaN/inf at episode ``record["episode"]``: its directory keeps
     config.yaml and command.txt (written now if this command has not written them,
     ``mngr`` None), metrics.npz and metrics.csv of the episodes before that one, and
     run_info.json with ``diverged`` = ``record`` (agent, seed id, episode). Its
     checkpoints stay as they are."""
     if mngr is None:
-        _command_files(plan, argv)
+        _command_files(plan, argv, started)
     keep = record["episode"]
     arrays = {k: v[..., :keep] for k, v in point_arrays(layout, metrics)[i].items() if k in io_utils.METRIC_NAMES}
     io_utils.write_metrics(plan.out, layout.agents, arrays, keep, seed_ids=seeds.of_config(plan.cfg))

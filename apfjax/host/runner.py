@@ -145,7 +145,8 @@ class Loop(NamedTuple):
     """The training loop's inputs: the prepared directories and their batch layout,
     the device mesh (None: one device), the metrics arrays (padded runs, all
     episodes) filled as chunks come in, the Ctrl-C guard, the command line for
-    command.txt, whether to show progress, and an early stop for tests."""
+    command.txt and when the command started, whether to show progress, and an early
+    stop for tests."""
 
     plans: list
     layout: Layout
@@ -153,6 +154,7 @@ class Loop(NamedTuple):
     metrics: dict
     guard: SigintGuard
     argv: list
+    started: float
     progress: bool
     stop_after_chunks: int | None
 
@@ -178,6 +180,7 @@ def run_plans(
         raise ValueError("directories trained in one batch must have done the same episodes")
     total = plans[0].cfg.train.episodes
     argv = list(sys.argv if argv is None else argv)
+    started = provenance.launch_time()
 
     mesh = parallel.make_mesh(n_devices)
     n_runs = layout.n_runs
@@ -190,7 +193,7 @@ def run_plans(
         return [rundir_write.point_result(layout, metrics, p, start) for p in range(len(plans))]
 
     with SigintGuard() as guard:  # Ctrl-C from here on: see SigintGuard
-        return _train_loop(Loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_chunks))
+        return _train_loop(Loop(plans, layout, mesh, metrics, guard, argv, started, progress, stop_after_chunks))
 
 
 def _train_loop(loop: Loop):
@@ -255,7 +258,7 @@ def _train_loop(loop: Loop):
             guard.saving = True
             host = jax.device_get(state)
             if not managers:
-                managers = [rundir_write.first_write(p, loop.argv) for p in plans]
+                managers = [rundir_write.first_write(p, loop.argv, loop.started) for p in plans]
             for i, (p, mngr) in enumerate(zip(plans, managers)):
                 rundir_write.save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
                                         None if greedy is None else greedy[i])
@@ -287,8 +290,8 @@ def _stop_diverged(loop: Loop, diverged: list, m: dict, done: int, segment: dict
             continue
         episode, run = first
         record = {"agent": layout.index(run)[1], "seed": layout.seed_id(run), "episode": done + episode}
-        rundir_write.save_diverged(plan, managers[i] if managers else None, loop.argv, i, layout, metrics,
-                                   plan.segments + [dict(segment)], record)
+        rundir_write.save_diverged(plan, managers[i] if managers else None, loop.argv, loop.started, i, layout,
+                                   metrics, plan.segments + [dict(segment)], record)
         if said is None or episode < said[1]["episode"] - done:
             said = (plan.out, record)
     out, record = said

@@ -24,6 +24,7 @@ from apfjax.io_utils import atomic_path, write_json, write_text
 
 MODULE = "baxter_policy.py"
 WEIGHTS = "actor.npz"
+FILES = (WEIGHTS, MODULE, "README.md", "policy.json")  # what ``export`` writes
 
 
 def plain_layers_sized(params: dict, obs_size: int) -> list[tuple[np.ndarray, np.ndarray]]:
