@@ -73,9 +73,13 @@ def _run_flags(p: argparse.ArgumentParser) -> None:
                    help="override a config field (numbers such as 1e-3 are numbers)")
     p.add_argument("--out", help="output directory")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out: the same config, but for report.* and a larger train.episodes")
+                   help="continue the run in --out: the same config, but for report.*, train.keep_checkpoints and a "
+                        "larger train.episodes")
     p.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--tensorboard", metavar="DIR", default=None,
+                   help="TensorBoard event files of every episode's metrics, per agent (mean over seeds) and seed, "
+                        "into DIR (a sweep: DIR/<point>); needs the [tb] extra")
 
 
 def _check_devices(n: int | None) -> int:
@@ -123,6 +127,7 @@ def cmd_train(args, argv) -> int:
     from apfjax import config
     from apfjax.host import rundir
 
+    _check_tensorboard(args)
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the run directory to continue)")
@@ -140,10 +145,14 @@ def cmd_train(args, argv) -> int:
         cfg = config.load(presets.find_config(args.config) if args.config else presets.default_config(), overrides)
     out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
     rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
+    if args.tensorboard:
+        from apfjax.host import tensorboard
+
+        tensorboard.check_directory(args.tensorboard, cfg.agents, args.resume)
     n_devices = _check_devices(args.devices)
     from apfjax.host import runner
 
-    plan = runner.prepare(cfg, out, args.resume)
+    plan = runner.prepare(cfg, out, args.resume, tensorboard=args.tensorboard)
     if args.resume:
         _devices_note(out, n_devices)
     if plan.finished:
@@ -159,14 +168,23 @@ def cmd_train(args, argv) -> int:
                 _say(f"interrupted before the first checkpoint; nothing was written. Start again with: {_cmd(argv)}")
             else:
                 done = stop.episodes_saved if stop.episodes_saved is not None else plan.start
+                tb = f" --tensorboard {args.tensorboard}" if args.tensorboard else ""
                 _say(f"interrupted; {out} holds a checkpoint at episode {done}. "
-                     f"Resume with: python run.py --out {out} --resume")
+                     f"Resume with: python run.py --out {out} --resume{tb}")
             return 130
         _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
     if not args.no_report:
         _report_one(out, cfg)
     _summary(out)
     return 0
+
+
+def _check_tensorboard(args) -> None:
+    """--tensorboard needs the [tb] extra: refused at once without it."""
+    if args.tensorboard is not None:
+        from apfjax.host import tensorboard
+
+        tensorboard.check_available()
 
 
 def _cmd(argv) -> str:
@@ -265,6 +283,7 @@ def cmd_sweep(args, argv) -> int:
     from apfjax import config
     from apfjax.host.sweep import run_sweep
 
+    _check_tensorboard(args)
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the sweep directory to continue)")
@@ -274,11 +293,13 @@ def cmd_sweep(args, argv) -> int:
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
-                         overrides=overrides, points=args.points, part=args.part, argv=argv)
+                         overrides=overrides, points=args.points, part=args.part, argv=argv,
+                         tensorboard=args.tensorboard)
     except Interrupted as stop:
         again = " ".join(["python run.py sweep", args.file, *(f"--set {s}" for s in args.set),
                           *(["--points", args.points] if args.points else []),
-                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out])
+                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out,
+                          *(["--tensorboard", args.tensorboard] if args.tensorboard else [])])
         if stop.episodes_saved is None and not args.resume:
             _say(f"interrupted before the first checkpoint of these runs. Start again with: {again}")
         else:

@@ -51,9 +51,10 @@ def write_json(path: str, obj, **dumps_kwargs) -> None:
 def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_too: bool = True,
                   greedy: dict | None = None) -> None:
     """``metrics.npz`` (arrays (agents, seeds, episodes_done)) and, with ``csv_too``,
-    ``metrics.csv`` (one row per agent, seed and episode), both written atomically.
-    The CSV costs ~0.5 s for the full protocol, so the runner writes it once at the
-    end and only the npz after every chunk.
+    ``metrics.csv`` (one row per agent, seed and episode, sorted by agent, seed and
+    episode), both written atomically. The whole CSV costs ~0.5 s for the full
+    protocol, so the runner writes it so at the end; after every chunk it writes the
+    npz and appends the chunk's rows (``append_metrics_csv``).
 
     ``greedy``: the greedy evaluation's arrays (``GREEDY_NAMES``, each (agents, seeds,
     goals)), saved into ``metrics.npz`` beside the others and, with ``csv_too``, as
@@ -76,16 +77,37 @@ def write_metrics(out_dir: str, agents, metrics: dict, episodes_done: int, csv_t
 
 def _csv(agents, last_axis: str, arrays: dict, names) -> str:
     """One row per agent, seed and index of the arrays' last axis (named ``last_axis``)."""
+    n_agents, n_seeds, n_last = arrays[names[0]].shape
+    order = ((a, s, e) for a in range(n_agents) for s in range(n_seeds) for e in range(n_last))
+    return _csv_rows(agents, arrays, names, order, header=["agent", "seed", last_axis, *names])
+
+
+def _csv_rows(agents, arrays: dict, names, order, header=None) -> str:
+    """CSV text: ``header`` (if given), then one row per (agent, seed, index) of ``order``."""
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["agent", "seed", last_axis, *names])
-    n_agents, n_seeds, n_last = arrays[names[0]].shape
-    for a in range(n_agents):
-        for s in range(n_seeds):
-            cols = [arrays[k][a, s] for k in names]
-            for e in range(n_last):
-                writer.writerow([agents[a], s, e, *(_fmt(c[e]) for c in cols)])
+    if header is not None:
+        writer.writerow(header)
+    for a, s, e in order:
+        writer.writerow([agents[a], s, e, *(_fmt(arrays[k][a, s, e]) for k in names)])
     return buf.getvalue()
+
+
+def append_metrics_csv(out_dir: str, agents, metrics: dict, start: int, stop: int) -> None:
+    """Episodes [start, stop) of ``metrics`` (arrays (agents, seeds, >= stop)) as rows of
+    ``metrics.csv`` while a run trains, episode after episode (each: every agent and
+    seed), so ``tail -f`` follows it. ``start == 0`` writes the file anew, atomically,
+    with its header; otherwise the rows are appended (and flushed) to the file there."""
+    arrays = {k: np.asarray(metrics[k][..., :stop]).astype(_dtype(k)) for k in METRIC_NAMES}
+    n_agents, n_seeds = arrays[METRIC_NAMES[0]].shape[:2]
+    order = ((a, s, e) for e in range(start, stop) for a in range(n_agents) for s in range(n_seeds))
+    path = os.path.join(out_dir, "metrics.csv")
+    if start == 0:
+        write_text(path, _csv_rows(agents, arrays, METRIC_NAMES, order, header=["agent", "seed", "episode",
+                                                                                *METRIC_NAMES]))
+        return
+    with open(path, "a", newline="") as fh:
+        fh.write(_csv_rows(agents, arrays, METRIC_NAMES, order))
 
 
 def _fmt(x) -> str:

@@ -50,6 +50,7 @@ train:
   seed: 0                     # our choice
   episodes: 2000              # paper's text
   chunk_episodes: 100         # our choice: episodes per jitted call and per checkpoint
+  keep_checkpoints: 2         # our choice: the newest two checkpoints stay on disk (more: policies mid-training)
   compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
                               # step only those (not yet timed on a GPU; see the README)
   matmul_precision: highest   # paper's text: an Nvidia 2080 Ti, which has no tf32, so full fp32. GPU only (the CPU

@@ -14,6 +14,7 @@ each with its own exit status, stdout and stderr, so they trace each program onc
 
 from __future__ import annotations
 
+import csv
 import glob
 import hashlib
 import json
@@ -29,6 +30,8 @@ import pytest
 import yaml
 
 from apfjax import io_utils
+
+import tfevents
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "run.py")
@@ -154,9 +157,11 @@ def root(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def base(root):
-    """The reference: 6 episodes, uninterrupted, with the progress bar (stderr) shown."""
+    """The reference: 6 episodes, uninterrupted, with the progress bar (stderr) shown
+    and TensorBoard event files in tb_base."""
     out = root / "base"
-    proc = ok(cli("--config", SMOKE, *TINY, "--set", "train.episodes=6", "--out", out, "--no-report"))
+    proc = ok(cli("--config", SMOKE, *TINY, "--set", "train.episodes=6", "--out", out, "--no-report",
+                  "--tensorboard", root / "tb_base"))
     return out, proc
 
 
@@ -167,7 +172,7 @@ def interrupted(root):
     out = root / "interrupted"
     driver = (
         "import os, signal, sys\n"
-        "from apfjax import checkpoint\n"
+        "from apfjax.host import checkpoint\n"
         "real = checkpoint.save\n"
         "def save(*a, **k):\n"
         "    os.kill(os.getpid(), signal.SIGINT)\n"
@@ -176,7 +181,8 @@ def interrupted(root):
         "from apfjax.cli import main\n"
         "sys.exit(main(sys.argv[1:]))\n"
     )
-    args = ["--config", SMOKE, *TINY, "--set", "train.episodes=4", "--out", str(out), "--quiet", "--no-report"]
+    args = ["--config", SMOKE, *TINY, "--set", "train.episodes=4", "--out", str(out), "--quiet", "--no-report",
+            "--tensorboard", str(root / "tb_resumed")]
     proc = subprocess.run([sys.executable, "-c", driver, *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=900)
     return out, proc
@@ -239,15 +245,32 @@ def test_ctrl_c_finishes_the_save_under_way_then_says_how_to_resume(interrupted)
     assert metrics(out)["env_return"].shape == (2, 1, 2)
 
 
+def test_metrics_csv_holds_each_saved_chunk_while_training(interrupted):
+    """Stopped after its first checkpoint, metrics.csv holds that chunk's rows, episode
+    by episode (each: every agent and seed), with metrics.npz's numbers."""
+    out, _ = interrupted
+    m = metrics(out)
+    with open(out / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["episode"], r["agent"], r["seed"]) for r in rows] == [
+        (str(e), a, "0") for e in range(2) for a in ("ddpg", "apf_ddpg")]
+    for r in rows:
+        a, e = list(m["agents"]).index(r["agent"]), int(r["episode"])
+        for k in KEYS:
+            assert float(r[k]) == pytest.approx(float(m[k][a, 0, e]), rel=1e-5, abs=1e-6), (k, r)
+
+
 @pytest.fixture(scope="module")
 def extended(base, interrupted, root):
     """The interrupted run resumed to its 4 episodes (kept as ``four``), then
     extended to 6 episodes (two commands, one process)."""
     out, _ = interrupted
+    tb = ["--tensorboard", root / "tb_resumed"]
     resumed, proc = map(ok, cli_steps(root / "extended_output",
-                                      ["--out", out, "--resume", "--quiet", "--no-report"],
+                                      ["--out", out, "--resume", "--quiet", "--no-report", *tb],
                                       ("copy", out, root / "four"),
-                                      ["--out", out, "--resume", "--set", "train.episodes=6", "--quiet", "--no-report"]))
+                                      ["--out", out, "--resume", "--set", "train.episodes=6", "--quiet", "--no-report",
+                                       *tb]))
     return out, root / "four", resumed, proc
 
 
@@ -270,6 +293,49 @@ def test_extending_a_finished_run_equals_the_longer_run_and_run_info_adds_up(bas
     assert yaml.safe_load((out / "config.yaml").read_text())["train"]["episodes"] == 6
     assert (out / "command.txt").read_text().count("command: ") == 3
     assert "done: 6 episodes" in proc.stdout and "3 segment(s)" in proc.stdout
+
+
+def test_metrics_csv_and_tensorboard_after_resumes_equal_the_uninterrupted_runs(base, extended, root):
+    """Interrupted, resumed and extended, the run's metrics.csv is the uninterrupted
+    run's, byte for byte; its TensorBoard folders hold one event file per segment, each
+    later one starting at its first episode (purging what the earlier ones hold from
+    there), and read back give the uninterrupted run's scalars."""
+    out = extended[0]
+    assert (out / "metrics.csv").read_bytes() == (base[0] / "metrics.csv").read_bytes()
+    for agent in ("ddpg", "apf_ddpg"):
+        for run in ("mean", "seed_0"):
+            folder = root / "tb_resumed" / agent / run
+            paths = tfevents.files(folder)
+            assert len(paths) == 3, paths
+            for path, start in zip(paths[1:], (2, 4)):
+                starts = [ev.step for ev in tfevents.events(path) if ev.HasField("session_log")]
+                assert starts == [start], (path, starts)
+            assert tfevents.scalars(folder) == tfevents.scalars(root / "tb_base" / agent / run)
+
+
+def test_tensorboard_scalars_are_the_metrics_of_every_episode(base, root):
+    out, _ = base
+    m = metrics(out)
+    for a, agent in enumerate(m["agents"]):
+        got = tfevents.scalars(root / "tb_base" / agent / "seed_0")
+        assert sorted(got) == sorted((*KEYS, "critic_loss", "apf_loss"))
+        for k in KEYS:
+            assert got[k] == {e: float(np.float32(m[k][a, 0, e])) for e in range(6)}, k
+
+
+def test_tensorboard_without_its_package_is_refused_before_anything(root, monkeypatch, capsys):
+    from apfjax import cli
+
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)  # import tensorboardX raises ImportError
+    out, tb = root / "no_tensorboardx", root / "tb_none"
+    for argv in (["--config", SMOKE, *TINY, "--out", str(out), "--tensorboard", str(tb)],
+                 ["sweep", os.path.join(ROOT, "configs", "sweeps", "gamma_f.yaml"), "--out", str(out),
+                  "--tensorboard", str(tb)]):
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--tensorboard needs tensorboardX" in err, err
+        assert "pip install 'apfjax[tb]'" in err
+    assert not out.exists() and not tb.exists()
 
 
 def test_unreadable_latest_checkpoint_falls_back_and_gives_the_same_numbers(base, extended, root):
@@ -333,6 +399,11 @@ def _refusal_cases(root, base_dir):
     new = root / "never_written"
     cfg = ["--config", SMOKE, *TINY, "--set", "train.episodes=6"]
     return {
+        "tensorboard_of_another_run": ([*cfg, "--out", new, "--tensorboard", root / "tb_base"],
+                                       ["--tensorboard", "already holds event files of ddpg, apf_ddpg"],
+                                       [new, root / "tb_base"]),
+        "tensorboard_is_a_file": ([*cfg, "--out", new, "--tensorboard", a_file], ["--tensorboard", "is a file"],
+                                  [new, a_file]),
         "out_exists_without_resume": (
             [*cfg, "--set", "agent.actor_lr=0.5", "--out", base_dir], ["holds a run", "pass --resume"], [base_dir]),
         "resume_with_another_config": (
@@ -399,7 +470,7 @@ def refusals(root, base):
 
 
 @pytest.mark.parametrize("name", [
-    "out_exists_without_resume", "resume_with_another_config", "resume_with_fewer_episodes",
+    "tensorboard_of_another_run", "tensorboard_is_a_file", "out_exists_without_resume", "resume_with_another_config", "resume_with_fewer_episodes",
     "resume_with_the_original_file", "resume_without_a_run", "resume_without_checkpoints",
     "resume_a_missing_directory", "resume_without_out", "devices_0", "devices_too_many", "malformed_yaml", "config_is_a_directory",
     "config_missing", "bad_value", "unknown_key", "set_without_equals", "unknown_flag", "out_is_a_file",

@@ -147,6 +147,9 @@ class TrainConfig:
     seed: int = setting(0, vmap=True, low=0, doc="first seed id: seed i has id seed+i and key fold_in(PRNGKey(0), id)")
     episodes: int = setting(2000, low=1)
     chunk_episodes: int = setting(100, low=1, doc="episodes per jitted call (and per checkpoint)")
+    keep_checkpoints: int = setting(2, low=1, doc="newest checkpoints kept on disk (one per chunk; older ones are "
+                                                 "deleted); more let render, export and evaluate --checkpoint "
+                                                 "look at policies mid-training; may change on --resume")
     compaction: tuple = setting((), doc="decreasing fractions f in (0, 1): once the runs still in their episode "
                                    "fit in ceil(f x batch), the episode goes on with a gathered sub-batch of "
                                    "that size (fewer masked updates; the same numbers up to last-bit rounding, "
@@ -460,6 +463,10 @@ def dump(cfg: Config) -> str:
 
 # -------------------------------------------------------------------- comparison
 REPORT_ONLY = tuple(f"report.{f.name}" for f in dataclasses.fields(ReportConfig))
+# Fields a resume may change besides report.* and a larger train.episodes: they steer
+# the host only and leave the numbers as they are.
+RESUME_FREE = ("train.keep_checkpoints",)
+RESUME_ALLOWED = "report.*, train.keep_checkpoints and a larger train.episodes"
 
 
 def differences(old: Config, new: Config) -> list[tuple[str, Any, Any]]:
@@ -478,11 +485,11 @@ def _flat(cfg: Config) -> dict:
 
 def resume_conflicts(old: Config, new: Config) -> list[str]:
     """What forbids continuing a run of ``old`` with config ``new``, one entry per field
-    (``key: old -> new``). Allowed: report-only fields, and a larger train.episodes
-    (it extends the run). Everything else would mix two configs in one run."""
+    (``key: old -> new``). Allowed: report-only fields, ``RESUME_FREE`` and a larger
+    train.episodes (it extends the run). Everything else would mix two configs in one run."""
     out = []
     for key, a, b in differences(old, new):
-        if key in REPORT_ONLY or (key == "train.episodes" and b > a):
+        if key in REPORT_ONLY or key in RESUME_FREE or (key == "train.episodes" and b > a):
             continue
         note = " (train.episodes may only grow)" if key == "train.episodes" else ""
         out.append(f"{key}: {_show(a)} -> {_show(b)}{note}")
@@ -524,7 +531,7 @@ def _unchecked(cfg: Config, overrides: dict, **sections) -> Config:
 
 
 # Fields that only steer the host loop or the report, not the compiled program.
-_HOST_ONLY = ("train.apf", "train.seeds", "train.episodes", "train.chunk_episodes")
+_HOST_ONLY = ("train.apf", "train.seeds", "train.episodes", "train.chunk_episodes", "train.keep_checkpoints")
 
 
 def program_key(cfg: Config) -> Config:

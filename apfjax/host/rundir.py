@@ -56,8 +56,8 @@ def check_new(out: str) -> None:
 
 
 def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]]:
-    """A resume needs the directory's run, the same config (but for report.* and a
-    larger train.episodes) and a checkpoint. Returns (its config, checkpoint steps)."""
+    """A resume needs the directory's run, the same config (but for
+    ``config.RESUME_ALLOWED``) and a checkpoint. Returns (its config, checkpoint steps)."""
     check_writable(out)
     if not os.path.isdir(out):
         raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
@@ -67,7 +67,7 @@ def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]
     conflicts = config.resume_conflicts(old, cfg)
     if conflicts:
         raise UserError(f"--resume: the requested config differs from {out}/config.yaml in "
-                        + "; ".join(conflicts) + " (allowed to differ: report.* and a larger train.episodes)")
+                        + "; ".join(conflicts) + f" (allowed to differ: {config.RESUME_ALLOWED})")
     steps = checkpoint_steps(out)
     if not steps:
         raise UserError(f"--resume: {out} has no checkpoint to resume from; delete it or choose another --out "
@@ -88,3 +88,32 @@ def previous_devices(out: str) -> int | None:
     """How many devices the run in ``out`` used in its latest segment (None if unknown)."""
     segs = segments(out)
     return (len(segs[-1].get("devices", [])) or None) if segs else None
+
+
+def seed_label(cfg: config.Config, index: int) -> int:
+    """The number a user sees for seed index ``index`` of a run of ``cfg`` (``--seed``,
+    evaluate's tables, TensorBoard run names): the index itself, 0..train.seeds-1 (its
+    key's seed id is train.seed + index, see ``experiment``)."""
+    return index
+
+
+def seed_index(cfg: config.Config, label: int, flag: str = "--seed") -> int:
+    """The seed index of a seed shown as ``label`` (``seed_label``'s inverse); raises
+    ``UserError`` naming ``flag`` if the run has no such seed."""
+    labels = [seed_label(cfg, i) for i in range(cfg.train.seeds)]
+    if label not in labels:
+        raise UserError(f"{flag} {label} is out of range; allowed: {labels[0]}..{labels[-1]}")
+    return labels.index(label)
+
+
+def check_checkpoint(run_dir: str, step: int) -> None:
+    """``--checkpoint step`` needs that complete checkpoint in ``run_dir`` (and its config.yaml)."""
+    if not os.path.exists(os.path.join(run_dir, "config.yaml")):
+        raise UserError(f"--checkpoint {step}: {run_dir} holds no run (no config.yaml); allowed: a run directory")
+    steps = checkpoint_steps(run_dir)
+    if not steps:
+        raise UserError(f"--checkpoint {step}: {run_dir} has no checkpoints; allowed: a run directory that "
+                        "holds checkpoints")
+    if step not in steps:
+        raise UserError(f"--checkpoint {step}: {run_dir} has no checkpoint at episode {step}; allowed: "
+                        f"{', '.join(map(str, steps))} (the checkpoints on disk, by episodes done)")

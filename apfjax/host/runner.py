@@ -1,12 +1,13 @@
 """Host loop: chunks of jitted episodes, progress, checkpoints, metrics and resume.
 
 A run directory holds one config's runs (agents × seeds): ``config.yaml``,
-``command.txt``, ``checkpoints/``, ``metrics.npz`` (+ ``metrics.csv`` at the end) and
+``command.txt``, ``checkpoints/``, ``metrics.npz``, ``metrics.csv`` and
 ``run_info.json``. ``prepare`` checks a directory for a new run or a resume and
 reads its newest readable checkpoint, writing nothing; ``run_plans`` then trains one
 or more prepared directories whose configs differ only in vmappable fields as a
 single batch of runs (points × agents × seeds). After every chunk it checks for NaN
-and writes, per directory, a checkpoint, the metrics and the run info; the first of
+and writes, per directory, a checkpoint, the metrics, the run info and what shows the
+run live (the chunk's metrics.csv rows, TensorBoard scalars: ``live``); the first of
 these writes is also the first write of the command, so a command stopped before it
 leaves the disk as it was. Once the runs reach ``train.episodes`` (a fresh run, or a
 resume that trains more chunks), one jitted call rolls out their final policies
@@ -33,7 +34,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from apfjax import io_utils  # noqa: E402
-from apfjax.host import checkpoint, provenance, rundir
+from apfjax.host import checkpoint, live, provenance, rundir
 from apfjax.core import compaction
 from apfjax import config
 from apfjax.training import parallel
@@ -71,7 +72,8 @@ class Plan:
     ``start``: episodes done (0 for a new run); ``state``/``metrics``: the restored
     checkpoint's arrays, (runs, ...) and (runs, start); ``segments``: run info of the
     earlier segments; ``stale``: checkpoints newer than ``start`` (unreadable ones),
-    replaced by this segment; ``old_config``: config.yaml as it was (None if new)."""
+    replaced by this segment; ``old_config``: config.yaml as it was (None if new);
+    ``tensorboard``: where its TensorBoard event files go (None: none)."""
 
     cfg: config.Config
     out: str
@@ -81,6 +83,7 @@ class Plan:
     segments: list = dataclasses.field(default_factory=list)
     stale: list = dataclasses.field(default_factory=list)
     old_config: config.Config | None = None
+    tensorboard: str | None = None
 
     @property
     def finished(self) -> bool:
@@ -91,17 +94,18 @@ class Plan:
         return len(self.cfg.agents) * self.cfg.train.seeds
 
 
-def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say) -> Plan:
+def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say,
+            tensorboard: str | None = None) -> Plan:
     """Check ``out`` for a new run (``resume=False``: missing or empty) or for resuming
     (the same config but for report fields and a larger ``train.episodes``; at least
     one checkpoint), and read the newest readable checkpoint. Writes nothing; raises
     ``UserError`` naming what is wrong."""
     if not resume:
         rundir.check_new(out)
-        return Plan(cfg, out)
+        return Plan(cfg, out, tensorboard=tensorboard)
     old, steps = rundir.check_resume(cfg, out)
     ckpt_dir = os.path.join(out, "checkpoints")
-    plan = Plan(cfg, out, old_config=old, segments=rundir.segments(out))
+    plan = Plan(cfg, out, old_config=old, segments=rundir.segments(out), tensorboard=tensorboard)
     if steps[-1] >= cfg.train.episodes:  # finished: nothing to read or train
         plan.start = steps[-1]
         return plan
@@ -267,6 +271,7 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
     env = provenance.environment(mesh.devices.flat if mesh is not None else jax.devices()[:1])
     segment = {"episodes": [start, start], **env}
     managers: list = []
+    logs: list = []
     done, chunks_run, first_chunk_s = start, 0, None
 
     def dispatch(state, done):
@@ -305,15 +310,20 @@ def _train_loop(plans, layout, mesh, metrics, guard, argv, progress, stop_after_
             host = jax.device_get(state)
             if not managers:
                 managers = [_first_write(p, argv) for p in plans]
+                logs = [live.ChunkLog(p.out, p.cfg, p.tensorboard) for p in plans]
+            points = _point_arrays(layout, metrics)
             for i, (p, mngr) in enumerate(zip(plans, managers)):
                 _save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
                             None if greedy is None else greedy[i])
+                logs[i].chunk(points[i], done, done - n)
             guard.saving, guard.saved = False, done
             if guard.requested:
                 raise Interrupted(done)
             bar.chunk(n, done, _progress_text(layout, {k: np.asarray(v)[:, :n_runs] for k, v in m.items()}))
     finally:
         bar.close()
+        for log in logs:
+            log.close()
     _write_points(layout, [p.out for p in plans], metrics, done, greedy)  # with metrics.csv
     _write_actors(layout, [p.out for p in plans], state, done)
     return [{**_point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})} for p in range(len(plans))]
@@ -354,7 +364,7 @@ def _first_write(plan: Plan, argv) -> Any:
     ckpt_dir = os.path.join(plan.out, "checkpoints")
     for step in plan.stale:
         shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
-    return checkpoint.manager(ckpt_dir)
+    return checkpoint.manager(ckpt_dir, keep=plan.cfg.train.keep_checkpoints)
 
 
 def _save_point(plan: Plan, mngr, i: int, per_point: int, host, metrics: dict, layout: Layout, done: int,
@@ -402,11 +412,13 @@ def _greedy_points(layout: Layout, cfg: config.Config, state, mesh) -> list[dict
 
 
 def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, resume: bool = False,
-                 argv=None, **kwargs) -> list[dict]:
-    """Check every directory (``prepare``), then train them as one batch (``run_plans``)."""
+                 argv=None, tensorboard: Sequence[str | None] | None = None, **kwargs) -> list[dict]:
+    """Check every directory (``prepare``), then train them as one batch (``run_plans``);
+    ``tensorboard``: per directory, where its event files go (None: none)."""
     if len(out_dirs) != len(points):
         raise ValueError("one output directory per point")
-    plans = [prepare(cfg, out, resume) for cfg, out in zip(points, out_dirs)]
+    tensorboard = list(tensorboard) if tensorboard is not None else [None] * len(points)
+    plans = [prepare(cfg, out, resume, tensorboard=tb) for cfg, out, tb in zip(points, out_dirs, tensorboard)]
     if all(p.finished for p in plans):
         for p in plans:
             finish_without_training(p, sys.argv if argv is None else argv)
@@ -426,6 +438,7 @@ def _write_actors(layout: Layout, out_dirs, state, done: int) -> None:
                                 env.observation_size, env.action_size)
 
 
-def train(cfg: config.Config, out_dir: str, **kwargs) -> dict:
-    """Train one config (agents × seeds) into ``out_dir``; see ``train_points``."""
-    return train_points([cfg], [out_dir], **kwargs)[0]
+def train(cfg: config.Config, out_dir: str, tensorboard: str | None = None, **kwargs) -> dict:
+    """Train one config (agents × seeds) into ``out_dir`` (TensorBoard event files into
+    ``tensorboard``, if given); see ``train_points``."""
+    return train_points([cfg], [out_dir], tensorboard=[tensorboard], **kwargs)[0]

@@ -371,7 +371,7 @@ def _check_against_stored(out_dir: str, points: list[Point], resume: bool) -> No
         else:
             problems = [f"{k}: {config._show(a)} -> {config._show(b)}" for k, a, b in config.differences(old.cfg, new.cfg)]
         if problems:
-            allowed = "report.* and a larger train.episodes, with --resume" if resume else "none without --resume"
+            allowed = f"{config.RESUME_ALLOWED}, with --resume" if resume else "none without --resume"
             raise UserError(f"{out_dir}: point {i} ({new.name}) differs from the sweep there in "
                             + "; ".join(problems) + f" (allowed to differ: {allowed})")
 
@@ -386,9 +386,11 @@ def _check_pooled_dirs(out_dir: str, points: list[Point]) -> None:
 
 def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool = True,
               n_devices: int | None = None, report: bool = True, overrides: dict | None = None,
-              points: str | Sequence[int] | None = None, part: int | None = None, argv=None) -> list[dict]:
+              points: str | Sequence[int] | None = None, part: int | None = None, argv=None,
+              tensorboard: str | None = None) -> list[dict]:
     """Train the sweep's points (all, or ``points``: indices or a ``--points`` text;
-    part ``part`` of each, or every part) into ``out_dir``, pool every split point whose
+    part ``part`` of each, or every part) into ``out_dir`` (TensorBoard event files of
+    each into ``tensorboard``/<its directory's name>, if given), pool every split point whose
     parts have all finished, and write the comparison (``comparison.md``, ``.csv``,
     ``.json``, ``fig_sweep.png``) over every point with a complete result. Returns the
     comparison rows (one per point and agent).
@@ -422,6 +424,10 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
                             "pass --resume to continue it, or leave it out of --points")
         try:
             rundir.check_resume(u.cfg, u.dir) if resumed[u.dir] else rundir.check_new(u.dir)
+            if tensorboard is not None:
+                from apfjax.host import tensorboard as tb
+
+                tb.check_directory(_tensorboard_dir(tensorboard, u), u.cfg.agents, resumed[u.dir])
         except UserError as err:
             raise UserError(f"{_label(all_points, u)}: {err}") from None
     from apfjax.host import runner
@@ -429,7 +435,8 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     plans = {}
     for u in todo:  # then read each resumed directory's newest readable checkpoint
         try:
-            plans[u.dir] = runner.prepare(u.cfg, u.dir, resumed[u.dir])
+            plans[u.dir] = runner.prepare(u.cfg, u.dir, resumed[u.dir],
+                                          tensorboard=_tensorboard_dir(tensorboard, u) if tensorboard else None)
         except UserError as err:
             raise UserError(f"{_label(all_points, u)}: {err}") from None
 
@@ -450,6 +457,11 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     trained = {u.point for u in todo}
     rows, _ = _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
     return rows
+
+
+def _tensorboard_dir(tensorboard: str, unit: Unit) -> str:
+    """Where a unit's event files go under the sweep's ``--tensorboard`` directory."""
+    return os.path.join(tensorboard, os.path.basename(unit.dir))
 
 
 def _batches(todo: list[Unit]) -> list[list[Unit]]:

@@ -1,0 +1,48 @@
+"""What a run shows while it trains, written from the host after every chunk's
+checkpoint: the chunk's rows of ``metrics.csv`` (so ``tail -f metrics.csv`` follows
+the run) and, with ``--tensorboard DIR``, TensorBoard scalars (``host/tensorboard.py``).
+
+The first chunk of a command writes metrics.csv anew from the metrics restored with
+the checkpoint plus the chunk (so a resume that fell back to an older checkpoint leaves
+no rows of episodes it trains again); later chunks append. At the end of training the
+runner rewrites the file sorted by agent, seed and episode, the same file whether the
+run was interrupted and resumed or not.
+"""
+
+from __future__ import annotations
+
+from apfjax import io_utils
+from apfjax.config import Config
+from apfjax.host import rundir
+
+# EpisodeMetrics fields that TensorBoard shows; ``finite`` is true in every saved episode.
+NOT_SHOWN = ("finite",)
+
+
+class ChunkLog:
+    """The live files of one run directory ``out`` of ``cfg``; ``tensorboard``: the
+    directory for its event files, or None."""
+
+    def __init__(self, out: str, cfg: Config, tensorboard: str | None = None):
+        self.out, self.cfg, self.tensorboard = out, cfg, tensorboard
+        self.written: int | None = None  # episodes in metrics.csv so far (None: not yet written by this command)
+        self.writer = None
+
+    def chunk(self, metrics: dict, stop: int, start: int) -> None:
+        """Episodes [start, stop) have just been saved; ``metrics``: the directory's
+        arrays (agents, seeds, >= stop) of every EpisodeMetrics field."""
+        io_utils.append_metrics_csv(self.out, self.cfg.agents, metrics, self.written or 0, stop)
+        self.written = stop
+        if self.tensorboard is None:
+            return
+        if self.writer is None:
+            from apfjax.host.tensorboard import RunWriter
+
+            labels = [rundir.seed_label(self.cfg, i) for i in range(self.cfg.train.seeds)]
+            names = [k for k in metrics if k not in NOT_SHOWN]
+            self.writer = RunWriter(self.tensorboard, self.cfg.agents, labels, names, first_episode=start)
+        self.writer.write(metrics, start, stop)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
