@@ -5,8 +5,9 @@
   python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
   python run.py sweep FILE [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K] [--out DIR] [--resume]
   python run.py report SWEEP_DIR
-  python run.py render RUN_DIR [--agent NAME] [--seed N] [--episodes K] [--out FILE]
-  python run.py export RUN_DIR [--agent NAME] [--seed N] --out DIR
+  python run.py render RUN_DIR [--agent NAME] [--seed N] [--episodes K] [--checkpoint K] [--out FILE]
+  python run.py export RUN_DIR [--agent NAME] [--seed N] [--checkpoint K] --out DIR
+  python run.py evaluate RUN_DIR [--agent NAME] [--seed N] [--episodes N] [--goals box|fixed] [--checkpoint K]
   python run.py config --list
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
@@ -328,6 +329,21 @@ def _pick(p: argparse.ArgumentParser) -> None:
     p.add_argument("run_dir")
     p.add_argument("--agent", help="agent name in the run (default: the last one, e.g. apf_ddpg)")
     p.add_argument("--seed", type=int, default=0, help="seed index (default 0)")
+    _checkpoint_flag(p)
+
+
+def _checkpoint_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", type=int, default=None, metavar="K",
+                   help="the policy of checkpoint K (episodes done; see checkpoints/ and train.keep_checkpoints) "
+                        "instead of the final one")
+
+
+def _loader(args):
+    """The actors' source: the run's final actors, or those of --checkpoint K (a
+    missing K is refused before JAX starts)."""
+    from apfjax.host.checkpoint_actors import actor_loader
+
+    return actor_loader(args.run_dir, args.checkpoint)
 
 
 def _render_arguments(p: argparse.ArgumentParser) -> None:
@@ -346,7 +362,10 @@ def cmd_render(args, argv) -> int:
     from apfjax.policies.actors import PolicyFileError
 
     try:
-        path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out)
+        with _loader(args) as load:
+            tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
+            path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out, load=load,
+                                          tag=tag)
     except (PolicyFileError, render.RenderUnavailable) as err:
         raise UserError(str(err)) from None
     if args.out and path != args.out:
@@ -367,10 +386,37 @@ def cmd_export(args, argv) -> int:
     from apfjax.policies.actors import PolicyFileError
 
     try:
-        paths = export(args.run_dir, args.out, args.agent, args.seed)
+        with _loader(args) as load:
+            paths = export(args.run_dir, args.out, args.agent, args.seed, load=load)
     except PolicyFileError as err:
         raise UserError(str(err)) from None
     print("wrote " + ", ".join(paths.values()))
+    return 0
+
+
+def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir")
+    p.add_argument("--agent", help="only this agent (default: every agent of the run)")
+    p.add_argument("--seed", type=int, default=None, help="only this seed index (default: every seed)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N",
+                   help="greedy episodes per run (default: 1 towards a fixed goal, 100 for box goals)")
+    p.add_argument("--goals", choices=("box", "fixed"), default=None,
+                   help="the goals (default: the run's own env.goal); box needs a policy that observes the goal")
+    _checkpoint_flag(p)
+
+
+@command("evaluate", "greedy episodes of a run's policies: mean return, success rate (Wilson CI), final distance "
+                     "(bootstrap CI), as a table and RUN_DIR/evaluate.json", _evaluate_arguments)
+def cmd_evaluate(args, argv) -> int:
+    from apfjax.host import evaluate
+
+    evaluate.check(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)  # before JAX
+    from apfjax.policies.actors import PolicyFileError
+
+    try:
+        evaluate.evaluate(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)
+    except PolicyFileError as err:
+        raise UserError(str(err)) from None
     return 0
 
 

@@ -27,6 +27,7 @@ __all__ = [
     "fisher_failures",
     "boschloo_failures",
     "rate_difference_ci",
+    "wilson_interval",
     "first_reach",
     "failure_anatomy",
     "log_rank",
@@ -271,14 +272,22 @@ def rate_difference_ci(failed_a: int, n_a: int, failed_b: int, n_b: int,
     if n_a < 1 or n_b < 1:
         raise ValueError("each agent needs at least one seed")
 
-    def wilson(k, n):
-        interval = _sps.binomtest(int(k), int(n)).proportion_ci(ci, method="wilson")
-        return k / n, interval.low, interval.high
-    pa, la, ua = wilson(failed_a, n_a)
-    pb, lb, ub = wilson(failed_b, n_b)
+    pa, la, ua = wilson_interval(failed_a, n_a, ci)
+    pb, lb, ub = wilson_interval(failed_b, n_b, ci)
     d = pb - pa
     return (float(d), float(d - math.hypot(pb - lb, ua - pa)),
             float(d + math.hypot(ub - pb, pa - la)))
+
+
+def wilson_interval(k: int, n: int, ci: float = 0.95) -> tuple[float, float, float]:
+    """Rate k / n with its Wilson score interval (scipy.stats.binomtest(k, n)
+    .proportion_ci(ci, method="wilson")), which keeps its coverage for small n and
+    rates of 0 or 1. Returns (rate, lo, hi)."""
+    _check_ci(ci)
+    if int(n) != n or n < 1 or int(k) != k or not 0 <= k <= n:
+        raise ValueError(f"need counts 0 <= k <= n with n >= 1, got k={k!r}, n={n!r}")
+    interval = _sps.binomtest(int(k), int(n)).proportion_ci(ci, method="wilson")
+    return float(k / n), float(interval.low), float(interval.high)
 
 
 def first_reach(x, window: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:

@@ -126,3 +126,22 @@ def restore_newest(directory: str, state_like, metrics_like: Callable[[int], dic
             say(f"checkpoint {step} in {directory} can't be read ({type(err).__name__}: {first}); {later}")
     raise UserError(f"no readable checkpoint in {directory} (steps found: {sorted(found)}); "
                     "allowed: a run directory with at least one complete checkpoint")
+
+
+def restore_state(directory: str, step: int, state_like):
+    """The train state of checkpoint ``step`` in ``directory`` as numpy arrays (only the
+    state: not its metrics or progress). Raises ``UserError`` in one line if that step
+    is not on disk, no longer matches its digests, or can't be read."""
+    mngr = manager(directory, create=False)
+    found = sorted(mngr.all_steps())
+    if step not in found:
+        raise UserError(f"--checkpoint {step}: no such checkpoint in {directory}; allowed: {found}")
+    problem = damage(_step_dir(mngr, step))
+    if problem is not None:
+        raise UserError(f"--checkpoint {step} in {directory} can't be read ({problem})")
+    try:
+        restored = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(_abstract(state_like))))
+    except Exception as err:  # noqa: BLE001 - e.g. deleted by a training run that goes on
+        first = (str(err).strip().splitlines() or [""])[0][:160]
+        raise UserError(f"--checkpoint {step} in {directory} can't be read ({type(err).__name__}: {first})") from None
+    return restored["state"]

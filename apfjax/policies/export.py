@@ -244,12 +244,13 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     """)
 
 
-def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0) -> dict:
+def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int = 0, load=None) -> dict:
     """Write actor.npz, baxter_policy.py and README.md for one run into ``out_dir``.
-    Returns {"weights", "module", "readme"} paths."""
+    ``load(run_dir, agent, seed)``: where the actor comes from (default: the run's
+    final actors, ``actors.load``). Returns {"weights", "module", "readme"} paths."""
     from envs.baxter_reach import FIXED_GOAL, load_model
 
-    actor = policy.load(run_dir, agent, seed)
+    actor = (load or policy.load)(run_dir, agent, seed)
     meta = actor.meta
     if meta["algorithm"] not in policy.GREEDY_ALGORITHMS:  # policy.load refuses these already
         raise policy.PolicyFileError(f"export supports agent.algorithm {list(policy.GREEDY_ALGORITHMS)}; "

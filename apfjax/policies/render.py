@@ -151,14 +151,17 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
 
 
 def render_run(run_dir: str, agent: str | None = None, seed: int = 0, episodes: int = 1, out: str | None = None,
-               width: int = WIDTH, height: int = HEIGHT, max_frames: int | None = None) -> tuple[str, dict]:
-    """Greedy episodes of one run of ``run_dir`` as a clip; returns (path, episodes)."""
+               width: int = WIDTH, height: int = HEIGHT, max_frames: int | None = None, load=None,
+               tag: str = "") -> tuple[str, dict]:
+    """Greedy episodes of one run of ``run_dir`` as a clip; returns (path, episodes).
+    ``load(run_dir, agent, seed)``: where the actor comes from (default: the run's
+    final actors, ``actors.load``); ``tag`` ends the default file name."""
     from apfjax.policies import actors as policy, rollout
 
-    actor = policy.load(run_dir, agent, seed)
+    actor = (load or policy.load)(run_dir, agent, seed)
     cfg = rollout.run_config(run_dir)
     eps = rollout.greedy_episodes(cfg, actor, episodes)
-    out = out or os.path.join(run_dir, f"render_{actor.agent}_seed{seed}.mp4")
+    out = out or os.path.join(run_dir, f"render_{actor.agent}_seed{seed}{tag}.mp4")
     clip = frames(cfg, eps, width, height, max_frames, title=f"{actor.agent} seed {seed}  ")
     return write_clip(clip, out), eps
 

@@ -1,5 +1,5 @@
 """Greedy episodes in the MJX env: one ``lax.scan`` per episode, shared by rendering,
-export checks and the greedy evaluation of a run's final policies.
+export checks, the greedy evaluation of a run's final policies and ``evaluate``.
 
 A greedy action has no exploration noise: ``agent.act(state, obs, rng, hp,
 explore=False)`` (a deterministic actor's output, SAC's tanh of its mean), or
@@ -11,7 +11,9 @@ The greedy evaluation rolls out every run's final policy over a fixed set of goa
 goal g resets the env with fold_in(PRNGKey(EVALUATION_GOAL_SEED), g), a key that does
 not depend on ``train.seed``, so every run of one env config (and every pooled part of
 a run) meets the same goals. ``env.goal: box`` gets BOX_GOALS goals, ``fixed`` its one
-goal. The env is deterministic, so one episode per goal tells all.
+goal. The env is deterministic, so one episode per goal tells all. ``evaluate``
+(``evaluate_actors``) rolls out saved actors towards the first N goals of the same key
+sequence (``goal_keys``).
 """
 
 from __future__ import annotations
@@ -164,8 +166,14 @@ def evaluation_goal_count(cfg: config.Config) -> int:
 
 def evaluation_goal_keys(cfg: config.Config) -> jax.Array:
     """(G, 2) uint32 reset keys of the greedy evaluation's goals (see the module doc)."""
+    return goal_keys(evaluation_goal_count(cfg))
+
+
+def goal_keys(n: int) -> jax.Array:
+    """(n, 2) uint32 reset keys fold_in(PRNGKey(EVALUATION_GOAL_SEED), g), g < n: the
+    greedy evaluation's goals are the first ``evaluation_goal_count`` of them."""
     base = jax.random.PRNGKey(EVALUATION_GOAL_SEED)
-    return jax.vmap(lambda g: jax.random.fold_in(base, g))(jnp.arange(evaluation_goal_count(cfg)))
+    return jax.vmap(lambda g: jax.random.fold_in(base, g))(jnp.arange(n))
 
 
 def evaluation_goals(cfg: config.Config) -> np.ndarray:
@@ -194,6 +202,26 @@ def _runs_per_block(n_runs: int, n_goals: int) -> int:
     if jax.default_backend() != "cpu":
         return n_runs
     return max(1, min(n_runs, CPU_WORLDS_PER_BLOCK // n_goals))
+
+
+def _in_blocks(block: Callable, runs, goal_keys: jax.Array):
+    """``block(runs, goal_keys)`` -> a tuple of (R, G) arrays, for R runs (a pytree with
+    a leading run axis), called on blocks of ``_runs_per_block`` runs in a ``lax.map``
+    when one call would step too many worlds (the last block padded with copies of the
+    last run, dropped here)."""
+    n_runs, n_goals = jax.tree.leaves(runs)[0].shape[0], goal_keys.shape[0]
+    per_block = _runs_per_block(n_runs, n_goals)
+    if per_block == n_runs:
+        return block(runs, goal_keys)
+    n_blocks = -(-n_runs // per_block)
+    pad = n_blocks * per_block - n_runs
+
+    def blocks(x):
+        x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)])
+        return x.reshape((n_blocks, per_block) + x.shape[1:])
+
+    outs = jax.lax.map(lambda b: block(b, goal_keys), jax.tree.map(blocks, runs))
+    return tuple(o.reshape((-1, n_goals) + o.shape[3:])[:n_runs] for o in outs)
 
 
 def _evaluator(cfg: config.Config):
@@ -229,21 +257,8 @@ def _evaluator(cfg: config.Config):
         return (success[last, world] > 0).reshape(n_runs, n_goals), distance[last, world].reshape(n_runs, n_goals)
 
     def evaluate(agent_state, hp, goal_keys):
-        n_runs, n_goals = jax.tree.leaves(hp)[0].shape[0], goal_keys.shape[0]
-        per_block = _runs_per_block(n_runs, n_goals)
         with jax.default_matmul_precision(cfg.train.matmul_precision):
-            if per_block == n_runs:
-                return block(agent_state, hp, goal_keys)
-            n_blocks = -(-n_runs // per_block)
-            pad = n_blocks * per_block - n_runs  # copies of the last run, dropped below
-
-            def blocks(x):
-                x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)])
-                return x.reshape((n_blocks, per_block) + x.shape[1:])
-
-            runs = jax.tree.map(blocks, (agent_state, hp))
-            success, distance = jax.lax.map(lambda b: block(*b, goal_keys), runs)
-        return success.reshape(-1, n_goals)[:n_runs], distance.reshape(-1, n_goals)[:n_runs]
+            return _in_blocks(lambda runs, keys: block(*runs, keys), (agent_state, hp), goal_keys)
 
     fn = jax.jit(evaluate)
     _EVALUATORS[key] = fn
@@ -268,3 +283,61 @@ def evaluate_shards(cfg: config.Config, shards) -> tuple[np.ndarray, np.ndarray]
     success = np.concatenate([np.asarray(s) for s, _ in outs])
     distance = np.concatenate([np.asarray(d, np.float32) for _, d in outs])
     return success, distance
+
+
+# ------------------------------------------------------------------ greedy episodes of saved actors (evaluate)
+_ACTOR_EVALUATORS: dict = {}
+
+
+def _actor_evaluator(cfg: config.Config, hidden: tuple, action_size: int):
+    """jit(actor params (R, ...), goal keys (G, 2)) -> (env_return, success, final
+    distance, length), each (R, G): the R × G greedy episodes of R saved actors
+    (``networks.Actor``) as one batch of worlds (blocks of runs on the CPU, as
+    ``_evaluator``), cached per env config, actor sizes and matmul precision."""
+    key = (cfg.env, tuple(hidden), action_size, cfg.train.matmul_precision)
+    if key in _ACTOR_EVALUATORS:
+        return _ACTOR_EVALUATORS[key]
+    env = _env(cfg)
+    net = Actor(tuple(hidden), action_size)
+
+    def outcome(next_state, action):
+        return next_state.reward, next_state.metrics["success"], next_state.metrics["distance"]
+
+    def block(params, goal_keys):
+        n_runs, n_goals = jax.tree.leaves(params)[0].shape[0], goal_keys.shape[0]
+        keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
+
+        def act(obs):  # (R × G, O) -> (R × G, A): each run's actor on its G worlds
+            per_run = jax.vmap(lambda p, o: jax.vmap(lambda x: net.apply(p, x))(o))
+            return per_run(params, obs.reshape(n_runs, n_goals, -1)).reshape(n_runs * n_goals, -1)
+
+        _, (reward, success, distance), last = episode(Worlds(env), act, keys, outcome)
+        world = jnp.arange(n_runs * n_goals)
+        taken = jnp.arange(env.episode_limit)[:, None] <= last[None, :]  # (T, R × G) steps of the episode
+        shape = (n_runs, n_goals)
+        return (jnp.where(taken, reward, 0.0).sum(0).reshape(shape), (success[last, world] > 0).reshape(shape),
+                distance[last, world].reshape(shape), (last + 1).reshape(shape))
+
+    def evaluate(params, goal_keys):
+        with jax.default_matmul_precision(cfg.train.matmul_precision):
+            return _in_blocks(block, params, goal_keys)
+
+    fn = jax.jit(evaluate)
+    _ACTOR_EVALUATORS[key] = fn
+    return fn
+
+
+def evaluate_actors(cfg: config.Config, actors, n_episodes: int) -> dict:
+    """Greedy episodes of saved actors (``actors.RunActor``s of one size, e.g. from
+    ``actors.npz``) in the env of ``cfg``: episode k of every actor resets with
+    ``goal_keys(n_episodes)[k]`` (so with ``env.goal: box`` its goals are the greedy
+    evaluation's, for k < BOX_GOALS). One jitted call. Returns numpy arrays (R,
+    n_episodes): env_return (sum of the rewards over the steps taken), success (bool:
+    the episode ended at the goal), final_distance (m, after the last step), length
+    (steps taken)."""
+    first = actors[0]
+    params = jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *[a.params for a in actors])
+    fn = _actor_evaluator(cfg, tuple(first.hidden), first.action_size)
+    ret, success, distance, length = fn(params, goal_keys(n_episodes))
+    return {"env_return": np.asarray(ret, np.float32), "success": np.asarray(success, bool),
+            "final_distance": np.asarray(distance, np.float32), "length": np.asarray(length, np.int32)}

@@ -1,0 +1,49 @@
+"""The greedy actors of a run at one of its checkpoints, for ``render``, ``export`` and
+``evaluate --checkpoint K``.
+
+A checkpoint holds the whole train state of a run directory's runs; this module reads
+the state of step K and writes its actors in the ``actors.npz`` layout
+(``policies.actors``) into a temporary directory, so that the commands read one format
+whether the actors come from the end of training or from a checkpoint.
+``train.keep_checkpoints`` says how many checkpoints stay on disk.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from typing import Callable, Iterator
+
+from apfjax.host import rundir
+
+
+@contextlib.contextmanager
+def actor_loader(run_dir: str, step: int | None) -> Iterator[Callable]:
+    """A ``load(run_dir, agent, seed) -> actors.RunActor`` for the final actors
+    (``step`` None: ``actors.load`` on the run's actors.npz) or for those of checkpoint
+    ``step`` (valid inside the ``with`` block). Raises ``UserError`` in one line for a
+    step that is not on disk or can't be read."""
+    from apfjax.policies import actors as policy
+
+    if step is None:
+        yield policy.load
+        return
+    rundir.check_checkpoint(run_dir, step)
+    with tempfile.TemporaryDirectory(prefix="apfjax-checkpoint-actors-") as folder:
+        write_actors(run_dir, step, folder)
+        yield lambda _run_dir, agent=None, seed=0: policy.load(folder, agent, seed)
+
+
+def write_actors(run_dir: str, step: int, out_dir: str) -> str:
+    """Write the actors of checkpoint ``step`` of ``run_dir`` as ``out_dir/actors.npz``."""
+    from apfjax.host import checkpoint, runner
+    from apfjax.policies import actors as policy
+    from apfjax.training.train import make_env
+
+    cfg = rundir.read_run_config(run_dir)
+    n_runs = len(cfg.agents) * cfg.train.seeds
+    state = checkpoint.restore_state(os.path.join(run_dir, "checkpoints"), step, runner._state_like(cfg, n_runs))
+    env = make_env(cfg)
+    return policy.write_from_state(out_dir, cfg, cfg.agents, cfg.train.seeds, state.agent, 0, step,
+                                   env.observation_size, env.action_size)

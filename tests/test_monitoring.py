@@ -1,0 +1,315 @@
+"""Looking at a run during and after training: TensorBoard scalars read back against
+metrics.npz and the checkpoints' metrics, the checkpoints train.keep_checkpoints
+keeps, `evaluate` against a Python loop over the Gymnasium env (C MuJoCo) driven by
+the numpy policy, from the final actors and from a checkpoint whose actors are read
+with orbax alone, over fixed and box goals, its statistics against hand formulas, and
+the CLI of evaluate and of render / export --checkpoint (refusals write nothing).
+
+One smoke run (2 seeds, 6 episodes in chunks of 2, 3 checkpoints kept) serves every
+test; the CLI commands run in one process per batch (``cli_steps``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from apfjax import config, io_utils
+from apfjax.analysis import evaluation, stats
+from apfjax.host import evaluate as host_evaluate, runner
+from apfjax.policies import actors as policy
+
+import tfevents
+from test_cli import assert_refused, cli_steps, ok, tree
+
+gymnasium = pytest.importorskip("gymnasium", reason="gymnasium is in the test extra: pip install -e '.[test]'")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
+SHAPE = {"train.episodes": 6, "train.chunk_episodes": 2, "train.keep_checkpoints": 3}
+EVALUATION_GOAL_SEED = 20_250_925  # the evaluation's goal keys, as documented in rollout.py
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("monitoring")
+    out, tb = root / "run", root / "tb"
+    result = runner.train(config.load(SMOKE, SHAPE), str(out), tensorboard=str(tb), progress=False)
+    return out, tb, result
+
+
+def _raw_checkpoint(run_dir, step: int, item: str) -> dict:
+    """One item of an orbax checkpoint read with orbax alone (no apfjax structure)."""
+    import orbax.checkpoint as ocp
+
+    return ocp.StandardCheckpointer().restore(os.path.join(run_dir, "checkpoints", str(step), item))
+
+
+def _raw_actor_weights(run_dir, step: int, run: int) -> list[np.ndarray]:
+    mlp = _raw_checkpoint(run_dir, step, "state")["agent"]["actor"]["params"]["MLP_0"]
+    return [np.asarray(mlp[f"Affine_{i}"]["w"][run]) for i in range(len(mlp))]
+
+
+def _gym_episodes(cfg, weights, goals) -> dict:
+    """The numpy policy (``actors.numpy_act``) in a Python loop over the Gymnasium env,
+    one episode per goal (None: the env's own fixed goal)."""
+    from envs.gym import BaxterReachEnv
+
+    e = cfg.env
+    env = BaxterReachEnv(step_mode=e.step_mode, goal=e.goal, observation=e.observation, collision=e.collision,
+                         max_steps=e.max_steps, time_limit_quirk=e.time_limit_quirk, collision_check=e.collision_check)
+    out = {k: [] for k in evaluation.EPISODE_ARRAYS}
+    for goal in goals:
+        obs, info = env.reset(options=None if goal is None else {"goal": goal})
+        total, steps, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy.numpy_act(weights, obs))
+            total, steps, done = total + reward, steps + 1, terminated or truncated
+        for k, v in (("env_return", total), ("success", info["success"]), ("final_distance", info["distance"]),
+                     ("length", steps)):
+            out[k].append(v)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _assert_episodes_equal(got: dict, want: dict, what: str) -> None:
+    np.testing.assert_array_equal(got["length"], want["length"], err_msg=what)
+    np.testing.assert_array_equal(got["success"], want["success"], err_msg=what)
+    np.testing.assert_allclose(got["env_return"], want["env_return"], atol=1e-4, err_msg=what)
+    np.testing.assert_allclose(got["final_distance"], want["final_distance"], atol=1e-4, err_msg=what)
+
+
+def _run_episodes(result: dict, agent: str, seed: int) -> dict:
+    entry = next(r for r in result["runs"] if r["agent"] == agent and r["seed"] == seed)
+    return {k: np.asarray(v) for k, v in entry["per_episode"].items()}
+
+
+# ------------------------------------------------------------------ checkpoints kept, TensorBoard
+def test_keep_checkpoints_keeps_that_many_and_may_change_on_resume(run):
+    from apfjax.host import rundir
+
+    out, _, _ = run
+    assert rundir.checkpoint_steps(str(out)) == [2, 4, 6]  # the default, 2, would have deleted 2
+    cfg = rundir.read_run_config(str(out))
+    assert config.resume_conflicts(cfg, cfg.replace(**{"train.keep_checkpoints": 1})) == []
+    assert config.resume_conflicts(cfg, cfg.replace(**{"train.keep_checkpoints": 1, "train.seeds": 3})) == [
+        "train.seeds: 2 -> 3"]
+    assert config.program_key(cfg) == config.program_key(cfg.replace(**{"train.keep_checkpoints": 9}))
+    with pytest.raises(config.ConfigError, match="train.keep_checkpoints=0"):
+        cfg.replace(**{"train.keep_checkpoints": 0})
+
+
+def test_tensorboard_holds_each_seed_and_the_mean_over_seeds_of_every_episode(run):
+    out, tb, _ = run
+    m = io_utils.load_metrics(str(out))
+    losses = _raw_checkpoint(out, 6, "episode_metrics")  # (runs, episodes), runs agent-major
+    for a, agent in enumerate(m["agents"]):
+        seeds = [tfevents.scalars(tb / agent / f"seed_{s}") for s in range(2)]
+        for s, got in enumerate(seeds):
+            for k in io_utils.METRIC_NAMES:
+                assert got[k] == {e: float(np.float32(m[k][a, s, e])) for e in range(6)}, (agent, s, k)
+            for k in ("critic_loss", "apf_loss"):
+                assert got[k] == {e: float(np.float32(losses[k][a * 2 + s, e])) for e in range(6)}, (agent, s, k)
+        mean = tfevents.scalars(tb / agent / "mean")
+        assert sorted(mean) == sorted(seeds[0])
+        for k in io_utils.METRIC_NAMES:
+            want = m[k][a].astype(np.float64).mean(axis=0)
+            assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
+
+
+# ------------------------------------------------------------------ evaluate against independent computations
+@pytest.fixture(scope="module")
+def evaluated(run):
+    out, _, _ = run
+    final, _ = host_evaluate.evaluate(str(out), say=lambda line: None)
+    early, _ = host_evaluate.evaluate(str(out), checkpoint=2, say=lambda line: None)
+    return final, early
+
+
+def test_evaluate_equals_a_gym_loop_with_the_numpy_policy(run, evaluated):
+    """Kinematic mode, the fixed goal: per run, evaluate's episode is the Python loop's
+    over the Gymnasium env, with the final actors (the exported module's numpy policy
+    for one run, actors.numpy_act on actors.npz for the others) and with the actors of
+    checkpoint 2 read by orbax alone."""
+    out, _, _ = run
+    final, early = evaluated
+    cfg = config.load(str(out / "config.yaml"))
+    assert final["episodes_done"] == 6 and early["episodes_done"] == 2 and early["policies"] == "checkpoint 2"
+    for a, agent in enumerate(cfg.agents):
+        for s in range(2):
+            weights = policy.layers(policy.load(str(out), agent, s).params)
+            _assert_episodes_equal(_run_episodes(final, agent, s), _gym_episodes(cfg, weights, [None]),
+                                   f"{agent} seed {s}, final")
+            raw = _raw_actor_weights(out, 2, a * 2 + s)
+            _assert_episodes_equal(_run_episodes(early, agent, s), _gym_episodes(cfg, raw, [None]),
+                                   f"{agent} seed {s}, checkpoint 2")
+    # the policies changed between the checkpoints (else the second comparison shows nothing)
+    assert not np.array_equal(raw[0], _raw_actor_weights(out, 6, 3)[0])
+
+
+def test_evaluate_towards_the_fixed_goal_repeats_the_greedy_evaluation(run, evaluated):
+    out, _, _ = run
+    final, _ = evaluated
+    m = io_utils.load_metrics(str(out))
+    for a, agent in enumerate(m["agents"]):
+        for s in range(2):
+            got = _run_episodes(final, agent, s)
+            np.testing.assert_array_equal(got["success"], m["greedy_success"][a, s])
+            np.testing.assert_allclose(got["final_distance"], m["greedy_final_distance"][a, s], atol=1e-6)
+    assert final["episodes_per_run"] == 1 and final["goals"] == "fixed"
+
+
+def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_path):
+    """A run directory of untrained actors (their own initial weights) that observe
+    the goal: N box goals, goal k from the documented key, the greedy evaluation's
+    first N goals."""
+    import jax
+
+    from apfjax.core.networks import Actor
+    from apfjax.policies import rollout
+    from envs.baxter_reach import BaxterReach
+
+    cfg = config.load(SMOKE, {"env.goal": "box", "env.observation": "authors_code"})
+    out = tmp_path / "box"
+    out.mkdir()
+    io_utils.write_text(str(out / "config.yaml"), config.dump(cfg))
+    net = Actor(tuple(cfg.agent.actor_hidden), 3)
+    params = jax.vmap(lambda k: net.init(k, np.zeros(9, np.float32)))(jax.random.split(jax.random.PRNGKey(3), 4))
+    policy.write(str(out), cfg, cfg.agents, 2, params, 0, 9, 3)
+    result, path = host_evaluate.evaluate(str(out), episodes=5, say=lambda line: None)
+    assert result["goals"] == "box" and result["episodes_per_run"] == 5 and path == str(out / "evaluate.json")
+
+    env = BaxterReach(goal="box", observation="authors_code")
+    goals = np.stack([np.asarray(env.sample_goal(jax.random.fold_in(jax.random.PRNGKey(EVALUATION_GOAL_SEED), k)))
+                      for k in range(5)])
+    np.testing.assert_array_equal(goals, rollout.evaluation_goals(cfg)[:5])
+    assert len({tuple(g) for g in goals}) == 5
+    for a, agent in enumerate(cfg.agents):
+        for s in range(2):
+            weights = policy.layers(policy.load(str(out), agent, s).params)
+            _assert_episodes_equal(_run_episodes(result, agent, s), _gym_episodes(cfg, weights, goals),
+                                   f"{agent} seed {s}")
+
+
+def test_evaluation_statistics_by_hand():
+    z = 1.959963984540054  # the standard normal's 97.5% quantile
+
+    def wilson(k, n):
+        centre, half = (k + z * z / 2) / (n + z * z), z / (n + z * z) * math.sqrt(k * (n - k) / n + z * z / 4)
+        return centre - half, centre + half
+
+    for k, n in ((0, 1), (1, 1), (3, 10), (10, 10), (37, 100)):
+        rate, lo, hi = stats.wilson_interval(k, n, 0.95)
+        assert rate == k / n and (lo, hi) == pytest.approx(wilson(k, n), abs=1e-9), (k, n)
+    settings = {"ci": 0.95, "bootstrap_samples": 500, "seed": 0}
+    eps = {"env_return": np.array([-3.0, 5.0, 7.0, 1.0]), "success": np.array([False, True, True, False]),
+           "final_distance": np.array([0.3, 0.05, 0.08, 0.2]), "length": np.array([30, 4, 6, 30])}
+    entry = evaluation.run_entry(eps, settings)
+    assert entry["mean_return"] == 2.5 and entry["successes"] == 2
+    assert (entry["success_rate"]["ci_low"], entry["success_rate"]["ci_high"]) == pytest.approx(wilson(2, 4))
+    draws = np.random.default_rng(0).integers(0, 4, size=(500, 4))  # the documented bootstrap draws
+    boot = eps["final_distance"][draws].mean(axis=1)
+    assert entry["final_distance"]["mean"] == pytest.approx(0.1575)
+    assert (entry["final_distance"]["ci_low"], entry["final_distance"]["ci_high"]) == pytest.approx(
+        tuple(np.quantile(boot, [0.025, 0.975])))
+    one = {k: v[:1] for k, v in eps.items()}
+    single = evaluation.run_entry(one, settings)
+    assert single["final_distance"]["ci_low"] is None and single["episodes"] == 1
+    # an agent: with one episode per seed, the seeds at the goal are binomial: Wilson over seeds
+    seeds = [evaluation.run_entry({k: v[i:i + 1] for k, v in eps.items()}, settings) for i in range(4)]
+    agent = evaluation.agent_entry(seeds, settings)
+    assert agent["success_rate"]["interval"] == "wilson over seeds"
+    assert (agent["success_rate"]["ci_low"], agent["success_rate"]["ci_high"]) == pytest.approx(wilson(2, 4))
+    # with several episodes per seed, a bootstrap over the seeds' rates
+    agent = evaluation.agent_entry([entry, single], settings)
+    rates = np.array([0.5, 0.0])
+    boot = rates[np.random.default_rng(0).integers(0, 2, size=(500, 2))].mean(axis=1)
+    assert agent["success_rate"]["interval"] == "bootstrap over seeds" and agent["success_rate"]["mean"] == 0.25
+    assert (agent["success_rate"]["ci_low"], agent["success_rate"]["ci_high"]) == pytest.approx(
+        tuple(np.quantile(boot, [0.025, 0.975])))
+
+
+# ------------------------------------------------------------------ the command line
+def _gl_available() -> bool:
+    try:
+        import mujoco
+
+        from apfjax.policies import render
+
+        render.make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16).close()
+    except Exception:
+        return False
+    return True
+
+
+def test_evaluate_render_and_export_from_the_command_line(run, tmp_path):
+    out, _, _ = run
+    unfinished = tmp_path / "unfinished"  # a run mid-training: checkpoints, no actors.npz yet
+    shutil.copytree(out, unfinished, ignore=shutil.ignore_patterns("actors.npz", "evaluate*.json"))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    exported = tmp_path / "exported"
+    refusals = {
+        "missing_checkpoint": (["evaluate", out, "--checkpoint", 3], ["--checkpoint 3", "allowed: 2, 4, 6"]),
+        "box_goals_unobserved": (["evaluate", out, "--goals", "box"],
+                                 ["--goals box", "env.observation='paper'", "allowed: --goals fixed"]),
+        "unknown_agent": (["evaluate", out, "--agent", "td3"], ["--agent 'td3'", "allowed: ['ddpg', 'apf_ddpg']"]),
+        "seed_out_of_range": (["evaluate", out, "--seed", 2], ["--seed 2 is out of range; allowed: 0..1"]),
+        "no_episodes": (["evaluate", out, "--episodes", 0], ["--episodes 0", ">= 1"]),
+        "not_a_run": (["evaluate", empty], ["no config.yaml", "allowed: a run directory"]),
+        "not_finished": (["evaluate", unfinished], ["no actors.npz", "--checkpoint with one of [2, 4, 6]"]),
+        "export_missing_checkpoint": (["export", out, "--checkpoint", 5, "--out", tmp_path / "not_exported"],
+                                      ["--checkpoint 5", "allowed: 2, 4, 6"]),
+        "render_missing_checkpoint": (["render", out, "--checkpoint", 5], ["--checkpoint 5", "allowed: 2, 4, 6"]),
+        "render_without_checkpoints": (["render", empty, "--checkpoint", 2], ["no config.yaml"]),
+    }
+    done, mid = tmp_path / "done", tmp_path / "mid"  # the commands that write, on copies
+    steps = [("copy", out, done), ("copy", unfinished, mid),
+             ["evaluate", done, "--episodes", 3],
+             ["evaluate", mid, "--checkpoint", 4, "--agent", "apf_ddpg", "--seed", 1],
+             ["export", done, "--checkpoint", 2, "--agent", "ddpg", "--seed", 1, "--out", exported]]
+    gl = _gl_available()
+    if gl:
+        steps.append(["render", done, "--checkpoint", 2, "--agent", "ddpg", "--seed", 0])
+    before = [tree(d) for d in (out, unfinished, empty)]
+    procs = cli_steps(tmp_path / "output", *(argv for argv, _ in refusals.values()), *steps)
+    for (name, (_, needles)), proc in zip(refusals.items(), procs):
+        assert_refused(proc, *needles)
+    assert [tree(d) for d in (out, unfinished, empty)] == before and not (tmp_path / "not_exported").exists()
+    procs = [ok(p) for p in procs[len(refusals):]]
+    out, unfinished = done, mid
+
+    text = procs[0].stdout
+    assert "note: --episodes 3: the goal is fixed and the env deterministic" in text
+    table = [line for line in text.splitlines() if line.startswith(("ddpg ", "apf_ddpg "))]
+    assert len(table) == 6 and sum("all" in line.split()[1] for line in table) == 2, text
+    with open(out / "evaluate.json") as fh:
+        saved = json.load(fh)
+    assert saved["episodes_per_run"] == 1 and saved["requested_episodes"] == 3 and len(saved["runs"]) == 4
+    m = io_utils.load_metrics(str(out))
+    for r in saved["runs"]:
+        a = list(m["agents"]).index(r["agent"])
+        assert r["per_episode"]["final_distance"] == pytest.approx(m["greedy_final_distance"][a, r["seed"]],
+                                                                   abs=1e-6)
+
+    with open(unfinished / "evaluate_checkpoint4.json") as fh:
+        picked = json.load(fh)
+    assert [(r["agent"], r["seed"]) for r in picked["runs"]] == [("apf_ddpg", 1)]
+    assert picked["episodes_done"] == 4 and not (unfinished / "evaluate.json").exists()
+
+    with np.load(exported / "actor.npz") as npz:
+        for i, w in enumerate(_raw_actor_weights(out, 2, 1)):  # ddpg seed 1 is run 1
+            n_in = npz[f"w{i}"].shape[0]
+            np.testing.assert_array_equal(npz[f"w{i}"], w[:n_in])
+            np.testing.assert_array_equal(npz[f"b{i}"], w[n_in])
+    with open(exported / "policy.json") as fh:
+        assert json.load(fh)["episodes_done"] == 2
+    assert "after 2 episodes" in (exported / "README.md").read_text()
+
+    if gl:
+        clips = [n for n in os.listdir(out) if n.startswith("render_ddpg_seed0_checkpoint2.")]
+        assert len(clips) == 1 and os.path.getsize(out / clips[0]) > 0, os.listdir(out)
