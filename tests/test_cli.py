@@ -526,7 +526,7 @@ def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
     sets = [*TINY, "--set", "train.episodes=6"]
     procs = cli_steps(
         root / "sweep_output",
-        ["sweep", sweep, *sets, "--points", "0", "--out", out, "--quiet"],
+        ["sweep", sweep, *sets, "--points", "0", "--out", out, "--quiet", "--tensorboard", root / "tb_sweep"],
         ("copy", out, first),  # the directory after point 0 alone
         # the directory's own sweep.yaml, run in place, adds the other point
         ["sweep", out / "sweep.yaml", "--points", "1", "--out", out, "--quiet"],
@@ -545,6 +545,9 @@ def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
     for d in (first, first / "gamma_f=1.0"):
         assert (d / "command.txt").read_text().count("command: ") == 1
     assert [r["point"] for r in json.loads((first / "comparison.json").read_text())] == ["gamma_f=1.0"] * 2
+    assert sorted(os.listdir(root / "tb_sweep")) == ["gamma_f=1.0"]  # DIR/<point>/<agent>/<mean or seed_s>
+    assert (tfevents.scalars(root / "tb_sweep" / "gamma_f=1.0" / "apf_ddpg" / "seed_0")
+            == tfevents.scalars(root / "tb_base" / "apf_ddpg" / "seed_0"))  # the point is the base run
 
     ok(run1)
     half = metrics(before / "gamma_f=0.5")
