@@ -272,9 +272,6 @@ def test_evaluate_render_and_export_from_the_command_line(run, tmp_path):
              ["evaluate", done, "--episodes", 3],
              ["evaluate", mid, "--checkpoint", 4, "--agent", "apf_ddpg", "--seed", 1],
              ["export", done, "--checkpoint", 2, "--agent", "ddpg", "--seed", 1, "--out", exported]]
-    gl = _gl_available()
-    if gl:
-        steps.append(["render", done, "--checkpoint", 2, "--agent", "ddpg", "--seed", 0])
     before = [tree(d) for d in (out, unfinished, empty)]
     procs = cli_steps(tmp_path / "output", *(argv for argv, _ in refusals.values()), *steps)
     for (name, (_, needles)), proc in zip(refusals.items(), procs):
@@ -310,6 +307,21 @@ def test_evaluate_render_and_export_from_the_command_line(run, tmp_path):
         assert json.load(fh)["episodes_done"] == 2
     assert "after 2 episodes" in (exported / "README.md").read_text()
 
-    if gl:
-        clips = [n for n in os.listdir(out) if n.startswith("render_ddpg_seed0_checkpoint2.")]
-        assert len(clips) == 1 and os.path.getsize(out / clips[0]) > 0, os.listdir(out)
+
+def test_render_from_a_checkpoint_shows_the_episode_that_evaluate_scores(run, evaluated):
+    """render's actor loader for --checkpoint 2 (as the CLI passes it): the clip is named
+    after the checkpoint and its episode is the one evaluate scored for that policy."""
+    if not _gl_available():
+        pytest.skip("no OpenGL backend for mujoco.Renderer")
+    from apfjax.host.checkpoint_actors import actor_loader
+    from apfjax.policies import render
+
+    out, _, _ = run
+    _, early = evaluated
+    with actor_loader(str(out), 2) as load:
+        path, eps = render.render_run(str(out), "apf_ddpg", 1, 1, None, 32, 24, max_frames=2, load=load,
+                                      tag="_checkpoint2")
+    assert os.path.basename(path).startswith("render_apf_ddpg_seed1_checkpoint2.") and os.path.getsize(path) > 0
+    want = _run_episodes(early, "apf_ddpg", 1)
+    np.testing.assert_array_equal(eps["length"], want["length"])
+    np.testing.assert_allclose(eps["env_return"], want["env_return"], atol=1e-4)
