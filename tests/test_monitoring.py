@@ -60,9 +60,7 @@ def _gym_episodes(cfg, weights, goals) -> dict:
     one episode per goal (None: the env's own fixed goal)."""
     from envs.gym import BaxterReachEnv
 
-    e = cfg.env
-    env = BaxterReachEnv(step_mode=e.step_mode, goal=e.goal, observation=e.observation, collision=e.collision,
-                         max_steps=e.max_steps, time_limit_quirk=e.time_limit_quirk, collision_check=e.collision_check)
+    env = BaxterReachEnv(cfg.env)
     out = {k: [] for k in evaluation.EPISODE_ARRAYS}
     for goal in goals:
         obs, info = env.reset(options=None if goal is None else {"goal": goal})
@@ -179,11 +177,11 @@ def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_pa
     io_utils.write_text(str(out / "config.yaml"), config.dump(cfg))
     net = Actor(tuple(cfg.agent.actor_hidden), 3)
     params = jax.vmap(lambda k: net.init(k, np.zeros(9, np.float32)))(jax.random.split(jax.random.PRNGKey(3), 4))
-    policy.write(str(out), cfg, cfg.agents, 2, params, 0, 9, 3)
+    policy.write(str(out), cfg, cfg.agents, 2, params, cfg.agent.actor_hidden, 0, 9, 3)
     result, path = host_evaluate.evaluate(str(out), episodes=5, say=lambda line: None)
     assert result["goals"] == "box" and result["episodes_per_run"] == 5 and path == str(out / "evaluate.json")
 
-    env = BaxterReach(goal="box", observation="authors_code")
+    env = BaxterReach(cfg.env)
     goals = np.stack([np.asarray(env.sample_goal(jax.random.fold_in(jax.random.PRNGKey(EVALUATION_GOAL_SEED), k)))
                       for k in range(5)])
     np.testing.assert_array_equal(goals, rollout.evaluation_goals(cfg)[:5])

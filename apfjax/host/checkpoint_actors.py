@@ -35,15 +35,13 @@ def actor_loader(run_dir: str, step: int | None) -> Iterator[Callable]:
         yield lambda _run_dir, agent=None, seed=0: policy.load(folder, agent, seed)
 
 
-def write_actors(run_dir: str, step: int, out_dir: str) -> str:
-    """Write the actors of checkpoint ``step`` of ``run_dir`` as ``out_dir/actors.npz``."""
-    from apfjax.host import checkpoint, runner
-    from apfjax.policies import actors as policy
-    from apfjax.training.train import make_env
+def write_actors(run_dir: str, step: int, out_dir: str) -> None:
+    """Write the greedy actors of checkpoint ``step`` of ``run_dir`` as
+    ``out_dir/actors.npz``, as the runner writes the final ones."""
+    from apfjax.host import checkpoint, rundir_write, runner
+    from apfjax.training.experiment import make_layout
 
     cfg = rundir.read_run_config(run_dir)
     n_runs = len(cfg.agents) * cfg.train.seeds
     state = checkpoint.restore_state(os.path.join(run_dir, "checkpoints"), step, runner._state_like(cfg, n_runs))
-    env = make_env(cfg)
-    return policy.write_from_state(out_dir, cfg, cfg.agents, cfg.train.seeds, state.agent, 0, step,
-                                   env.observation_size, env.action_size)
+    rundir_write.write_actors(make_layout([cfg]), [out_dir], runner._program(cfg), state, step)
