@@ -28,7 +28,7 @@ class ChunkLog:
         self.written: int | None = None  # episodes in metrics.csv so far (None: not yet written by this command)
         self.writer = None
 
-    def chunk(self, metrics: dict, stop: int, start: int) -> None:
+    def chunk(self, metrics: dict, start: int, stop: int) -> None:
         """Episodes [start, stop) have just been saved; ``metrics``: the directory's
         arrays (agents, seeds, >= stop) of every EpisodeMetrics field."""
         io_utils.append_metrics_csv(self.out, self.cfg.agents, metrics, self.written or 0, stop)

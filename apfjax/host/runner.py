@@ -261,7 +261,7 @@ def _train_loop(loop: Loop):
             for i, (p, mngr) in enumerate(zip(plans, managers)):
                 rundir_write.save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
                                         None if greedy is None else greedy[i])
-                logs[i].chunk(points[i], done, done - n)
+                logs[i].chunk(points[i], done - n, done)
             guard.saving, guard.saved = False, done
             if guard.requested:
                 raise Interrupted(done)
