@@ -11,6 +11,7 @@ test; the CLI commands run in one process per batch (``cli_steps``).
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -22,7 +23,7 @@ import pytest
 from apfjax import config, io_utils
 from apfjax.analysis import evaluation, stats
 from apfjax.host import evaluate as host_evaluate, runner
-from apfjax.policies import actors as policy
+from apfjax.policies import actors as policy, export
 
 import tfevents
 from test_cli import assert_refused, cli_steps, ok, tree
@@ -55,8 +56,8 @@ def _raw_actor_weights(run_dir, step: int, run: int) -> list[np.ndarray]:
     return [np.asarray(mlp[f"Affine_{i}"]["w"][run]) for i in range(len(mlp))]
 
 
-def _gym_episodes(cfg, weights, goals) -> dict:
-    """The numpy policy (``actors.numpy_act``) in a Python loop over the Gymnasium env,
+def _gym_episodes(cfg, act, goals) -> dict:
+    """``act(obs) -> action`` (a numpy policy) in a Python loop over the Gymnasium env,
     one episode per goal (None: the env's own fixed goal)."""
     from envs.gym import BaxterReachEnv
 
@@ -66,12 +67,25 @@ def _gym_episodes(cfg, weights, goals) -> dict:
         obs, info = env.reset(options=None if goal is None else {"goal": goal})
         total, steps, done = 0.0, 0, False
         while not done:
-            obs, reward, terminated, truncated, info = env.step(policy.numpy_act(weights, obs))
+            obs, reward, terminated, truncated, info = env.step(act(obs))
             total, steps, done = total + reward, steps + 1, terminated or truncated
         for k, v in (("env_return", total), ("success", info["success"]), ("final_distance", info["distance"]),
                      ("length", steps)):
             out[k].append(v)
     return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _exported_act(folder):
+    """``act`` of the numpy-only module that ``run.py export`` wrote into ``folder``."""
+    spec = importlib.util.spec_from_file_location(f"exported_{abs(hash(str(folder)))}",
+                                                  os.path.join(folder, export.MODULE))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.act
+
+
+def _numpy_act(weights):
+    return lambda obs: policy.numpy_act(weights, obs)
 
 
 def _assert_episodes_equal(got: dict, want: dict, what: str) -> None:
@@ -114,8 +128,12 @@ def test_tensorboard_holds_each_seed_and_the_mean_over_seeds_of_every_episode(ru
                 assert got[k] == {e: float(np.float32(losses[k][a * 2 + s, e])) for e in range(6)}, (agent, s, k)
         mean = tfevents.scalars(tb / agent / "mean")
         assert sorted(mean) == sorted(seeds[0])
+        assert {"success", "shaped_return", "apf_updates", "critic_loss", "apf_loss"} <= set(mean)
         for k in io_utils.METRIC_NAMES:
             want = m[k][a].astype(np.float64).mean(axis=0)
+            assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
+        for k in ("critic_loss", "apf_loss"):
+            want = np.asarray(losses[k][a * 2:a * 2 + 2], np.float64).mean(axis=0)
             assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
 
 
@@ -128,22 +146,24 @@ def evaluated(run):
     return final, early
 
 
-def test_evaluate_equals_a_gym_loop_with_the_numpy_policy(run, evaluated):
+def test_evaluate_equals_a_gym_loop_with_the_exported_numpy_policy(run, evaluated, tmp_path):
     """Kinematic mode, the fixed goal: per run, evaluate's episode is the Python loop's
-    over the Gymnasium env, with the final actors (the exported module's numpy policy
-    for one run, actors.numpy_act on actors.npz for the others) and with the actors of
-    checkpoint 2 read by orbax alone."""
+    over the Gymnasium env (C MuJoCo), driven by the numpy-only module that export
+    writes for the final actors, and by the actors of checkpoint 2 read by orbax alone
+    (actors.numpy_act)."""
     out, _, _ = run
     final, early = evaluated
     cfg = config.load(str(out / "config.yaml"))
+    assert cfg.env.step_mode == "kinematic"
     assert final["episodes_done"] == 6 and early["episodes_done"] == 2 and early["policies"] == "checkpoint 2"
     for a, agent in enumerate(cfg.agents):
         for s in range(2):
-            weights = policy.layers(policy.load(str(out), agent, s).params)
-            _assert_episodes_equal(_run_episodes(final, agent, s), _gym_episodes(cfg, weights, [None]),
+            folder = tmp_path / f"{agent}_{s}"
+            export.export(str(out), str(folder), agent, s)  # what `run.py export` calls
+            _assert_episodes_equal(_run_episodes(final, agent, s), _gym_episodes(cfg, _exported_act(folder), [None]),
                                    f"{agent} seed {s}, final")
             raw = _raw_actor_weights(out, 2, a * 2 + s)
-            _assert_episodes_equal(_run_episodes(early, agent, s), _gym_episodes(cfg, raw, [None]),
+            _assert_episodes_equal(_run_episodes(early, agent, s), _gym_episodes(cfg, _numpy_act(raw), [None]),
                                    f"{agent} seed {s}, checkpoint 2")
     # the policies changed between the checkpoints (else the second comparison shows nothing)
     assert not np.array_equal(raw[0], _raw_actor_weights(out, 6, 3)[0])
@@ -189,7 +209,7 @@ def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_pa
     for a, agent in enumerate(cfg.agents):
         for s in range(2):
             weights = policy.layers(policy.load(str(out), agent, s).params)
-            _assert_episodes_equal(_run_episodes(result, agent, s), _gym_episodes(cfg, weights, goals),
+            _assert_episodes_equal(_run_episodes(result, agent, s), _gym_episodes(cfg, _numpy_act(weights), goals),
                                    f"{agent} seed {s}")
 
 
@@ -244,7 +264,7 @@ def _gl_available() -> bool:
     return True
 
 
-def test_evaluate_render_and_export_from_the_command_line(run, tmp_path):
+def test_evaluate_render_and_export_from_the_command_line(run, evaluated, tmp_path):
     out, _, _ = run
     unfinished = tmp_path / "unfinished"  # a run mid-training: checkpoints, no actors.npz yet
     shutil.copytree(out, unfinished, ignore=shutil.ignore_patterns("actors.npz", "evaluate*.json"))
@@ -304,6 +324,10 @@ def test_evaluate_render_and_export_from_the_command_line(run, tmp_path):
     with open(exported / "policy.json") as fh:
         assert json.load(fh)["episodes_done"] == 2
     assert "after 2 episodes" in (exported / "README.md").read_text()
+    # the exported module, stepped in the Gymnasium env, plays evaluate --checkpoint 2's episode
+    cfg = config.load(str(out / "config.yaml"))
+    _assert_episodes_equal(_run_episodes(evaluated[1], "ddpg", 1), _gym_episodes(cfg, _exported_act(exported), [None]),
+                           "run.py export --checkpoint 2, ddpg seed 1")
 
 
 def test_render_from_a_checkpoint_shows_the_episode_that_evaluate_scores(run, evaluated):
