@@ -7,14 +7,15 @@ independent of MuJoCo. It is not the authors' simulator scene, whose collision s
 are not known here. Our verdict is C MuJoCo's contact list on the MJCF with the
 ``authors`` collision set.
 
-The arm. The MJCF's arm capsules lie on the URDF's cylinders with their radius and
-half-length (``test_arm_capsules_lie_on_the_urdf_cylinders``), but a capsule's rounded
-ends reach one radius past its cylinder's flat ends. So the obstacles are tested with
-the arm shaped as its capsules (``capsule_surface``), which isolates the torso and
-pedestal primitives, and the whole model with the arm shaped as the URDF's cylinders
-(``cylinder_surface``, ``test_the_model_matches_rethinks_collision_model``). The upper
-and lower shoulder are left out on both sides: they sit on the mount, inside the torso,
-and the MJCF excludes them too.
+The whole model (our arm capsules and obstacles) is compared with the reference
+(``test_the_model_matches_rethinks_collision_model*``), and each half alone: our arm
+capsules against the cylinders, both against the meshes
+(``test_the_arm_capsules_match_the_urdf_cylinders``), and our obstacles against the
+meshes, the arm shaped as our capsules on both sides (``test_obstacles_match_the_meshes``).
+The arm capsules lie on the URDF's cylinders with their radius; where a cylinder ends
+its capsule stops short by ``CAPSULE_ENDS`` (``test_arm_capsules_lie_on_the_urdf_cylinders``).
+The upper and lower shoulder are left out on both sides: they sit on the mount, inside
+the torso, and the MJCF excludes them too.
 
 Point in solid is the generalised winding number > 0.5 (``tests/mesh_solid.py``): the
 torso mesh is not watertight, so ray parity would be wrong. It is read from a grid
@@ -30,7 +31,8 @@ the verdict of sampling every pose at 5 mm (it changes 7 of 8000 task verdicts f
 
 Samples: N_TASK uniform random (j1, j2, j4) within the joint limits, the other joints
 at 0 (the task's poses), and N_RAISED more with the shoulder raised (j2 < -1.5), where
-the arm passes the head.
+the arm passes the head. The raised arm rarely touches the meshes (0.2% of those
+poses), hence their number.
 
 Mutants: every obstacle 1 cm thinner, and the model without each obstacle group, are
 run through the same checks; those the task can tell apart must fail one that the
@@ -67,15 +69,27 @@ ARM_GEOMS = {
     "right_wrist": "r_wrist", "right_hand": "r_hand",
 }
 REFERENCE_LINKS = tuple(link for link in ARM_GEOMS if link not in ON_MOUNT)
+# How far (in radii) each arm capsule's segment stops short of its cylinder's lower
+# and upper flat end (link z). 3/4 where the cylinder ends: the rounded end then deviates
+# from the flat end by at most r/4, on the axis (past it) and at the rim (short of it).
+# 0 where a coaxial cylinder of the same radius continues the link. 1/4 at the wrist's
+# end at the hand: the thinner hand leaves the wrist's rim exposed there.
+CAPSULE_ENDS = {
+    "right_upper_shoulder": (0.0, 0.0), "right_lower_shoulder": (0.0, 0.0),
+    "right_upper_elbow": (0.75, 0.0), "right_upper_elbow_visual": (0.0, 0.75),
+    "right_lower_elbow": (0.75, 0.75), "right_upper_forearm": (0.75, 0.0),
+    "right_upper_forearm_visual": (0.0, 0.75), "right_lower_forearm": (0.75, 0.75),
+    "right_wrist": (0.75, 0.25), "right_hand": (0.0, 0.75),
+}
 # The MJCF's obstacles (envs/assets/baxter.xml), by the part of the meshes each stands for.
 OBSTACLE_GROUPS = {
     "column": ("torso_column",),
-    "shoulders": ("torso_shoulder_low", "torso_shoulder_high"),
+    "shoulders": ("torso_shoulder_low", "torso_shoulder_high", "torso_bar_front"),
     "back": ("torso_back_right", "torso_back_left"),
     "ridge": ("torso_ridge",),
     "neck": ("torso_neck",),
     "post": ("torso_post",),
-    "head": ("torso_head",),
+    "head": ("torso_head", "torso_head_rim_back", "torso_head_rim_front"),
     "plate": ("pedestal_plate_a", "pedestal_plate_b"),
     "feet": ("pedestal_foot_back_right", "pedestal_foot_back_left", "pedestal_foot_front_right",
              "pedestal_foot_front_left"),
@@ -89,7 +103,7 @@ BEHIND_SHOULDERS = ("back", "ridge")
 CLEAR_OF_TASK = ("neck", "post")
 UNREACHABLE = ("plate", "feet")
 N_TASK = 8000  # (j1, j2, j4) poses: one standard error of recall or precision is about 0.006
-N_RAISED = 4000  # of them with j2 < RAISED
+N_RAISED = 32000  # of them with j2 < RAISED: about 57 collide with the meshes
 NEAR = 0.02  # m: "near a group" in test_the_task_cannot_tell_the_other_groups
 SPACING = 0.01  # m, between surface samples of an arm link
 RAISED = -1.5  # rad: j2 below this raises the shoulder
@@ -139,17 +153,36 @@ def cylinder_surface(radius: float, half: float, spacing: float = SPACING) -> np
     return np.concatenate([ring_points(radius, half, spacing), disc + [0, 0, half], disc - [0, 0, half]])
 
 
-def reference_verdict(configs: np.ndarray, solids, surface=capsule_surface, spacing: float = SPACING,
+def capsule_on_cylinder(link: str) -> tuple[float, float, float]:
+    """(radius, half-length, z of the centre in the link's frame), m, of the capsule that
+    CAPSULE_ENDS puts on the link's URDF cylinder; half-length 0 is a sphere."""
+    radius, length, centre = baxter_urdf.CYLINDERS[link]
+    short_lo, short_hi = CAPSULE_ENDS[link]
+    lo, hi = centre - length / 2 + short_lo * radius, centre + length / 2 - short_hi * radius
+    if lo > hi:
+        lo = hi = (lo + hi) / 2
+    return radius, (hi - lo) / 2, (hi + lo) / 2
+
+
+def arm_surface(link: str, shape: str, spacing: float) -> np.ndarray:
+    """Points (k, 3) on the link's collision shape in its own frame, m: its URDF
+    cylinder (``shape="cylinders"``) or our capsule on it (``"capsules"``)."""
+    if shape == "cylinders":
+        radius, length, centre = baxter_urdf.CYLINDERS[link]
+        return cylinder_surface(radius, length / 2, spacing) + [0.0, 0.0, centre]
+    radius, half, centre = capsule_on_cylinder(link)
+    return capsule_surface(radius, half, spacing) + [0.0, 0.0, centre]
+
+
+def reference_verdict(configs: np.ndarray, solids, shape: str = "cylinders", spacing: float = SPACING,
                       refine: bool = True, chunk: int = 100) -> np.ndarray:
-    """(n,) bool: some surface sample of the arm's links (the URDF cylinders' axes and
-    sizes, shaped by ``surface``, ``spacing`` m apart) at joint vectors ``configs``
-    (n, 7) lies inside a mesh solid. With ``refine``, a pose that comes near a mesh's
-    surface (some sample in doubt) without a sample inside is sampled again at a quarter
-    of the spacing."""
+    """(n,) bool: some surface sample of the arm's links (shaped as ``shape``, see
+    ``arm_surface``, ``spacing`` m apart) at joint vectors ``configs`` (n, 7) lies inside
+    a mesh solid. With ``refine``, a pose that comes near a mesh's surface (some sample
+    in doubt) without a sample inside is sampled again at a quarter of the spacing."""
     local, reach = {}, {}
     for link in REFERENCE_LINKS:
-        radius, length, centre = baxter_urdf.CYLINDERS[link]
-        local[link] = surface(radius, length / 2, spacing) + [0.0, 0.0, centre]
+        local[link] = arm_surface(link, shape, spacing)
         reach[link] = np.linalg.norm(local[link], axis=1).max()
     boxes = [s.bounds() for s in solids]
     out = np.zeros(len(configs), bool)
@@ -175,7 +208,7 @@ def reference_verdict(configs: np.ndarray, solids, surface=capsule_surface, spac
             out[pose[open_][solid.exact_inside(pts[open_])]] = True
     again = np.nonzero(in_doubt & ~out)[0]
     if refine and len(again):
-        out[again] = reference_verdict(configs[again], solids, surface, spacing / 4, refine=False,
+        out[again] = reference_verdict(configs[again], solids, shape, spacing / 4, refine=False,
                                        chunk=max(1, chunk // 16))
     return out
 
@@ -279,10 +312,23 @@ def model():
 
 @pytest.fixture(scope="module")
 def samples(model, solids):
-    """{sample: (configs (n, 7), reference verdict (n,))}, the arm shaped as its capsules."""
+    """{sample: (configs (n, 7), reference verdict (n,))}: the URDF's cylinders against
+    the meshes."""
     configs = {"task": task_configs(model, N_TASK, seed=0),
                "raised": task_configs(model, N_RAISED, seed=1, raised=True)}
     return {name: (q, reference_verdict(q, solids)) for name, q in configs.items()}
+
+
+@pytest.fixture(scope="module")
+def verdicts(model, samples):
+    """{sample: (n,) our verdict}: C MuJoCo on the MJCF."""
+    return {name: model_verdict(model, q) for name, (q, _) in samples.items()}
+
+
+@pytest.fixture(scope="module")
+def capsule_verdicts(samples, solids):
+    """{sample: (n,) verdict of our arm capsules against the meshes}."""
+    return {name: reference_verdict(q, solids, "capsules") for name, (q, _) in samples.items()}
 
 
 # --------------------------------------------------------------------------------------
@@ -367,17 +413,16 @@ def test_winding_number_of_a_closed_box():
 
 
 def test_arm_capsules_lie_on_the_urdf_cylinders(model):
-    """Each arm capsule of the MJCF has its URDF cylinder's radius and half-length, and at
-    random 7-joint poses C MuJoCo puts its centre and axis where the numpy URDF chain puts
-    the cylinder's. (A capsule's rounded ends reach one radius past the cylinder's flat
-    ends: that difference is measured in test_the_model_matches_rethinks_collision_model.)"""
+    """Each arm capsule of the MJCF lies on its URDF cylinder's axis with its radius and
+    ends where CAPSULE_ENDS puts it, and at random 7-joint poses C MuJoCo puts its centre
+    and axis where the numpy URDF chain puts that capsule's."""
     assert sorted(ARM_GEOMS.values()) == sorted(
         model.geom(g).name for g in range(model.ngeom) if model.geom(g).name.startswith(baxter_reach.ARM_GEOM_PREFIX))
     for link, geom in ARM_GEOMS.items():
         g = model.geom(geom).id
-        radius, length, _ = baxter_urdf.CYLINDERS[link]
+        radius, half, _ = capsule_on_cylinder(link)
         assert model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE, geom
-        np.testing.assert_allclose(model.geom_size[g, :2], [radius, length / 2], atol=1e-9, err_msg=geom)
+        np.testing.assert_allclose(model.geom_size[g, :2], [radius, half], atol=1e-9, err_msg=geom)
     rng = np.random.default_rng(3)
     configs = np.vstack([np.zeros(7), rng.uniform(model.jnt_range[:7, 0], model.jnt_range[:7, 1], (5, 7))])
     axes = baxter_urdf.cylinder_axes(configs, ARM_GEOMS)
@@ -390,10 +435,22 @@ def test_arm_capsules_lie_on_the_urdf_cylinders(model):
         for link, geom in ARM_GEOMS.items():
             g = model.geom(geom).id
             centre, axis = axes[link]
-            np.testing.assert_allclose((data.geom_xpos[g] - data.xpos[base]) @ to_torso, centre[i], atol=1e-9,
-                                       err_msg=geom)
+            shift = capsule_on_cylinder(link)[2] - baxter_urdf.CYLINDERS[link][2]
+            np.testing.assert_allclose((data.geom_xpos[g] - data.xpos[base]) @ to_torso, centre[i] + shift * axis[i],
+                                       atol=1e-9, err_msg=geom)
             capsule_axis = to_torso.T @ data.geom_xmat[g].reshape(3, 3)[:, 2]
             assert abs(capsule_axis @ axis[i]) > 1 - 1e-12, geom
+
+
+def test_the_arm_capsules_match_the_urdf_cylinders(samples, capsule_verdicts, capsys):
+    """Our arm capsules against the meshes agree with the URDF's cylinders against them,
+    within the checks' limits, on both samples: the arm alone."""
+    figs = {name: figures(capsule_verdicts[name], ref) for name, (_, ref) in samples.items()}
+    with capsys.disabled():
+        for name, fig in figs.items():
+            print(f"\narm capsules vs URDF cylinders, both against the meshes, {name}: {describe(fig)}", end="")
+        print()
+    assert not failed_checks(figs), {k: describe(f) for k, f in figs.items()}
 
 
 # --------------------------------------------------------------------------------------
@@ -409,30 +466,18 @@ def test_obstacle_groups_cover_the_obstacles(model):
     assert sorted(obstacles) == sorted(named)
 
 
-def test_obstacles_match_the_meshes(model, samples, capsys):
-    """Over the task's poses our verdict finds >= 95% of the meshes' collisions, >= 95% of
-    ours are the meshes' too, and the two agree on >= 98.5% of poses."""
-    fig = figures(model_verdict(model, samples["task"][0]), samples["task"][1])
+def test_obstacles_match_the_meshes(verdicts, capsule_verdicts, capsys):
+    """With the arm shaped as our capsules on both sides, our obstacles agree with the
+    meshes within the checks' limits on both samples: the obstacles alone."""
+    figs = {name: figures(verdicts[name], capsule_verdicts[name]) for name in verdicts}
     with capsys.disabled():
-        print(f"\nobstacles vs meshes, task poses: {describe(fig)}")
-    assert 0.05 < fig["reference"] / fig["n"] < 0.5, describe(fig)  # the test sees contacts at all
-    assert not failed_checks({"task": fig}), describe(fig)
+        for name, fig in figs.items():
+            print(f"\nobstacles vs meshes, the arm as our capsules, {name}: {describe(fig)}", end="")
+        print()
+    assert not failed_checks(figs), {k: describe(f) for k, f in figs.items()}
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the head obstacle stands proud of the mesh's head block where the raised arm passes it "
-                   "(all 55 false collisions touch it, 3.5 mm deep at the median, up to 10 mm): precision 0.60")
-def test_obstacles_match_the_meshes_with_the_shoulder_raised(model, samples, capsys):
-    """With the shoulder raised (j2 < -1.5), where the arm passes the head, recall and
-    precision are >= 0.9 each."""
-    fig = figures(model_verdict(model, samples["raised"][0]), samples["raised"][1])
-    with capsys.disabled():
-        print(f"\nobstacles vs meshes, raised-shoulder poses: {describe(fig)}")
-    assert fig["reference"] >= 50, describe(fig)  # enough collisions to bound
-    assert not failed_checks({"raised": fig}), describe(fig)
-
-
-def test_wrong_models_fail(model, samples, capsys):
+def test_wrong_models_fail(model, samples, verdicts, capsys):
     """Every obstacle 1 cm thinner, and the model without any one group the task's
     verdict depends on, each fail a check that the model itself passes."""
     def run(m):
@@ -442,7 +487,8 @@ def test_wrong_models_fail(model, samples, capsys):
     def show(figs):
         return "; ".join(f"{s} {f['recall']:.3f}/{f['precision']:.3f}/{f['agreement']:.4f}" for s, f in figs.items())
 
-    model_figs, model_fails = run(model)
+    model_figs = {name: figures(verdicts[name], ref) for name, (_, ref) in samples.items()}
+    model_fails = failed_checks(model_figs)
     mutants = {"1 cm thinner": thinner(model)}
     mutants.update({f"without {g}": without(model, g) for g in OBSTACLE_GROUPS})
     caught = {}
@@ -482,22 +528,25 @@ def test_the_task_cannot_tell_the_other_groups(model, samples, capsys):
 
 
 # --------------------------------------------------------------------------------------
-# The whole model, capsules included
+# The whole model
 # --------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="the arm capsules' rounded ends, up to 6 cm past the URDF cylinders' flat ends, collide "
-                   "where the cylinders do not: precision 0.80 on the task's poses, 0.04 with the shoulder raised")
-def test_the_model_matches_rethinks_collision_model(model, samples, solids, capsys):
-    """With the arm shaped as the URDF's cylinders, the task's poses meet the obstacle
-    checks' limits."""
-    figs = {}
-    for name in samples:
-        q = samples[name][0]
-        figs[name] = figures(model_verdict(model, q), reference_verdict(q, solids, cylinder_surface))
+def test_the_model_matches_rethinks_collision_model(samples, verdicts, capsys):
+    """Over the task's poses our verdict finds >= 95% of the reference's collisions,
+    >= 95% of ours are the reference's too, and the two agree on >= 98.5% of poses."""
+    fig = figures(verdicts["task"], samples["task"][1])
     with capsys.disabled():
-        for name, fig in figs.items():
-            print(f"\nmodel vs URDF cylinders and meshes, {name}: {describe(fig)}", end="")
-        print()
-    assert not failed_checks(figs), {k: describe(f) for k, f in figs.items()}
+        print(f"\nmodel vs Rethink's collision model, task poses: {describe(fig)}")
+    assert 0.05 < fig["reference"] / fig["n"] < 0.5, describe(fig)  # the test sees contacts at all
+    assert not failed_checks({"task": fig}), describe(fig)
+
+
+def test_the_model_matches_rethinks_collision_model_with_the_shoulder_raised(samples, verdicts, capsys):
+    """With the shoulder raised (j2 < -1.5), where the arm passes the head, recall and
+    precision are >= 0.9 each."""
+    fig = figures(verdicts["raised"], samples["raised"][1])
+    with capsys.disabled():
+        print(f"\nmodel vs Rethink's collision model, raised-shoulder poses: {describe(fig)}")
+    assert fig["reference"] >= 50, describe(fig)  # enough collisions to bound
+    assert not failed_checks({"raised": fig}), describe(fig)

@@ -56,12 +56,18 @@
       <!-- Torso and pedestal: capsules and spheres fitted to the cross-sections of the
            Rethink collision meshes (base_link_collision, pedestal_link_collision), torso
            frame. The mesh test (tests/test_mesh_collision.py) checks the fit. -->
-      <!-- pedestal column (x -0.15..0.16, y -0.16..0.15) and the round torso base
-           (z -0.06..0.04) on top of it, as one column -->
-      <geom name="torso_column" class="obstacle" size="0.16" fromto="0.005 -0.005 -0.60 0.005 -0.005 0.04"/>
-      <!-- shoulder block in front of the spine: x -0.01..0.135, |y| <= 0.33, z 0.055..0.195 -->
-      <geom name="torso_shoulder_low" class="obstacle" size="0.07" fromto="0.065 -0.255 0.085 0.065 0.255 0.085"/>
+      <!-- pedestal column (round, r 0.16 about the torso's z axis, z below -0.06) and the
+           round torso base on top of it (r 0.1525, z -0.06..0.04), as one column -->
+      <geom name="torso_column" class="obstacle" size="0.16" fromto="0 0 -0.60 0 0 0.04"/>
+      <!-- shoulder block in front of the spine: x -0.01..0.137, z 0.055..0.193, out to
+           |y| = 0.335 where each arm mount ends it in a half circle (r 0.07 about
+           x 0.064, |y| 0.265). Two capsules cannot match its square section: the low one's
+           height, radius and length give the best collision verdict of those measured. -->
+      <geom name="torso_shoulder_low" class="obstacle" size="0.07" fromto="0.065 -0.275 0.09 0.065 0.275 0.09"/>
       <geom name="torso_shoulder_high" class="obstacle" size="0.07" fromto="0.065 -0.255 0.135 0.065 0.255 0.135"/>
+      <!-- the tube (r 0.014) that runs round the front of the block's top plate, 1.5 cm
+           in front of the block: its straight front part, the part the arm meets -->
+      <geom name="torso_bar_front" class="obstacle" size="0.014" fromto="0.184 -0.07 0.186 0.184 0.07 0.186"/>
       <!-- back slab: x -0.21..-0.03, |y| <= 0.16, z 0.04..0.54 -->
       <geom name="torso_back_right" class="obstacle" size="0.095" fromto="-0.115 -0.07 0.135 -0.115 -0.07 0.44"/>
       <geom name="torso_back_left" class="obstacle" size="0.095" fromto="-0.115 0.07 0.135 -0.115 0.07 0.44"/>
@@ -70,8 +76,14 @@
       <!-- neck plate (x -0.20..0.10, |y| <= 0.04, z 0.54..0.58) and post (z 0.58..0.72) -->
       <geom name="torso_neck" class="obstacle" size="0.04" fromto="-0.16 0 0.56 0.06 0 0.56"/>
       <geom name="torso_post" class="obstacle" size="0.04" fromto="-0.13 0 0.58 -0.06 0 0.70"/>
-      <!-- head block on the post: x -0.06..0.14, |y| <= 0.08, z 0.715..0.875 -->
-      <geom name="torso_head" class="obstacle" size="0.095" fromto="0.035 -0.005 0.795 0.045 -0.005 0.795"/>
+      <!-- head: an upright cylinder on the post, r 0.08 about (0.06, 0), z 0.714..0.875.
+           The core capsule has its radius and stops 3/4 of it short of each flat face
+           (its ends then stay within 2 cm of the faces and the rims). Two thin capsules
+           (r 0.015) trace the top rim on the right, from 135 to 45 degrees right of the
+           front, where the raised arm passes it; they stand 4 mm proud of its faces. -->
+      <geom name="torso_head" class="obstacle" size="0.08" fromto="0.06 0 0.774 0.06 0 0.815"/>
+      <geom name="torso_head_rim_back" class="obstacle" size="0.015" fromto="0.0109 -0.0491 0.8644 0.06 -0.0694 0.8644"/>
+      <geom name="torso_head_rim_front" class="obstacle" size="0.015" fromto="0.06 -0.0694 0.8644 0.1091 -0.0491 0.8644"/>
       <!-- pedestal plate (z -0.75..-0.66): the centre under the column, arms to the four feet -->
       <geom name="pedestal_plate_a" class="obstacle" size="0.045" fromto="-0.42 -0.34 -0.705 0.34 0.34 -0.705"/>
       <geom name="pedestal_plate_b" class="obstacle" size="0.045" fromto="-0.42 0.34 -0.705 0.34 -0.34 -0.705"/>
@@ -84,7 +96,15 @@
       <!-- head collision spheres r=0.22 at (-0.07, -/+0.04, 0) in a frame at (0.11, 0, 0.75) -->
       <geom name="head" class="extra" size="0.22" fromto="0.04 -0.04 0.75 0.04 0.04 0.75"/>
 
-      <!-- ================= right arm ================= -->
+      <!-- ================= right arm =================
+           Each collision capsule lies on its URDF collision cylinder (same axis and
+           radius r). Where the link's cylinder ends, the capsule's segment stops 3/4 r
+           short of the flat end, so its rounded end reaches r/4 past the end on the axis
+           and falls r/4 short at the rim: the least largest gap either way. Where a
+           coaxial cylinder of the same radius continues the link (upper elbow, upper
+           forearm) the segment runs to the end. The wrist's end at the hand stops only
+           r/4 short: the thinner hand leaves the wrist's rim exposed, and at 3/4 r the
+           wrist misses 2% of the contacts the cylinders make at the task's poses. -->
       <body name="right_arm_mount" pos="0.024645 -0.219645 0.118588" euler="0 0 -0.7854">
         <site name="origin" pos="0.055695 0 0.011038" size="0.02" rgba="0 0 1 0.5"/>
         <body name="right_upper_shoulder" pos="0.055695 0 0.011038" gravcomp="1">
@@ -98,30 +118,30 @@
             <body name="right_upper_elbow" pos="0.102 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
               <inertial pos="-0.00276 0.00132 0.18086" mass="4.31272" diaginertia="0.027 0.024 0.012"/>
               <joint name="right_e0" range="-3.05417993878 3.05417993878"/>
-              <geom name="r_upper_elbow" class="arm" fromto="0 0 -0.107 0 0 0"/>
+              <geom name="r_upper_elbow" class="arm" fromto="0 0 -0.062 0 0 0"/>
               <!-- right_upper_elbow_visual: coaxial with e0, 0.107 along lower_shoulder x -->
-              <geom name="r_upper_elbow_long" class="arm" fromto="0 0 0.005 0 0 0.278"/>
+              <geom name="r_upper_elbow_long" class="arm" fromto="0 0 0.005 0 0 0.233"/>
               <body name="right_lower_elbow" pos="0.069 0 0.26242" euler="-1.57079632679 -1.57079632679 0" gravcomp="1">
                 <inertial pos="0.02611 0.00159 -0.01117" mass="2.07206" diaginertia="0.007 0.013 0.010"/>
                 <joint name="right_e1" range="-0.05 2.618"/>
-                <geom name="r_lower_elbow" class="arm" fromto="0 0 -0.05 0 0 0.05"/>
+                <geom name="r_lower_elbow" class="arm" fromto="0 0 -0.005 0 0 0.005"/>
                 <body name="right_upper_forearm" pos="0.10359 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
                   <inertial pos="-0.00168 0.0046 0.13952" mass="2.24665" diaginertia="0.017 0.016 0.004"/>
                   <joint name="right_w0" range="-3.059 3.059"/>
-                  <geom name="r_upper_forearm" class="arm" fromto="0 0 -0.088 0 0 0"/>
+                  <geom name="r_upper_forearm" class="arm" fromto="0 0 -0.043 0 0 0"/>
                   <!-- right_upper_forearm_visual: coaxial with w0, 0.088 along lower_elbow x -->
-                  <geom name="r_upper_forearm_long" class="arm" fromto="0 0 -0.01559 0 0 0.25641"/>
+                  <geom name="r_upper_forearm_long" class="arm" fromto="0 0 -0.01559 0 0 0.21141"/>
                   <body name="right_lower_forearm" pos="0.01 0 0.2707" euler="-1.57079632679 -1.57079632679 0" gravcomp="1">
                     <inertial pos="0.06041 0.00697 0.006" mass="1.60979" diaginertia="0.003 0.005 0.004"/>
                     <joint name="right_w1" range="-1.57079632679 2.094"/>
-                    <geom name="r_lower_forearm" class="arm" fromto="0 0 -0.05 0 0 0.05"/>
+                    <geom name="r_lower_forearm" class="arm" fromto="0 0 -0.005 0 0 0.005"/>
                     <body name="right_wrist" pos="0.115975 0 0" euler="1.57079632679 0 1.57079632679" gravcomp="1">
                       <inertial pos="0.00198 0.00125 0.01855" mass="0.35093" diaginertia="0.0003 0.0003 0.0004"/>
                       <joint name="right_w2" range="-3.059 3.059"/>
-                      <geom name="r_wrist" class="arm" fromto="0 0 -0.0825 0 0 0.0825"/>
+                      <geom name="r_wrist" class="arm" fromto="0 0 -0.0375 0 0 0.0675"/>
                       <body name="right_hand" pos="0 0 0.11355" gravcomp="1">
                         <inertial pos="0.01093 0.00042 -0.01532" mass="0.19125" diaginertia="0.0002 0.0002 0.0003"/>
-                        <geom name="r_hand" class="arm" size="0.04" fromto="0 0 -0.0464 0 0 0"/>
+                        <geom name="r_hand" class="arm" size="0.04" fromto="0 0 -0.0464 0 0 -0.03"/>
                         <site name="tip" pos="0 0 0" size="0.015" rgba="0 1 0 1"/>
                       </body>
                     </body>
