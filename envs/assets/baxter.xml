@@ -73,9 +73,11 @@
       <geom name="torso_back_left" class="obstacle" size="0.095" fromto="-0.115 0.07 0.135 -0.115 0.07 0.44"/>
       <!-- chest ridge in front of the slab: x -0.02..0.12, |y| <= 0.04..0.07, z 0.2..0.54 -->
       <geom name="torso_ridge" class="obstacle" size="0.06" fromto="0.05 0 0.26 0.05 0 0.48"/>
-      <!-- neck plate (x -0.20..0.10, |y| <= 0.04, z 0.54..0.58) and post (z 0.58..0.72) -->
-      <geom name="torso_neck" class="obstacle" size="0.04" fromto="-0.16 0 0.56 0.06 0 0.56"/>
-      <geom name="torso_post" class="obstacle" size="0.04" fromto="-0.13 0 0.58 -0.06 0 0.70"/>
+      <!-- neck plate (x -0.20..0.12, |y| <= 0.04, z 0.535..0.58) on the torso's flat top
+           (z 0.535), and the post that leans forward from it to the head (z 0.58..0.72,
+           11 cm deep, 8 cm wide): least-depth fits to the mesh around them -->
+      <geom name="torso_neck" class="obstacle" size="0.05" fromto="-0.172 0 0.534 0.077 0 0.534"/>
+      <geom name="torso_post" class="obstacle" size="0.05" fromto="-0.141 0 0.584 -0.053 0 0.718"/>
       <!-- head: an upright cylinder on the post, r 0.08 about (0.06, 0), z 0.714..0.875.
            The core capsule has its radius and stops 3/4 of it short of each flat face
            (its ends then stay within 2 cm of the faces and the rims). Two thin capsules
