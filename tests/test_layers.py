@@ -113,3 +113,25 @@ def test_the_import_graph_has_no_cycle():
 def test_the_top_level_package_stays_small():
     top = [n for n in os.listdir(os.path.join(ROOT, "apfjax")) if n.endswith(".py")]
     assert len(top) <= MAX_TOP_LEVEL_MODULES, sorted(top)
+
+
+README = os.path.join(ROOT, "README.md")
+README_LIMIT_BYTES = 16_000
+
+
+def test_the_readme_stays_short():
+    """The README is a user's entry point; long explanations belong in docs/."""
+    size = os.path.getsize(README)
+    assert size <= README_LIMIT_BYTES, f"README.md is {size} bytes; move detail into docs/"
+
+
+def test_the_readme_layout_names_every_module():
+    """Each module of apfjax/ and envs/ appears in the README's layout section, under
+    its own package's line or the lines after it."""
+    text = open(README, encoding="utf-8").read()
+    layout = text[text.index("## Layout"):]
+    layout = layout[: layout.index("\n## ", 1)]
+    files = sorted({os.path.basename(path) for package in ("apfjax", "envs")
+                    for path in _modules(package).values()} - {"__init__.py"})
+    missing = [name for name in files if name not in layout]
+    assert not missing, f"modules missing from the README's layout: {missing}"

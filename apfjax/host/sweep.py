@@ -34,7 +34,7 @@ command that finished the last one or by ``report`` on the sweep directory; that
 directory is the point's result. A part gets no report of its own (``report
 DIR/<point>_part<K>`` writes one), so that no part is read as the point. Runs depend only on their seed id, so on one device
 the pooled point has the unsplit point's numbers (up to last-bit rounding that can
-depend on the batch size, see the README's Determinism).
+depend on the batch size, see docs/design.md, Determinism).
 
 A sweep directory holds ``sweep.yaml`` (the file made self-contained: every config
 inline, command-line overrides in ``set``, so it reruns in place or anywhere),
