@@ -6,8 +6,9 @@
   python run.py sweep FILE [--config FILE] [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K]
                    [--out DIR] [--resume]
   python run.py report SWEEP_DIR
-  python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--out FILE]
-  python run.py export RUN_DIR [--agent NAME] [--seed ID] --out DIR [--force]
+  python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--checkpoint K] [--out FILE]
+  python run.py export RUN_DIR [--agent NAME] [--seed ID] [--checkpoint K] --out DIR [--force]
+  python run.py evaluate RUN_DIR [--agent NAME] [--seed ID] [--episodes N] [--goals box|fixed] [--checkpoint K]
   python run.py config --list
 
 Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
@@ -76,9 +77,13 @@ def _run_flags(p: argparse.ArgumentParser) -> None:
                    help="override a config field (numbers such as 1e-3 are numbers)")
     p.add_argument("--out", help="output directory")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out: the same config, but for report.* and a larger train.episodes")
+                   help="continue the run in --out: the same config, but for report.*, train.keep_checkpoints and a "
+                        "larger train.episodes")
     p.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--tensorboard", metavar="DIR", default=None,
+                   help="TensorBoard event files of every episode's metrics, per agent (mean over seeds) and seed, "
+                        "into DIR (a sweep: DIR/<point>); needs the [tb] extra")
 
 
 def _check_devices(n: int | None) -> int:
@@ -130,6 +135,7 @@ def cmd_train(args, argv) -> int:
     from apfjax import config
     from apfjax.host import rundir
 
+    _check_tensorboard(args)
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the run directory to continue)")
@@ -147,10 +153,14 @@ def cmd_train(args, argv) -> int:
         cfg = config.load(presets.find_config(args.config) if args.config else presets.default_config(), overrides)
     out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
     rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
+    if args.tensorboard:
+        from apfjax.host import tensorboard
+
+        tensorboard.check_directory(args.tensorboard, cfg.agents, args.resume)
     n_devices = _check_devices(args.devices)
     from apfjax.host import runner
 
-    plan = runner.prepare(cfg, out, args.resume)
+    plan = runner.prepare(cfg, out, args.resume, tensorboard=args.tensorboard)
     if args.resume:
         _devices_note(out, n_devices)
     if plan.finished:
@@ -166,14 +176,23 @@ def cmd_train(args, argv) -> int:
                 _say(f"interrupted before the first checkpoint; nothing was written. Start again with: {_cmd(argv)}")
             else:
                 done = stop.episodes_saved if stop.episodes_saved is not None else plan.start
+                tb = f" --tensorboard {args.tensorboard}" if args.tensorboard else ""
                 _say(f"interrupted; {out} holds a checkpoint at episode {done}. "
-                     f"Resume with: python run.py --out {out} --resume")
+                     f"Resume with: python run.py --out {out} --resume{tb}")
             return 130
         _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
     if not args.no_report:
         _report_one(out, cfg)
     _summary(out)
     return 0
+
+
+def _check_tensorboard(args) -> None:
+    """--tensorboard needs the [tb] extra: refused at once without it."""
+    if args.tensorboard is not None:
+        from apfjax.host import tensorboard
+
+        tensorboard.check_available()
 
 
 def _cmd(argv) -> str:
@@ -276,6 +295,7 @@ def cmd_sweep(args, argv) -> int:
     from apfjax import config
     from apfjax.host.sweep import run_sweep
 
+    _check_tensorboard(args)
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the sweep directory to continue)")
@@ -287,11 +307,13 @@ def cmd_sweep(args, argv) -> int:
     try:
         rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
                          overrides=overrides, points=args.points, part=args.part, argv=argv, base=args.config,
-                         before_training=lambda cfgs: _cpu_warning(cfgs, "this sweep", quick))
+                         before_training=lambda cfgs: _cpu_warning(cfgs, "this sweep", quick),
+                         tensorboard=args.tensorboard)
     except Interrupted as stop:
         again = " ".join(["python run.py sweep", args.file, *(["--config", args.config] if args.config else []),
                           *(f"--set {s}" for s in args.set), *(["--points", args.points] if args.points else []),
-                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out])
+                          *(["--part", str(args.part)] if args.part is not None else []), "--out", out,
+                          *(["--tensorboard", args.tensorboard] if args.tensorboard else [])])
         kept = stop.checkpointed
         if not kept:
             _say("interrupted before any run directory of this command held a checkpoint. Start again with: "
@@ -326,6 +348,7 @@ def _pick(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="seed id: train.seed onwards, as metrics.csv and the report name seeds (default: the run's "
                         "first)")
+    _checkpoint_flag(p)
 
 
 def _check_writable_file(path: str) -> None:
@@ -341,6 +364,20 @@ def _check_writable_file(path: str) -> None:
         raise UserError(f"--out {path}: {above} is a file, not a directory; {allowed}")
     if not os.access(above, os.W_OK | os.X_OK):
         raise UserError(f"--out {path}: {above} is not writable; {allowed}")
+
+
+def _checkpoint_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", type=int, default=None, metavar="K",
+                   help="the policy of checkpoint K (episodes done; see checkpoints/ and train.keep_checkpoints) "
+                        "instead of the final one")
+
+
+def _loader(args):
+    """The actors' source: the run's final actors, or those of --checkpoint K (a
+    missing K is refused before JAX starts)."""
+    from apfjax.host.checkpoint_actors import actor_loader
+
+    return actor_loader(args.run_dir, args.checkpoint)
 
 
 def _render_arguments(p: argparse.ArgumentParser) -> None:
@@ -361,7 +398,10 @@ def cmd_render(args, argv) -> int:
     from apfjax.policies.actors import PolicyFileError
 
     try:
-        path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out)
+        with _loader(args) as load:
+            tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
+            path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out, load=load,
+                                          tag=tag)
     except (PolicyFileError, render.RenderUnavailable) as err:
         raise UserError(str(err)) from None
     if os.path.samefile(os.path.dirname(os.path.abspath(path)), args.run_dir):
@@ -391,10 +431,38 @@ def cmd_export(args, argv) -> int:
         raise UserError(f"--out {args.out} already holds {', '.join(held)} (an export); allowed: another "
                         "directory, or --force to overwrite them")
     try:
-        paths = export(args.run_dir, args.out, args.agent, args.seed)
+        with _loader(args) as load:
+            paths = export(args.run_dir, args.out, args.agent, args.seed, load=load)
     except PolicyFileError as err:
         raise UserError(str(err)) from None
     print("wrote " + ", ".join(paths.values()))
+    return 0
+
+
+def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir")
+    p.add_argument("--agent", help="only this agent (default: every agent of the run)")
+    p.add_argument("--seed", type=int, default=None, help="only this seed id (train.seed onwards; default: every seed)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N",
+                   help="greedy episodes per run (default: 1 towards a fixed goal, 100 for box goals)")
+    p.add_argument("--goals", choices=("box", "fixed"), default=None,
+                   help="the goals (default: the run's own env.goal); box needs a policy that observes the goal")
+    _checkpoint_flag(p)
+
+
+@command("evaluate", "greedy episodes of a run's policies: mean return, success rate (Wilson CI), final distance "
+                     "(bootstrap CI), as a table and RUN_DIR/evaluate.json", _evaluate_arguments)
+def cmd_evaluate(args, argv) -> int:
+    from apfjax.host import evaluate
+
+    evaluate.check(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)  # before JAX
+    from apfjax.policies.actors import PolicyFileError
+
+    try:
+        evaluate.evaluate(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)
+    except PolicyFileError as err:
+        raise UserError(str(err)) from None
+    _record(args.run_dir, argv)  # evaluate.json went into the run directory
     return 0
 
 

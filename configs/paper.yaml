@@ -53,6 +53,7 @@ train:
   seed: 0                     # our choice
   episodes: 2000              # paper's text
   chunk_episodes: 100         # our choice: episodes per jitted call and per checkpoint
+  keep_checkpoints: 2         # our choice: the newest two checkpoints stay on disk (more: policies mid-training)
   compaction: []              # our choice: opt-in, e.g. [0.5, 0.25]: once <= 50% (then 25%) of the runs are live,
                               # step only those (not yet timed on a GPU; see the README)
   adam_layout: leaves         # our choice: Adam and the Polyak update leaf by leaf; flat (one vector per network)

@@ -393,7 +393,7 @@ def test_an_unknown_command_lists_the_commands(capsys):
     err = capsys.readouterr().err.strip()
     assert err == ("error: 'foo' is not a command; allowed: " + ", ".join(COMMANDS)
                    + " (without one, train: python run.py --help)"), err
-    assert list(COMMANDS) == ["train", "report", "sweep", "render", "export", "config"]
+    assert list(COMMANDS) == ["train", "report", "sweep", "render", "export", "evaluate", "config"]
 
 
 def test_config_list_says_what_ttest_on_compares():

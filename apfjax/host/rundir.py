@@ -76,8 +76,8 @@ def check_new(out: str) -> None:
 
 
 def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]]:
-    """A resume needs the directory's run, the same config (but for report.* and a
-    larger train.episodes) and a checkpoint. Returns (its config, checkpoint steps)."""
+    """A resume needs the directory's run, the same config (but for
+    ``config.RESUME_ALLOWED``) and a checkpoint. Returns (its config, checkpoint steps)."""
     check_writable(out)
     if not os.path.isdir(out):
         raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
@@ -91,7 +91,7 @@ def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]
     conflicts = config.resume_conflicts(old, cfg)
     if conflicts:
         raise UserError(f"--resume: the requested config differs from {out}/config.yaml in "
-                        + "; ".join(conflicts) + " (allowed to differ: report.* and a larger train.episodes)")
+                        + "; ".join(conflicts) + f" (allowed to differ: {config.RESUME_ALLOWED})")
     steps = checkpoint_steps(out)
     if not steps:
         raise UserError(f"--resume: {out} has no checkpoint to resume from; delete it or choose another --out "
@@ -124,3 +124,16 @@ def seed_index(cfg: config.Config, label: int, flag: str = "--seed") -> int:
     """The seed index of seed id ``label`` in a run of ``cfg`` (``seed_label``'s
     inverse); raises ``UserError`` naming ``flag`` and the run's ids if it has no such seed."""
     return seeds.index(seeds.of_config(cfg), label, flag)
+
+
+def check_checkpoint(run_dir: str, step: int) -> None:
+    """``--checkpoint step`` needs that complete checkpoint in ``run_dir`` (and its config.yaml)."""
+    if not os.path.exists(os.path.join(run_dir, "config.yaml")):
+        raise UserError(f"--checkpoint {step}: {run_dir} holds no run (no config.yaml); allowed: a run directory")
+    steps = checkpoint_steps(run_dir)
+    if not steps:
+        raise UserError(f"--checkpoint {step}: {run_dir} has no checkpoints; allowed: a run directory that "
+                        "holds checkpoints")
+    if step not in steps:
+        raise UserError(f"--checkpoint {step}: {run_dir} has no checkpoint at episode {step}; allowed: "
+                        f"{', '.join(map(str, steps))} (the checkpoints on disk, by episodes done)")

@@ -25,7 +25,7 @@ def first_write(plan, argv, started: float) -> Any:
     epoch), and the checkpoints newer than the restored one (unreadable) out of the way.
     Returns the directory's checkpoint manager."""
     _command_files(plan, argv, started)
-    return checkpoint.manager(os.path.join(plan.out, "checkpoints"))
+    return checkpoint.manager(os.path.join(plan.out, "checkpoints"), keep=plan.cfg.train.keep_checkpoints)
 
 
 def _command_files(plan, argv, started: float) -> None:

@@ -255,13 +255,14 @@ def readme(meta: dict, agent: str, seed: int, run_dir: str) -> str:
     """)
 
 
-def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int | None = None) -> dict:
+def export(run_dir: str, out_dir: str, agent: str | None = None, seed: int | None = None, load=None) -> dict:
     """Write actor.npz, baxter_policy.py and README.md for one run (``agent``, seed id
-    ``seed``; defaults as ``actors.load``) into ``out_dir``. Returns {"weights",
-    "module", "readme"} paths."""
+    ``seed``; defaults as ``actors.load``) into ``out_dir``. ``load(run_dir, agent, seed)``:
+    where the actor comes from (default: the run's final actors, ``actors.load``).
+    Returns {"weights", "module", "readme"} paths."""
     from envs.baxter_reach import FIXED_GOAL, load_model
 
-    actor = policy.load(run_dir, agent, seed)
+    actor = (load or policy.load)(run_dir, agent, seed)
     meta, options = actor.meta, policy.env_options(actor.meta)
     model = load_model(options.collision, "kinematic")
     os.makedirs(out_dir, exist_ok=True)

@@ -163,22 +163,24 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
     return gif
 
 
-def default_path(run_dir: str, agent: str, seed_id: int) -> str:
-    """Where ``render`` writes without ``--out``: RUN_DIR/render_AGENT_seedID.mp4."""
-    return os.path.join(run_dir, f"render_{agent}_seed{seed_id}.mp4")
+def default_path(run_dir: str, agent: str, seed_id: int, tag: str = "") -> str:
+    """Where ``render`` writes without ``--out``: RUN_DIR/render_AGENT_seedID[TAG].mp4."""
+    return os.path.join(run_dir, f"render_{agent}_seed{seed_id}{tag}.mp4")
 
 
 def render_run(run_dir: str, agent: str | None = None, seed: int | None = None, episodes: int = 1,
                out: str | None = None, width: int = WIDTH, height: int = HEIGHT,
-               max_frames: int | None = None) -> tuple[str, dict]:
+               max_frames: int | None = None, load=None, tag: str = "") -> tuple[str, dict]:
     """Greedy episodes of one run of ``run_dir`` (``agent``, seed id ``seed``; defaults
-    as ``actors.load``) as a clip; returns (path, episodes)."""
+    as ``actors.load``) as a clip; returns (path, episodes). ``load(run_dir, agent,
+    seed)``: where the actor comes from (default: the run's final actors,
+    ``actors.load``); ``tag`` ends the default file name."""
     from apfjax.policies import actors as policy, rollout
 
-    actor = policy.load(run_dir, agent, seed)
+    actor = (load or policy.load)(run_dir, agent, seed)
     cfg = rollout.run_config(run_dir)
     eps = rollout.greedy_episodes(cfg, actor, episodes)
-    out = out or default_path(run_dir, actor.agent, actor.seed)
+    out = out or default_path(run_dir, actor.agent, actor.seed, tag)
     clip = frames(cfg, eps, width, height, max_frames, title=f"{actor.agent} seed {actor.seed}  ")
     return write_clip(clip, out), eps
 
