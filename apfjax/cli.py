@@ -354,16 +354,12 @@ def _pick(p: argparse.ArgumentParser) -> None:
 def _check_writable_file(path: str) -> None:
     """Refuse, before any work, an output file that could not be written: a directory,
     or one below a file or in a directory without write permission."""
+    from apfjax.host import rundir
+
     allowed = "allowed: a file path in a directory you can write to (made if missing)"
     if os.path.isdir(path):
         raise UserError(f"--out {path}: a directory; {allowed}")
-    above = os.path.dirname(os.path.abspath(path))
-    while not os.path.exists(above):
-        above = os.path.dirname(above)
-    if not os.path.isdir(above):
-        raise UserError(f"--out {path}: {above} is a file, not a directory; {allowed}")
-    if not os.access(above, os.W_OK | os.X_OK):
-        raise UserError(f"--out {path}: {above} is not writable; {allowed}")
+    rundir.check_creatable(path, allowed, folder=os.path.dirname(os.path.abspath(path)))
 
 
 def _checkpoint_flag(p: argparse.ArgumentParser) -> None:

@@ -29,13 +29,19 @@ def check_writable(path: str) -> None:
     """Refuse a path that exists as a file, or whose nearest existing folder can't be written."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise UserError(f"--out {path} is a file; allowed: a directory")
-    probe = os.path.abspath(path)
+    check_creatable(path, "allowed: a directory you can write to")
+
+
+def check_creatable(path: str, allowed: str, folder: str | None = None) -> None:
+    """Refuse ``--out path`` whose nearest existing folder (``folder`` or above; default
+    ``path`` itself) is a file or can't be written (``allowed``: the refusal's last part)."""
+    probe = os.path.abspath(path if folder is None else folder)
     while not os.path.exists(probe):
         probe = os.path.dirname(probe)
     if not os.path.isdir(probe):
-        raise UserError(f"--out {path}: {probe} is a file; allowed: a path under a directory")
+        raise UserError(f"--out {path}: {probe} is a file, not a directory; {allowed}")
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise UserError(f"--out {path}: {probe} is not writable; allowed: a directory you can write to")
+        raise UserError(f"--out {path}: {probe} is not writable; {allowed}")
 
 
 def describe(out: str) -> str:
