@@ -8,6 +8,7 @@ runner caches it per process; subprocesses through the persistent compile cache)
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -129,6 +130,27 @@ def test_pooled_parts_concatenate_their_seeds(smoke_cfg, extended, tmp_path):
     assert st["greedy"]["seeds"] == 4 and st["greedy"]["goals"] == 1
     assert got["seed_ids"].tolist() == st["seed_ids"] == [0, 1, 2, 3]
 
+
+
+def test_pooled_parts_keep_every_parts_notes(smoke_cfg, extended, tmp_path):
+    """A caveat recorded in any part's run_info.json reaches the pooled run_info.json
+    once (in the parts' order) and the pooled report.md."""
+    a, b = str(tmp_path / "seeds0-1"), str(tmp_path / "seeds2-3")
+    shutil.copytree(extended[0], a)
+    shutil.copytree(extended[0], b)
+    io_utils.write_text(os.path.join(b, "config.yaml"), config.dump(smoke_cfg.replace(**{"train.seed": 2})))
+    np.savez(os.path.join(b, "metrics.npz"),
+             **dict(io_utils.load_metrics(b), seed_ids=np.asarray([2, 3], np.int32)))
+    for d, notes in ((a, ["older collision model"]), (b, ["older collision model", "another caveat"])):
+        with open(os.path.join(d, "run_info.json")) as fh:
+            info = json.load(fh)
+        io_utils.write_json(os.path.join(d, "run_info.json"), dict(info, notes=notes))
+    out = str(tmp_path / "pooled")
+    pooling.pool([a, b], out)
+    with open(os.path.join(out, "run_info.json")) as fh:
+        assert json.load(fh)["notes"] == ["older collision model", "another caveat"]
+    report = open(os.path.join(out, "report.md")).read()
+    assert report.index("older collision model") < report.index("another caveat") < report.index("## ")
 
 # ------------------------------------------------------------------------ the evaluation itself
 def _agent_states(cfg, n_runs: int):

@@ -124,6 +124,9 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *
     io_utils.write_text(os.path.join(out, "config.yaml"), head + yaml.safe_dump(raw, sort_keys=False))
     provenance.record_command(out, list(sys.argv if argv is None else argv),
                               rerun="python run.py report " + " ".join(run_dirs) + " --out NEW_DIR")
+    notes = list(dict.fromkeys(n for d in run_dirs for n in provenance.read_notes(d)))
+    if notes:  # a caveat about any part holds for the pooled runs; the report repeats it
+        io_utils.write_json(os.path.join(out, "run_info.json"), {"notes": notes, "pooled_from": names})
     from apfjax.analysis.report import write_report
 
     return write_report(out)
