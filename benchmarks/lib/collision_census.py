@@ -23,10 +23,7 @@ stream of ``numpy.random.default_rng(seed)``. About a minute on one core for 1,5
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import platform
 import sys
 import time
 
@@ -38,6 +35,7 @@ import numpy as np  # noqa: E402
 
 from envs.baxter_reach import CARRIED_FIELDS  # noqa: E402
 from envs.gym import BaxterReachEnv  # noqa: E402
+from benchmarks.lib import census_cli  # noqa: E402
 
 ENV_OPTIONS = {"step_mode": "dynamic", "goal": "box", "observation": "authors_code"}
 
@@ -111,13 +109,8 @@ def sentence(c: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=1500, help="random-policy episodes (default 1500)")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the goals and the actions (default 0)")
-    parser.add_argument("--json", metavar="FILE", help="also write the counts and the command to FILE")
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes={args.episodes}; allowed: an integer >= 1")
+    args = census_cli.parse_args(__doc__.splitlines()[0], argv, 1500, "random-policy episodes",
+                                 "also write the counts and the command to FILE")
     start = time.perf_counter()
     counts = census(args.episodes, args.seed)
     seconds = time.perf_counter() - start
@@ -126,12 +119,8 @@ def main(argv=None) -> int:
     print(f"{'seconds':34s} {seconds:9.1f}")
     print(sentence(counts))
     if args.json:
-        record = {"command": "python benchmarks/lib/collision_census.py " + " ".join(argv or sys.argv[1:]),
-                  "env": dict(ENV_OPTIONS), "seed": args.seed, "counts": counts, "seconds": round(seconds, 1),
-                  "mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()}
-        with open(args.json, "w") as f:
-            json.dump(record, f, indent=2)
-            f.write("\n")
+        census_cli.write_record(args.json, __file__, argv, {"env": dict(ENV_OPTIONS), "seed": args.seed,
+                                                            "counts": counts, "seconds": round(seconds, 1)})
     return 0
 
 
