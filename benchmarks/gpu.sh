@@ -24,7 +24,8 @@
 #   NAME.tgz per entry (NAME = POINT_partK or POINT), study_top.tgz (the sweep
 #   directory's own files and the pooled point directories this job made) and steps.log
 #   (with every entry's output): at most 8 files, hence at most 6 entries. Unpack with
-#   `tar xzf FILE -C results/study`.
+#   `tar xzf FILE -C results/study`. With TRAIN_JOBS set too, the time the parts leave
+#   runs those benchmarks (below), returned as one bench.tgz (then at most 5 entries).
 #     e.g. STUDY="authors_kinematic:0 authors_kinematic:1" bash benchmarks/gpu.sh
 # - else: bench_env.py, bench_train.py and one timed `run.py` per entry of RUNS.
 #   $OUT receives env_*.json, train_*.json, NAME.log, NAME.tgz (the run directory
@@ -93,10 +94,24 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1  # unbuffered: a step cut by
 python3 benchmarks/lib/gpu_tools.py probe 2>&1 | tee -a "$log"
 [ "${PIPESTATUS[0]}" = 0 ] || exit 1
 
+train_jobs() {  # JSON_DIR LOG_DIR: one bench_train.py process per TRAIN_JOBS entry
+  local json_dir=$1 entry name words vars; logs=$2
+  IFS=';' read -ra jobs <<< "$TRAIN_JOBS"
+  for entry in "${jobs[@]}"; do
+    name=${entry%%:*}; name=${name// /}; read -ra words <<< "${entry#*:}"
+    vars=(); while [ "${#words[@]}" -gt 0 ] && [[ "${words[0]}" =~ ^[A-Z_][A-Z0-9_]*= ]]; do
+      vars+=("${words[0]}"); words=("${words[@]:1}"); done
+    step "$name" 300 env ${vars[@]+"${vars[@]}"} python3 benchmarks/bench_train.py ${words[@]+"${words[@]}"} \
+      --json "$json_dir/train_$name.json"
+    tail -n 40 "$logs/$name.log" >> "$log"
+  done
+}
+
 if [ -n "${STUDY:-}" ]; then
   read -ra entries <<< "$STUDY"
-  if [ "${#entries[@]}" -gt 6 ]; then
-    echo "STUDY has ${#entries[@]} entries; allowed: at most 6 (8 files come back)" | tee -a "$log"; exit 2
+  most=6; [ -n "${TRAIN_JOBS:-}" ] && most=5  # bench.tgz takes one of the 8 files
+  if [ "${#entries[@]}" -gt "$most" ]; then
+    echo "STUDY has ${#entries[@]} entries; allowed: at most $most (8 files come back)" | tee -a "$log"; exit 2
   fi
   logs=$(mktemp -d)
   export APFJAX_CACHE_DIR=/tmp/jaxcache_study  # parts of one size compile once
@@ -125,20 +140,16 @@ if [ -n "${STUDY:-}" ]; then
     made=(); [ "${#pooled[@]}" -gt 0 ] && read -ra made <<< "$(printf '%s\n' "${pooled[@]}" | sort -u | tr '\n' ' ')"
     tar czf "$out/study_top.tgz" -C results/study ${top[@]+"${top[@]}"} ${made[@]+"${made[@]}"}
   fi
+  if [ -n "${TRAIN_JOBS:-}" ]; then  # the time the parts left goes to the benchmarks, packed as one file
+    bench=$(mktemp -d); train_jobs "$bench" "$bench"
+    tar czf "$out/bench.tgz" -C "$bench" .
+  fi
   cat "$log"
   exit 0
 fi
 
 if [ -n "${TRAIN_JOBS:-}" ]; then
-  IFS=';' read -ra jobs <<< "$TRAIN_JOBS"
-  for entry in "${jobs[@]}"; do
-    name=${entry%%:*}; name=${name// /}; read -ra words <<< "${entry#*:}"
-    vars=(); while [ "${#words[@]}" -gt 0 ] && [[ "${words[0]}" =~ ^[A-Z_][A-Z0-9_]*= ]]; do
-      vars+=("${words[0]}"); words=("${words[@]:1}"); done
-    step "$name" 300 env ${vars[@]+"${vars[@]}"} python3 benchmarks/bench_train.py ${words[@]+"${words[@]}"} \
-      --json "$out/train_$name.json"
-    tail -n 40 "$out/$name.log" >> "$log"
-  done
+  train_jobs "$out" "$logs"
   [ -z "${RUNS:-}" ] && { cat "$log"; exit 0; }
 fi
 
