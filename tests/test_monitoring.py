@@ -137,6 +137,30 @@ def test_tensorboard_holds_each_seed_and_the_mean_over_seeds_of_every_episode(ru
             assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
 
 
+
+def test_live_logs_name_seeds_by_their_ids(tmp_path):
+    """With train.seed=5 the seeds are ids 5 and 6 in metrics.csv and in the event
+    folders, chunk after chunk (no training: made-up metrics of two chunks)."""
+    from apfjax.host.live import ChunkLog
+
+    cfg = config.load(SMOKE, {"train.seed": 5})
+    rng = np.random.default_rng(0)
+    metrics = {k: rng.integers(0, 3, (2, 2, 4)).astype(np.float32) for k in io_utils.METRIC_NAMES}
+    metrics["finite"] = np.ones((2, 2, 4), bool)
+    out, tb = tmp_path / "run", tmp_path / "tb"
+    out.mkdir()
+    log = ChunkLog(str(out), cfg, tensorboard=str(tb))
+    log.chunk(metrics, 0, 2)
+    log.chunk(metrics, 2, 4)
+    log.close()
+    rows = [line.split(",") for line in (out / "metrics.csv").read_text().splitlines()[1:]]
+    assert sorted({int(r[1]) for r in rows}) == [5, 6] and len(rows) == 2 * 2 * 4
+    for a, agent in enumerate(cfg.agents):
+        assert sorted(os.listdir(tb / agent)) == ["mean", "seed_5", "seed_6"]
+        for s, seed_id in enumerate((5, 6)):
+            got = tfevents.scalars(tb / agent / f"seed_{seed_id}")["env_return"]
+            assert got == {e: float(metrics["env_return"][a, s, e]) for e in range(4)}, (agent, seed_id)
+
 # ------------------------------------------------------------------ evaluate against independent computations
 @pytest.fixture(scope="module")
 def evaluated(run):
