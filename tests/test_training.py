@@ -433,3 +433,17 @@ def test_sharded_runs_equal_single_device(tmp_path):
             _same(got[reference], got[name], keys)
         except AssertionError as err:
             raise AssertionError(f"{name} run differs from the {reference} single-device runs: {err}") from None
+
+
+def test_every_committed_results_config_still_loads():
+    """`python run.py --config results/X/config.yaml` reruns each committed result: its
+    config loads, and it states the switches it ran with rather than taking new defaults."""
+    results = os.path.join(ROOT, "results")
+    found = sorted(d for d in os.listdir(results) if os.path.isfile(os.path.join(results, d, "config.yaml")))
+    assert found, "no committed results"
+    for d in found:
+        text = open(os.path.join(results, d, "config.yaml")).read()
+        cfg = config.load(os.path.join(results, d, "config.yaml"))
+        for field in ("split:", "matmul_precision:", "collision_check:"):
+            assert field in text, (d, field)
+        assert cfg.train.seeds >= 1, d
