@@ -11,9 +11,9 @@
 # K*ceil(S/N) ... and the last part the rest. Change `parts` only before the point's
 # first part has run: a sweep directory refuses another split of a point it holds.
 # Sizes: the 40-run fp32 protocol took 276 s on one H100 (about 1.4 ms per loop step),
-# and the update grows by about 0.37 ms per 20 more runs, so 50 runs take about
-# 330 s + compile; a part must finish inside one device call, since its checkpoints
-# do not come back.
+# and the update grows by about 0.37 ms per loop step per 20 more runs, so a part of
+# 68-70 runs takes about 430-440 s + compile; a part must finish inside one device
+# call, since its checkpoints do not come back.
 description: >-
   Analysis plan, fixed before any result of the study is seen.
   Primary endpoint: a seed fails when its success rate over its last 100 episodes
@@ -34,9 +34,9 @@ set:
   train.seeds: 20                # seeds per agent, unless a point says otherwise
 points:
   # confirmatory: the authors' algorithm on the paper's task (kinematic, fixed goal)
-  - {name: authors_kinematic, config: ../authors_code_kinematic_fixed.yaml, train.seeds: 100, parts: 4}
+  - {name: authors_kinematic, config: ../authors_code_kinematic_fixed.yaml, train.seeds: 100, parts: 3}
   # the paper's text with learning rates that learn
-  - {name: paper_authors_lr, config: ../paper_authors_lr.yaml, train.seeds: 70, parts: 3}
+  - {name: paper_authors_lr, config: ../paper_authors_lr.yaml, train.seeds: 70, parts: 2}
   # the paper's text, its own learning rates
   - {name: paper, config: ../paper.yaml}
   # APF with other agents (each paper's settings on the paper's task)
