@@ -29,6 +29,7 @@ from typing import Callable, NamedTuple
 
 from apfjax import settings  # importing apfjax applies the XLA flags and the compile cache
 from apfjax.errors import Interrupted, TrainingDiverged, UserError
+from apfjax.host.progress import say as _say  # no JAX: only the standard library
 
 HERE = settings.ROOT
 SMOKE = os.path.join("configs", "smoke.yaml")
@@ -66,10 +67,6 @@ def command(name: str, help: str, add_arguments: Callable):
         COMMANDS[name] = Command(help, add_arguments, run)
         return run
     return register
-
-
-def _say(message: str) -> None:
-    print(f"[apfjax] {message}", file=sys.stderr, flush=True)
 
 
 def _run_flags(p: argparse.ArgumentParser) -> None:
@@ -305,7 +302,7 @@ def cmd_sweep(args, argv) -> int:
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
     quick = f"python run.py sweep {args.file} --config {SMOKE} ..."
     try:
-        rows = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
+        rows, notes = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
                          overrides=overrides, points=args.points, part=args.part, argv=argv, base=args.config,
                          before_training=lambda cfgs: _cpu_warning(cfgs, "this sweep", quick),
                          tensorboard=args.tensorboard)
@@ -323,15 +320,8 @@ def cmd_sweep(args, argv) -> int:
             _say(f"interrupted; {len(kept)} run director{'y holds' if len(kept) == 1 else 'ies hold'} checkpoints "
                  f"({names}). Resume with: {again} --resume")
         return 130
-    _sweep_summary(out, rows, _incomplete(args.file, overrides, out, args.config))
+    _sweep_summary(out, rows, notes)
     return 0
-
-
-def _incomplete(file: str, overrides: dict, out: str, base: str | None = None) -> list[str]:
-    """One line per point of the sweep without a complete result in ``out``."""
-    from apfjax.host import sweep
-
-    return [n for n in (sweep.incomplete(p, out) for p in sweep.load_sweep(file, overrides, base)) if n]
 
 
 def _sweep_summary(out: str, rows: list, notes: list) -> None:

@@ -43,8 +43,8 @@ def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     assert [p.cfg.apf.gamma_f for p in points] == [1.0, 0.5]
     assert sweep.groups(points) == [[0, 1]]  # only a vmappable field differs: one call
 
-    rows = sweep.run_sweep(path, str(tmp_path / "a"), progress=False)
-    again = sweep.run_sweep(path, str(tmp_path / "b"), progress=False)
+    rows, _ = sweep.run_sweep(path, str(tmp_path / "a"), progress=False)
+    again, _ = sweep.run_sweep(path, str(tmp_path / "b"), progress=False)
     for name in ("gamma_f=1.0", "gamma_f=0.5"):
         first = io_utils.load_metrics(str(tmp_path / "a" / name))
         second = io_utils.load_metrics(str(tmp_path / "b" / name))

@@ -55,6 +55,7 @@ import numpy as np
 
 from apfjax import io_utils
 from apfjax.host import comparison, provenance, rundir
+from apfjax.host.progress import say
 from apfjax import config
 from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
 from apfjax.errors import Interrupted, TrainingDiverged, UserError
@@ -396,13 +397,15 @@ def _check_pooled_dirs(out_dir: str, points: list[Point]) -> None:
 def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool = True,
               n_devices: int | None = None, report: bool = True, overrides: dict | None = None,
               points: str | Sequence[int] | None = None, part: int | None = None, argv=None,
-              base: str | None = None, before_training=None, tensorboard: str | None = None) -> list[dict]:
+              base: str | None = None, before_training=None,
+              tensorboard: str | None = None) -> tuple[list[dict], list[str]]:
     """Train the sweep's points (all, or ``points``: indices or a ``--points`` text;
     part ``part`` of each, or every part) into ``out_dir`` (TensorBoard event files of
     each into ``tensorboard``/<its directory's name>, if given), pool every split point whose
     parts have all finished, and write the comparison (``comparison.md``, ``.csv``,
-    ``.json``, ``fig_sweep.png``) over every point with a complete result. Returns the
-    comparison rows (one per point and agent). ``base``: a config file in place of the
+    ``.json``, ``fig_sweep.png``) over every point with a complete result. Returns
+    (the comparison rows, one per point and agent; a note on each point without a
+    complete result), as ``report_sweep`` does. ``base``: a config file in place of the
     sweep file's ``base:`` (``--config``); ``before_training(configs)``: called with
     the configs about to train once every check has passed (the CLI's CPU warning).
 
@@ -465,8 +468,7 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
         stop.checkpointed = [u.dir for u in todo if rundir.checkpoint_steps(u.dir)]
         raise
     trained = {u.point for u in todo}
-    rows, _ = _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
-    return rows
+    return _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
 
 
 def _train_units(todo: list[Unit], plans: dict, all_points: list[Point], argv, progress: bool,
@@ -612,8 +614,6 @@ def pool_point(out_dir: str, point: Point, argv) -> dict | None:
 def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: bool) -> tuple[list[dict], list[str]]:
     """Pool what can be pooled, then write the comparison over every point with a
     complete result. ``fresh``: points whose report is rewritten (the others' is read)."""
-    import sys
-
     results, notes = [], []
     for i, p in enumerate(points):
         note = incomplete(p, out_dir)
@@ -623,8 +623,7 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
         if p.parts > 1:
             stats = pool_point(out_dir, p, argv)
             if stats is not None:
-                print(f"[apfjax] pooled the {p.parts} parts of {p.name} into {point_dir(out_dir, p)}",
-                      file=sys.stderr, flush=True)
+                say(f"pooled the {p.parts} parts of {p.name} into {point_dir(out_dir, p)}")
             timed = [part_dir(out_dir, p, k) for k in range(p.parts)]
             point_fresh = i in fresh and stats is None
         else:
