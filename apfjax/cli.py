@@ -441,7 +441,6 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 def cmd_evaluate(args, argv) -> int:
     from apfjax.host import evaluate
 
-    evaluate.check(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)  # before JAX
     from apfjax.policies.actors import PolicyFileError
 
     try:

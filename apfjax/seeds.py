@@ -22,11 +22,6 @@ def of_config(cfg) -> list[int]:
     return list(range(cfg.train.seed, cfg.train.seed + cfg.train.seeds))
 
 
-def label(cfg, index: int) -> int:
-    """The seed id of position ``index`` on the seed axis of a run of ``cfg``."""
-    return cfg.train.seed + index
-
-
 def index(ids: Sequence[int], seed_id: int, flag: str = "--seed") -> int:
     """The position of seed ``seed_id`` among ``ids``; ``UserError`` naming ``flag`` and
     the ids there are when it is not one of them."""

@@ -52,7 +52,7 @@ def check(run_dir: str, agent: str | None, seed: int | None, episodes: int | Non
         raise UserError(f"--agent {agent!r} is not in {run_dir}; allowed: {list(cfg.agents)}")
     agents = list(cfg.agents) if agent is None else [agent]
     if seed is not None:
-        rundir.seed_index(cfg, seed)  # refuses an id the run does not have
+        seed_ids.index(seed_ids.of_config(cfg), seed)  # refuses an id the run does not have
     return cfg, agents, seed_ids.of_config(cfg) if seed is None else [seed]
 
 

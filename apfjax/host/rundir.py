@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 
-from apfjax import config, seeds
+from apfjax import config
 from apfjax.config import read_run_config  # noqa: F401 (part of this module's API)
 from apfjax.errors import UserError
 
@@ -118,18 +118,6 @@ def previous_devices(out: str) -> int | None:
     """How many devices the run in ``out`` used in its latest segment (None if unknown)."""
     segs = segments(out)
     return (len(segs[-1].get("devices", [])) or None) if segs else None
-
-
-def seed_label(cfg: config.Config, index: int) -> int:
-    """The seed id a user sees for seed index ``index`` of a run of ``cfg`` (flags,
-    tables, files): train.seed + index (``apfjax.seeds``)."""
-    return seeds.label(cfg, index)
-
-
-def seed_index(cfg: config.Config, label: int, flag: str = "--seed") -> int:
-    """The seed index of seed id ``label`` in a run of ``cfg`` (``seed_label``'s
-    inverse); raises ``UserError`` naming ``flag`` and the run's ids if it has no such seed."""
-    return seeds.index(seeds.of_config(cfg), label, flag)
 
 
 def check_checkpoint(run_dir: str, step: int) -> None:
