@@ -52,13 +52,8 @@ def read_metrics(run_dir: str) -> dict:
     return metrics
 
 
-def _ids(cfg: config.Config, metrics: dict) -> list[int]:
-    """A part's seed ids: its metrics.npz's, or (a file written without them) its config's."""
-    return [int(i) for i in metrics[SEED_IDS]] if SEED_IDS in metrics else seeds.of_config(cfg)
-
-
-def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict]]:
-    """Each part's (config, metrics), refusing parts that can't be pooled: another
+def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict], list[list[int]]]:
+    """Each part's (config, metrics, seed ids), refusing parts that can't be pooled: another
     config (naming the field), unfinished, or overlapping seed ids."""
     if len(set(map(os.path.abspath, run_dirs))) != len(run_dirs):
         raise UserError("report: a run directory is given twice; allowed: distinct run directories")
@@ -79,14 +74,15 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
         if diff:
             raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)
                             + f" (allowed to differ: {', '.join(SEED_FIELDS)})")
-    ids = [_ids(c, m) for c, m in zip(cfgs, parts)]
+    # each part's seed ids: its metrics.npz's, or (a file written without them) its config's
+    ids = [seeds.of_metrics(m, seeds.of_config(c), c.train.seeds) for c, m in zip(cfgs, parts)]
     for i in range(len(cfgs)):
         for j in range(i):
             if set(ids[i]) & set(ids[j]):
                 raise UserError(f"{run_dirs[i]} (seed ids {seeds.shown(ids[i])}) overlaps {run_dirs[j]} "
                                 f"(seed ids {seeds.shown(ids[j])}); allowed: disjoint seed ranges "
                                 "(train.seed .. train.seed + train.seeds - 1)")
-    return cfgs, parts
+    return cfgs, parts, ids
 
 
 def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *, csv: bool = True,
@@ -102,12 +98,12 @@ def pool(run_dirs: Sequence[str], out: str, argv: Sequence[str] | None = None, *
     rundir.check_writable(out)
     if os.path.isdir(out) and os.listdir(out):
         raise UserError(f"--out {out} is not empty; allowed: a new or empty directory for the pooled report")
-    cfgs, parts = check_parts(run_dirs)
+    cfgs, parts, ids = check_parts(run_dirs)
     agents = [str(a) for a in parts[0][AGENTS]]
     # every array with a seed axis, e.g. a greedy evaluation's (agents, seeds, goals) too
     shared = [k for k in parts[0] if k not in (AGENTS, SEED_IDS) and all(k in m for m in parts[1:])]
     pooled = {k: np.concatenate([m[k] for m in parts], axis=1) for k in shared}
-    seed_ids = np.asarray([i for c, m in zip(cfgs, parts) for i in _ids(c, m)], np.int32)
+    seed_ids = np.asarray([i for part_ids in ids for i in part_ids], np.int32)
     cfg = cfgs[0].replace(**{"train.seeds": sum(c.train.seeds for c in cfgs)})
     names = [os.path.abspath(d) for d in run_dirs] if recorded is None else list(recorded)
     raw = {"pooled_from": [{"dir": name, "train.seed": c.train.seed, "train.seeds": c.train.seeds}
