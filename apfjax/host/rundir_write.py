@@ -52,17 +52,17 @@ def save_diverged(plan, mngr, argv, started: float, i: int, layout, metrics: dic
     provenance.write_run_info(plan.out, segments, plan.n_runs, keep, diverged=record)
 
 
-def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, done: int, segment: dict,
-               greedy: dict | None) -> None:
+def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, point: dict, done: int,
+               segment: dict, greedy: dict | None) -> None:
     """Point ``i``'s checkpoint at ``done`` episodes (its rows of the host state and
     metrics), metrics.npz (with the greedy evaluation's arrays once there are some)
-    and run_info.json."""
+    and run_info.json. ``point``: the point's arrays, ``point_arrays(layout, metrics)[i]``."""
     sl = slice(i * per_point, (i + 1) * per_point)
     segments = plan.segments + [dict(segment)]
     progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
     checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
                     progress)
-    arrays = {k: point_arrays(layout, metrics)[i][k] for k in io_utils.METRIC_NAMES}
+    arrays = {k: point[k] for k in io_utils.METRIC_NAMES}
     io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy,
                            seed_ids=seeds.of_config(plan.cfg))
     provenance.write_run_info(plan.out, segments, per_point, done)

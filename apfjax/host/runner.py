@@ -267,7 +267,7 @@ def _train_loop(loop: Loop):
                 logs = [live.ChunkLog(p.out, p.cfg, p.tensorboard) for p in plans]
             points = rundir_write.point_arrays(layout, metrics)
             for i, (p, mngr) in enumerate(zip(plans, managers)):
-                rundir_write.save_point(p, mngr, i, per_point, host, metrics, layout, done, segment,
+                rundir_write.save_point(p, mngr, i, per_point, host, metrics, layout, points[i], done, segment,
                                         None if greedy is None else greedy[i])
                 logs[i].chunk(points[i], done - n, done)
             guard.saving, guard.saved = False, done
