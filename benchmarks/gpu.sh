@@ -94,15 +94,16 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1  # unbuffered: a step cut by
 python3 benchmarks/lib/gpu_tools.py probe 2>&1 | tee -a "$log"
 [ "${PIPESTATUS[0]}" = 0 ] || exit 1
 
-train_jobs() {  # JSON_DIR LOG_DIR: one bench_train.py process per TRAIN_JOBS entry
-  local json_dir=$1 entry name words vars; logs=$2
+train_jobs() {  # DIR: one bench_train.py process per TRAIN_JOBS entry, its JSON and log into DIR
+  local dir=$1 entry name words vars
+  logs=$dir  # where step() writes each job's log
   IFS=';' read -ra jobs <<< "$TRAIN_JOBS"
   for entry in "${jobs[@]}"; do
     name=${entry%%:*}; name=${name// /}; read -ra words <<< "${entry#*:}"
     vars=(); while [ "${#words[@]}" -gt 0 ] && [[ "${words[0]}" =~ ^[A-Z_][A-Z0-9_]*= ]]; do
       vars+=("${words[0]}"); words=("${words[@]:1}"); done
     step "$name" 300 env ${vars[@]+"${vars[@]}"} python3 benchmarks/bench_train.py ${words[@]+"${words[@]}"} \
-      --json "$json_dir/train_$name.json"
+      --json "$dir/train_$name.json"
     tail -n 40 "$logs/$name.log" >> "$log"
   done
 }
@@ -141,7 +142,7 @@ if [ -n "${STUDY:-}" ]; then
     tar czf "$out/study_top.tgz" -C results/study ${top[@]+"${top[@]}"} ${made[@]+"${made[@]}"}
   fi
   if [ -n "${TRAIN_JOBS:-}" ]; then  # the time the parts left goes to the benchmarks, packed as one file
-    bench=$(mktemp -d); train_jobs "$bench" "$bench"
+    bench=$(mktemp -d); train_jobs "$bench"
     tar czf "$out/bench.tgz" -C "$bench" .
   fi
   cat "$log"
@@ -149,7 +150,7 @@ if [ -n "${STUDY:-}" ]; then
 fi
 
 if [ -n "${TRAIN_JOBS:-}" ]; then
-  train_jobs "$out" "$logs"
+  train_jobs "$out"
   [ -z "${RUNS:-}" ] && { cat "$log"; exit 0; }
 fi
 
