@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
 
 import mujoco
 import numpy as np
+
+from apfjax import io_utils
 
 
 def parse_args(description: str, argv, default_episodes: int, episodes_help: str, json_help: str):
@@ -27,12 +28,11 @@ def parse_args(description: str, argv, default_episodes: int, episodes_help: str
     return args
 
 
-def write_record(path: str, script: str, argv, record: dict) -> None:
-    """Writes ``record`` to ``path`` as JSON, led by the command that made it (``script``
-    is the script's file) and followed by the versions of MuJoCo, NumPy and Python."""
+def write_record(path: str, script: str, argv, env: dict, seed: int, figures: dict, seconds: float) -> None:
+    """Writes the run's record to ``path`` as JSON (atomically): the command that made it
+    (``script`` is the script's file), the env options, the seed, ``figures``, the wall
+    time and the versions of MuJoCo, NumPy and Python."""
     command = f"python benchmarks/lib/{os.path.basename(script)} " + " ".join(argv or sys.argv[1:])
-    record = {"command": command, **record,
-              "mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()}
-    with open(path, "w") as f:
-        json.dump(record, f, indent=2)
-        f.write("\n")
+    io_utils.write_json(path, {"command": command, "env": dict(env), "seed": seed, **figures,
+                               "seconds": round(seconds, 1), "mujoco": mujoco.__version__,
+                               "numpy": np.__version__, "python": platform.python_version()})

@@ -119,8 +119,7 @@ def main(argv=None) -> int:
     print(f"{'seconds':34s} {seconds:9.1f}")
     print(sentence(counts))
     if args.json:
-        census_cli.write_record(args.json, __file__, argv, {"env": dict(ENV_OPTIONS), "seed": args.seed,
-                                                            "counts": counts, "seconds": round(seconds, 1)})
+        census_cli.write_record(args.json, __file__, argv, ENV_OPTIONS, args.seed, {"counts": counts}, seconds)
     return 0
 
 

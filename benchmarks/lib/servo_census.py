@@ -117,8 +117,7 @@ def main(argv=None) -> int:
     print(f"{'seconds':30s} {seconds:14.1f}")
     print(sentence(results["uniform"], results["sign"]))
     if args.json:
-        census_cli.write_record(args.json, __file__, argv, {"env": dict(ENV_OPTIONS), "seed": args.seed,
-                                                            "results": results, "seconds": round(seconds, 1)})
+        census_cli.write_record(args.json, __file__, argv, ENV_OPTIONS, args.seed, {"results": results}, seconds)
     return 0
 
 
