@@ -27,6 +27,7 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
+sys.path.insert(0, ROOT)  # the functions below import apfjax from this checkout, lazily
 MIB = 2 ** 20
 
 
@@ -68,7 +69,6 @@ def study_distributions() -> set[str]:
     pooling and the report."""
     import importlib.metadata as md
 
-    sys.path.insert(0, ROOT)
     import apfjax.analysis.report  # noqa: F401
     import apfjax.host.checkpoint  # noqa: F401
     import apfjax.cli  # noqa: F401
@@ -157,15 +157,15 @@ def cmd_state(args) -> int:
     return 0
 
 
-def seed_picks(run_dir: str, which=("best",)) -> dict:
+def seed_picks(run_dir: str, which=("best",), metrics: dict | None = None) -> dict:
     """{agent: [seed ids]} of ``run_dir``: per agent, its first seed and/or those with
-    the best and the worst mean return over the last ``report.last_window`` episodes."""
+    the best and the worst mean return over the last ``report.last_window`` episodes.
+    ``metrics``: its metrics.npz arrays, when the caller has read them already."""
     import numpy as np
 
-    sys.path.insert(0, ROOT)
     from apfjax import io_utils, seeds
 
-    metrics = io_utils.load_metrics(run_dir)
+    metrics = io_utils.load_metrics(run_dir) if metrics is None else metrics
     ids = seeds.of_metrics(metrics, _config_ids(run_dir), metrics["env_return"].shape[1])
     last = metrics["env_return"][..., -_window(run_dir):].mean(-1)  # (agents, seeds)
     pick = {"first": lambda row: 0, "best": lambda row: int(np.argmax(row)), "worst": lambda row: int(np.argmin(row))}
@@ -176,7 +176,6 @@ def pack(run_dir: str, best_actors: bool) -> list[str]:
     """Shrink ``run_dir`` in place as the module docstring says; returns what it did."""
     import numpy as np
 
-    sys.path.insert(0, ROOT)
     from apfjax import io_utils
     from apfjax.policies import actors as policy
 
@@ -188,7 +187,7 @@ def pack(run_dir: str, best_actors: bool) -> list[str]:
         with io_utils.atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         done.append(f"metrics.npz compressed ({os.path.getsize(path) / MIB:.2f} MiB)")
-        best = seed_picks(run_dir, ("best",))
+        best = seed_picks(run_dir, ("best",), arrays)
     csv = os.path.join(run_dir, "metrics.csv")
     if os.path.exists(csv):
         os.remove(csv)
@@ -205,7 +204,6 @@ def pack(run_dir: str, best_actors: bool) -> list[str]:
 
 def cmd_actors(args) -> int:
     """The first, best and worst seed of each agent of RUN_DIR/actors.npz into DEST."""
-    sys.path.insert(0, ROOT)
     from apfjax.policies import actors as policy
 
     keep = seed_picks(args.run_dir, ("first", "best", "worst"))
