@@ -103,10 +103,9 @@ def parse_schedule(text: str) -> tuple:
         values = tuple(int(f) if f.strip().isdigit() else float(f) for f in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of fractions or run counts") from None
-    fractions = [f for f in values if isinstance(f, float)]
-    counts = [f for f in values if isinstance(f, int)]
-    if (any(not 0.0 < f < 1.0 for f in fractions) or any(k < 1 for k in counts)
-            or any(b >= a for kind in (fractions, counts) for a, b in zip(kind, kind[1:]))):
+    from apfjax import config  # lazily, as _chunk_episodes: this module stays free of JAX at import
+
+    if not config.compaction_schedule_ok(values):
         raise argparse.ArgumentTypeError(f"{text!r}: fractions in (0, 1) and run counts >= 1, each kind "
                                          "strictly decreasing")
     return values

@@ -243,13 +243,19 @@ def _validate_section(section: str, obj) -> None:
             _check_tuple(key, value)
 
 
+def compaction_schedule_ok(value) -> bool:
+    """Whether ``value`` is a ``train.compaction`` schedule: fractions in (0, 1) and/or
+    run counts (integers >= 1), each kind strictly decreasing (() is no compaction)."""
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    fractions = [v for v in value if numbers and not isinstance(v, int) and 0 < v < 1]
+    counts = [v for v in value if numbers and isinstance(v, int) and v >= 1]
+    decreasing = all(b < a for kind in (fractions, counts) for a, b in zip(kind, kind[1:]))
+    return len(fractions) + len(counts) == len(value) and decreasing
+
+
 def _check_tuple(key: str, value: tuple) -> None:
     if key == "train.compaction":
-        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-        fractions = [v for v in value if numbers and not isinstance(v, int) and 0 < v < 1]
-        counts = [v for v in value if numbers and isinstance(v, int) and v >= 1]
-        decreasing = all(b < a for kind in (fractions, counts) for a, b in zip(kind, kind[1:]))
-        if len(fractions) + len(counts) != len(value) or not decreasing:
+        if not compaction_schedule_ok(value):
             raise ConfigError(f"{key}={list(value)!r} must be a list of fractions in (0, 1) and/or run counts "
                               "(integers >= 1), each kind strictly decreasing, e.g. [0.5, 0.25] or [16, 4], "
                               "or [] for no compaction")
