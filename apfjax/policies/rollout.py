@@ -95,6 +95,11 @@ def _record_all(nxt, action):
             nxt.metrics["success"], nxt.metrics["collision"])
 
 
+def _stacked_params(actors):
+    """The actors' parameters stacked on a leading actor axis (N, ...)."""
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *[a.params for a in actors])
+
+
 def _program(cfg: config.Config, hidden: tuple, action_size: int):
     """jit(params (N, ...), keys (K, 2)) -> per actor and episode (first state's fields,
     records, last step), cached per env config and actor sizes."""
@@ -116,7 +121,7 @@ def _program(cfg: config.Config, hidden: tuple, action_size: int):
 def greedy_episodes_many(cfg: config.Config, actors, n_episodes: int = 1, goal_seed: int = 0) -> list[dict]:
     """``greedy_episodes`` for several actors of one size in one call (one compile)."""
     first = actors[0]
-    params = jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *[a.params for a in actors])
+    params = _stacked_params(actors)
     keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.PRNGKey(goal_seed), k))(jnp.arange(n_episodes))
     head, tr, last = _program(cfg, tuple(first.hidden), first.action_size)(params, keys)
     head = [np.asarray(x) for x in head]
@@ -224,6 +229,22 @@ def _in_blocks(block: Callable, runs, goal_keys: jax.Array):
     return tuple(o.reshape((-1, n_goals) + o.shape[3:])[:n_runs] for o in outs)
 
 
+def _runs_on_worlds(env, act_runs, outcome, n_runs: int, goal_keys):
+    """R runs' greedy episodes over G goals as one batch of R × G worlds (run-major).
+    ``act_runs``: observations (R, G, O) -> actions (R, G, A), each run acting on its G
+    worlds; ``outcome(next_state, action)``: what to record per step. Returns (the
+    records, each (T, R × G, ...); last step index (R × G,); the world index
+    ``arange(R × G)``, to read each world's records at its last step)."""
+    n_goals = goal_keys.shape[0]
+    keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
+
+    def act(obs):  # (R × G, O) -> (R × G, A)
+        return act_runs(obs.reshape(n_runs, n_goals, -1)).reshape(n_runs * n_goals, -1)
+
+    _, records, last = episode(Worlds(env), act, keys, outcome)
+    return records, last, jnp.arange(n_runs * n_goals)
+
+
 def _evaluator(cfg: config.Config):
     """jit(agent states (R, ...), hp (R,), goal keys (G, 2)) -> (success (R, G) bool,
     final distance (R, G) m), cached per ``_evaluator_key``. The R × G episodes step
@@ -242,19 +263,14 @@ def _evaluator(cfg: config.Config):
         return next_state.metrics["success"], next_state.metrics["distance"]
 
     def block(agent_state, hp, goal_keys):  # R runs' greedy episodes as one batch of R × G worlds
-        n_runs, n_goals = jax.tree.leaves(hp)[0].shape[0], goal_keys.shape[0]
-        keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
-
         def greedy(state, run_hp, obs):  # one run's actions (G, A) for its worlds' obs (G, O)
             return jax.vmap(lambda o: agent.act(state, o, unused, run_hp, explore=False))(obs)
 
-        def act(obs):  # (R × G, O) -> (R × G, A)
-            actions = jax.vmap(greedy)(agent_state, hp, obs.reshape(n_runs, n_goals, -1))
-            return actions.reshape(n_runs * n_goals, -1)
-
-        _, (success, distance), last = episode(Worlds(env), act, keys, outcome)
-        world = jnp.arange(n_runs * n_goals)
-        return (success[last, world] > 0).reshape(n_runs, n_goals), distance[last, world].reshape(n_runs, n_goals)
+        n_runs = jax.tree.leaves(hp)[0].shape[0]
+        (success, distance), last, world = _runs_on_worlds(
+            env, lambda obs: jax.vmap(greedy)(agent_state, hp, obs), outcome, n_runs, goal_keys)
+        shape = (n_runs, goal_keys.shape[0])
+        return (success[last, world] > 0).reshape(shape), distance[last, world].reshape(shape)
 
     def evaluate(agent_state, hp, goal_keys):
         with jax.default_matmul_precision(cfg.train.matmul_precision):
@@ -304,17 +320,12 @@ def _actor_evaluator(cfg: config.Config, hidden: tuple, action_size: int):
         return next_state.reward, next_state.metrics["success"], next_state.metrics["distance"]
 
     def block(params, goal_keys):
-        n_runs, n_goals = jax.tree.leaves(params)[0].shape[0], goal_keys.shape[0]
-        keys = jnp.broadcast_to(goal_keys, (n_runs, n_goals, 2)).reshape(n_runs * n_goals, 2)
-
-        def act(obs):  # (R × G, O) -> (R × G, A): each run's actor on its G worlds
-            per_run = jax.vmap(lambda p, o: jax.vmap(lambda x: net.apply(p, x))(o))
-            return per_run(params, obs.reshape(n_runs, n_goals, -1)).reshape(n_runs * n_goals, -1)
-
-        _, (reward, success, distance), last = episode(Worlds(env), act, keys, outcome)
-        world = jnp.arange(n_runs * n_goals)
+        per_run = jax.vmap(lambda p, o: jax.vmap(lambda x: net.apply(p, x))(o))  # each run's actor on its worlds
+        n_runs = jax.tree.leaves(params)[0].shape[0]
+        (reward, success, distance), last, world = _runs_on_worlds(
+            env, lambda obs: per_run(params, obs), outcome, n_runs, goal_keys)
         taken = jnp.arange(env.episode_limit)[:, None] <= last[None, :]  # (T, R × G) steps of the episode
-        shape = (n_runs, n_goals)
+        shape = (n_runs, goal_keys.shape[0])
         return (jnp.where(taken, reward, 0.0).sum(0).reshape(shape), (success[last, world] > 0).reshape(shape),
                 distance[last, world].reshape(shape), (last + 1).reshape(shape))
 
@@ -336,7 +347,7 @@ def evaluate_actors(cfg: config.Config, actors, n_episodes: int) -> dict:
     the episode ended at the goal), final_distance (m, after the last step), length
     (steps taken)."""
     first = actors[0]
-    params = jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *[a.params for a in actors])
+    params = _stacked_params(actors)
     fn = _actor_evaluator(cfg, tuple(first.hidden), first.action_size)
     ret, success, distance, length = fn(params, goal_keys(n_episodes))
     return {"env_return": np.asarray(ret, np.float32), "success": np.asarray(success, bool),
