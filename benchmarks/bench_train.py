@@ -57,6 +57,7 @@ import os
 import sys
 import tempfile
 import time
+import zipfile
 from collections import defaultdict
 from typing import Callable, NamedTuple
 
@@ -288,17 +289,24 @@ def profile_call(call, loop_steps: int) -> dict:
 
 
 def replay_lengths(replay_dir: str) -> np.ndarray:
-    """(runs, episodes) episode lengths of a finished run directory."""
-    lengths = io_utils.load_metrics(replay_dir)["length"].astype(np.int64)
+    """(runs, episodes) episode lengths of a finished run directory; ``ConfigError`` in
+    one line if its metrics.npz is missing or unreadable."""
+    if not os.path.exists(os.path.join(replay_dir, "metrics.npz")):
+        raise config.ConfigError(f"--replay {replay_dir}: no metrics.npz there")
+    try:
+        lengths = io_utils.load_metrics(replay_dir)["length"].astype(np.int64)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+        raise config.ConfigError(f"--replay {replay_dir}: its metrics.npz can't be read ({err})") from None
     return lengths.reshape(-1, lengths.shape[-1])
 
 
-def project(cfg: config.Config, loop: dict, replay_dir: str | None) -> dict:
-    """Projected wall time of the config's full protocol (``train.episodes``), compile included."""
+def project(cfg: config.Config, loop: dict, replay_dir: str | None, lengths: np.ndarray | None) -> dict:
+    """Projected wall time of the config's full protocol (``train.episodes``), compile
+    included; with the episode lengths ``lengths`` (runs, episodes) of ``replay_dir``,
+    also from them."""
     out = {"episodes": cfg.train.episodes,
            "from_measured_episodes_s": loop["compile_s"] + cfg.train.episodes * loop["s_per_episode"]}
-    if replay_dir:
-        lengths = replay_lengths(replay_dir)
+    if lengths is not None:
         loop_steps = int(lengths.max(axis=0).sum())
         out.update(replay_dir=replay_dir, replay_runs=lengths.shape[0], replay_episodes=lengths.shape[1],
                    replay_loop_steps=loop_steps, replay_taken_fraction=float(lengths.sum() / (loop_steps * lengths.shape[0])),
@@ -307,12 +315,12 @@ def project(cfg: config.Config, loop: dict, replay_dir: str | None) -> dict:
 
 
 def compaction_costs(cfg: config.Config, base: dict, schedules: list, episodes: int, repeats: int,
-                     replay_dir: str | None) -> dict:
-    """Per schedule: the compile time (and proxy) of its program, and with ``replay_dir``
-    the protocol time projected from that run's episode lengths (tiled to this run
-    count when it is a multiple of theirs): compile + the sum over loop steps of the
-    measured cost per loop step at the batch size in use. The cost at a sub-batch
-    size s is the plain loop's at s runs (train.seeds = s / agents)."""
+                     lengths: np.ndarray | None) -> dict:
+    """Per schedule: the compile time (and proxy) of its program, and with ``lengths``
+    (runs, episodes: a replayed run's episode lengths) the protocol time projected from
+    them (tiled to this run count when it is a multiple of theirs): compile + the sum
+    over loop steps of the measured cost per loop step at the batch size in use. The
+    cost at a sub-batch size s is the plain loop's at s runs (train.seeds = s / agents)."""
     n, n_agents = base["runs"], len(cfg.train.apf)
     per_size = {n: base["us_per_loop_step"]}
     sizes = sorted({s for sched in schedules for s in compaction.sizes(n, sched)}, reverse=True)
@@ -325,7 +333,6 @@ def compaction_costs(cfg: config.Config, base: dict, schedules: list, episodes: 
                                  episodes, 1)
     for size, row in run_loops(loops, repeats, False).items():
         per_size[size] = row["us_per_loop_step"]
-    lengths = replay_lengths(replay_dir) if replay_dir else None
     if lengths is not None and n % lengths.shape[0] == 0:
         lengths = np.tile(lengths, (n // lengths.shape[0], 1))
     elif lengths is not None:
@@ -494,8 +501,7 @@ def main(argv=None) -> int:
         schedules = [parse_schedule(text) for text in args.compaction_costs]
         for sched in schedules:
             cfg.replace(**{"train.compaction": tuple(sched)})  # validates
-        if args.replay and not os.path.exists(os.path.join(args.replay, "metrics.npz")):
-            raise config.ConfigError(f"--replay {args.replay}: no metrics.npz there")
+        lengths = replay_lengths(args.replay) if args.replay else None  # read once, checked before compiling
         if not 1 <= args.devices <= len(jax.devices()):
             raise config.ConfigError(f"--devices {args.devices}: allowed 1..{len(jax.devices())}")
         if min(args.episodes, args.repeats, args.rounds) < 1:
@@ -537,9 +543,9 @@ def main(argv=None) -> int:
             res["naive"] = naive = naive_probe(cfg, loop["runs"], env.observation_size, env.action_size, args.repeats)
             res["ratio_loop_step_to_naive"] = loop["us_per_loop_step"] / naive["us_per_step"]
             res["ratio_taken_run_step_to_naive"] = loop["us_per_taken_run_step"] / naive["us_per_run_step"]
-        res["projection"] = project(cfg, loop, args.replay)
+        res["projection"] = project(cfg, loop, args.replay, lengths)
         if schedules:
-            res["compaction_costs"] = compaction_costs(cfg, loop, schedules, args.episodes, args.repeats, args.replay)
+            res["compaction_costs"] = compaction_costs(cfg, loop, schedules, args.episodes, args.repeats, lengths)
         if args.replay_sampling_ab:
             res["replay_sampling"] = replay_sampling_ab(cfg, args.episodes, args.rounds,
                                                         env.observation_size, env.action_size)
