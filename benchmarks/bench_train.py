@@ -379,15 +379,16 @@ def sampling_alone(cfg: config.Config, sampling: str, runs: int, obs: int, act: 
     return (lambda: scan(bufs, jax.random.PRNGKey(2))), steps
 
 
-def replay_sampling_ab(cfg: config.Config, episodes: int, rounds: int, obs: int, act: int) -> dict:
+def replay_sampling_ab(cfg: config.Config, episodes: int, rounds: int, obs: int, act: int, base: Loop) -> dict:
     """Both values of ``agent.replay_sampling``: ``replay.sample`` alone and the loop, per
-    step, fastest wall and CPU time of ``rounds`` alternating calls."""
+    step, fastest wall and CPU time of ``rounds`` alternating calls. ``base``: the loop
+    of ``cfg`` itself (one device, ``episodes``), which serves for its own sampling."""
     calls, steps = {}, {}
     for sampling in replay.SAMPLINGS:
         c = cfg.replace(**{"agent.replay_sampling": sampling})
         calls[("sample", sampling)], steps[("sample", sampling)] = sampling_alone(
             c, sampling, experiment.make_layout([c]).n_runs, obs, act)
-        loop = build_loop(c, episodes, 1)
+        loop = base if sampling == cfg.agent.replay_sampling else build_loop(c, episodes, 1)
         _, m = loop.call()
         steps[("loop", sampling)] = int(np.asarray(m.length).max(axis=1).sum())
         calls[("loop", sampling)] = loop.call
@@ -548,7 +549,7 @@ def main(argv=None) -> int:
             res["compaction_costs"] = compaction_costs(cfg, loop, schedules, args.episodes, args.repeats, lengths)
         if args.replay_sampling_ab:
             res["replay_sampling"] = replay_sampling_ab(cfg, args.episodes, args.rounds,
-                                                        env.observation_size, env.action_size)
+                                                        env.observation_size, env.action_size, base)
         print(table(res))
         for name, r in {"base": loop, **rows}.items():
             for k in r.get("profile", {}).get("top_kernels", []):
