@@ -109,23 +109,25 @@ def test_exported_module_is_numpy_only_and_the_readme_shows_the_loop(exported):
         assert needed in readme, needed
     # it runs with numpy alone, in a fresh interpreter, from its own directory
     code = "import sys, numpy as np; import baxter_policy as bp; " \
-           "print(bp.act(bp.observation(np.zeros(7))).shape); print(sorted(m for m in sys.modules " \
-           "if m.split('.')[0] in ('jax', 'mujoco', 'apfjax', 'envs')))"
+           "print(bp.act(bp.observation(bp.START_JOINTS)).shape, bp.collides(bp.START_JOINTS), " \
+           "bp.collides(np.zeros((4, 7))).shape); print(sorted(m for m in sys.modules " \
+           "if m.split('.')[0] in ('jax', 'jaxlib', 'mujoco', 'apfjax', 'envs', 'scipy')))"
     res = subprocess.run([sys.executable, "-c", code], cwd=out, capture_output=True, text=True, timeout=60,
                          env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
     assert res.returncode == 0, res.stderr
-    assert res.stdout.split("\n")[:2] == ["(3,)", "[]"], res.stdout
+    assert res.stdout.split("\n")[:2] == ["(3,) False (4,)", "[]"], res.stdout
 
 
-def _control_step(readme: str, folder: str, q7) -> dict:
+def _control_step(readme: str, folder: str, q7, sent: list | None = None) -> dict:
     """Run the README's control-loop snippet as written, from ``folder`` (where
     baxter_policy.py is), with stub robot I/O: ``read_joint_angles`` returns ``q7``,
-    ``send_joint_positions`` records the targets. Returns the snippet's variables."""
+    ``send_joint_positions`` records the targets (in ``sent``). Returns the snippet's
+    variables."""
     import re
 
     blocks = re.findall(r"```python\n(.*?)```", readme, re.S)
     assert len(blocks) == 1, blocks
-    sent = []
+    sent = [] if sent is None else sent
     namespace = {"read_joint_angles": lambda: list(q7), "send_joint_positions": sent.append}
     sys.path.insert(0, folder)
     try:
@@ -157,6 +159,76 @@ def test_the_readmes_control_step_runs_as_written(run_dir, exported, tmp_path):
     np.testing.assert_array_equal(ns["sent"][0], bp.joint_targets(q7, bp.act(bp.observation(q7, ns["goal"]))))
 
 
+def test_the_readmes_control_step_refuses_a_step_into_an_obstacle(exported):
+    """A reading from which the policy's next joint targets collide (by the exported
+    model, and by the MJX env's verdict on them): the snippet raises, sending nothing."""
+    from envs.baxter_reach import BaxterReach
+
+    out, bp = exported
+    rng = np.random.default_rng(2)
+    readings = rng.uniform(bp.JOINT_LOW, bp.JOINT_HIGH, (400, 7))
+    targets = np.stack([bp.joint_targets(q, bp.act(bp.observation(q))) for q in readings])
+    q7 = readings[np.argmin(bp.clearance(targets))]  # the deepest into an obstacle
+    nxt = bp.joint_targets(q7, bp.act(bp.observation(q7)))
+    assert bp.clearance(nxt) < -0.01 and _mjx_collides(BaxterReach(), nxt[None])[0]
+    path = bp.collides(np.linspace(q7, nxt, 8))  # the README's check of the path there
+    assert path.shape == (8,) and path[-1] and path.any()
+    sent = []
+    with pytest.raises(RuntimeError, match=r"^refused: joint targets \[.*\] collide$"):
+        _control_step(open(os.path.join(out, "README.md")).read(), out, q7, sent)
+    assert sent == []
+
+
+def _mjx_collides(env, poses: np.ndarray) -> np.ndarray:
+    """The MJX env's collision verdict (N,) bool on joint poses (N, 7) rad: one step
+    with a zero action from each pose (the controlled joints stay put, the others are
+    kept), its goal out of reach so that no step ends in success."""
+    far = jnp.full(3, 10.0)
+
+    def one(q):
+        state = env.reset(jax.random.key(0))
+        state = state.replace(data=state.data.replace(qpos=q), info=dict(state.info, goal=far))
+        return env.step(state, jnp.zeros(3)).metrics["collision"] > 0
+
+    return np.asarray(jax.jit(jax.vmap(one))(jnp.asarray(poses, jnp.float32)))
+
+
+def _module_for(collision: str):
+    """The exported module for a kinematic env with ``collision``, executed in a fresh namespace."""
+    from envs.baxter_reach import FIXED_GOAL, load_model
+    from envs.options import EnvOptions
+
+    source = export.module_source(load_model(collision), EnvOptions(collision=collision), FIXED_GOAL)
+    namespace: dict = {"__file__": os.path.join("/nowhere", export.MODULE)}
+    exec(compile(source, export.MODULE, "exec"), namespace)
+    return namespace
+
+
+@pytest.mark.parametrize("collision", ["authors", "full"])
+def test_exported_collision_check_agrees_with_the_env_on_10000_poses(collision):
+    """10,000 random poses (5000 of all seven joints within their limits, 5000 of the
+    task's S0, S1, E1 with the others at 0): ``collides`` is the MJX env's verdict on
+    each. The poses are float32, as the env holds them; a disagreement could come only
+    from float32 rounding in MJX, within micrometres of contact."""
+    from envs.baxter_reach import BaxterReach
+
+    env = BaxterReach(collision=collision)
+    bp = _module_for(collision)
+    low, high = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
+    poses = np.random.default_rng(7).uniform(low, high, (10_000, 7)).astype(np.float32)
+    poses[5000:, [2, 4, 5, 6]] = 0.0
+    want = _mjx_collides(env, poses)
+    gap = bp["clearance"](poses.astype(np.float64))
+    got = bp["collides"](poses.astype(np.float64))
+    np.testing.assert_array_equal(got, gap < 0)
+    differ = np.flatnonzero(got != want)
+    print(f"\n{collision}: collides agrees with the MJX env on {10_000 - differ.size} of 10,000 poses "
+          f"({int(want[:5000].sum())} + {int(want[5000:].sum())} collide); least |gap| {np.abs(gap).min():.2e} m")
+    assert np.all(np.abs(gap[differ]) < 1e-5) and differ.size <= 2, (differ, gap[differ])
+    assert 400 < want[:5000].sum() < 4000 and 400 < want[5000:].sum() < 4000  # both verdicts are common
+    assert not bp["collides"](bp["START_JOINTS"]) and bp["collides"](poses[want][0].astype(np.float64)) is True
+
+
 def test_files_a_user_reads_name_the_seed_by_its_id(run_dir, exported):
     """Seed ids 3 and 4 (train.seed=3): metrics.csv, greedy.csv, the export's README and
     policy.json say 4 for the exported seed, not its position 1."""
@@ -170,6 +242,24 @@ def test_files_a_user_reads_name_the_seed_by_its_id(run_dir, exported):
     assert open(os.path.join(out, "README.md")).read().startswith("# Exported policy: apf_ddpg, seed 4\n")
     with open(os.path.join(out, "policy.json")) as fh:
         assert json.load(fh)["seed"] == 4
+
+
+def test_the_export_holds_the_tasks_start_joints(run_dir, exported):
+    """START_JOINTS, in baxter_policy.py and policy.json, is the pose the env resets to
+    (all seven joints at 0, docs/task.md), where the exported FK gives the JAX episode's
+    first tip."""
+    import json
+
+    from envs.baxter_reach import BaxterReach
+
+    out, bp = exported
+    reset = np.asarray(BaxterReach().reset(jax.random.key(0)).data.qpos, np.float64)
+    np.testing.assert_array_equal(bp.START_JOINTS, np.zeros(7))
+    np.testing.assert_array_equal(bp.START_JOINTS, reset)
+    with open(os.path.join(out, "policy.json")) as fh:
+        assert json.load(fh)["START_JOINTS"] == [0.0] * 7
+    eps = rollout.greedy_episodes(rollout.run_config(run_dir), policy.load(run_dir, "apf_ddpg", 4), 1)
+    np.testing.assert_allclose(bp.tip_position(bp.START_JOINTS), eps["tip"][0, 0], atol=1e-5)
 
 
 def test_export_readme_says_how_the_arm_moved_in_training():

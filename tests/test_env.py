@@ -780,8 +780,7 @@ def test_options_from_the_config_reach_every_consumer(tmp_path):
     text = export.readme(meta, "ddpg", 0, str(tmp_path))
     assert "0.15 s" in text and "1 rad/s" in text and f"a·{scale!r}" in text and "π/16" not in text
     model = br.load_model()
-    source = export.module_source(export.arm_chain(model), actors.env_options(meta), model.jnt_range[:, 0],
-                                  model.jnt_range[:, 1], br.FIXED_GOAL)
+    source = export.module_source(model, actors.env_options(meta), br.FIXED_GOAL)
     namespace: dict = {"__file__": str(tmp_path / export.MODULE)}
     exec(compile(source, export.MODULE, "exec"), namespace)
     np.testing.assert_allclose(namespace["joint_targets"](np.zeros(7), [1.0, 0.0, 0.0])[0], scale)
