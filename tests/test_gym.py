@@ -320,6 +320,29 @@ def test_gymnasium_env_checker_passes_without_warnings():
         check_env(BaxterReachEnv(step_mode="dynamic", max_steps=5), skip_render_check=True)
 
 
+CHECK_CALL = 'check_env(gymnasium.make("apfjax/BaxterReach-v0").unwrapped)'
+
+
+def test_the_env_checker_on_the_made_env_warns_only_that_it_is_wrapped_and_the_readme_names_the_call():
+    """gymnasium.make always wraps (TimeLimit, order and passive checkers), and the
+    checker warns of any wrapped env. On the made env that is its only warning; the
+    README names the call on the env inside, which passes with warnings as errors."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        check_env(gymnasium.make("apfjax/BaxterReach-v0"))
+    messages = [str(w.message) for w in seen]
+    assert len(messages) == 1 and "is different from the unwrapped version" in messages[0], messages
+    readme = open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")).read()
+    assert f"`{CHECK_CALL}`" in readme
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        eval(CHECK_CALL, {"check_env": check_env, "gymnasium": gymnasium})
+
+
 @pytest.mark.parametrize("kw", [dict(max_steps=7), dict(max_steps=7, time_limit_quirk=True), {}])
 def test_gymnasium_make_builds_the_registered_env_with_its_own_step_limit(kw):
     env = gymnasium.make("apfjax/BaxterReach-v0", **kw)
