@@ -1,17 +1,19 @@
 """apfjax command line.
 
-  python run.py [train] [--config FILE] [--set key=value ...] [--out DIR] [--resume]
+  python run.py [train] [--config FILE] [--set KEY=VALUE ...] [--out DIR] [--resume] [--no-report]
+                [--devices N] [--quiet] [--tensorboard DIR]
   python run.py report RUN_DIR [--clips]
-  python run.py report RUN_DIR1 RUN_DIR2 ... --out POOLED
-  python run.py sweep FILE [--config FILE] [--set key=value ...] [--points 0,3 | --points NAME,...] [--part K]
-                   [--out DIR] [--resume]
+  python run.py report RUN_DIR RUN_DIR ... --out DIR
+  python run.py sweep SWEEP_FILE [--config FILE] [--set KEY=VALUE ...] [--points LIST] [--part K] [--out DIR]
+                [--resume] [--devices N] [--quiet] [--tensorboard DIR]
   python run.py report SWEEP_DIR
-  python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes K] [--checkpoint K] [--out FILE]
+  python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes N] [--checkpoint K] [--out FILE] [--force]
   python run.py export RUN_DIR [--agent NAME] [--seed ID] [--checkpoint K] --out DIR [--force]
   python run.py evaluate RUN_DIR [--agent NAME] [--seed ID] [--episodes N] [--goals box|fixed] [--checkpoint K]
-  python run.py config --list
+  python run.py config [--list]
+  python run.py --version
 
-Without --config, ``train`` runs the paper experiment (configs/paper.yaml); with
+Without --config, train runs the paper experiment (configs/paper.yaml); with
 --resume and no --config, it continues the run in --out with its own config.yaml.
 A refused command (exit status 2, one line naming what is wrong) writes nothing. Training
 that goes NaN/inf stops with one line and exit status 3; the run directory keeps its
@@ -72,11 +74,11 @@ def command(name: str, help: str, add_arguments: Callable):
 def _run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (numbers such as 1e-3 are numbers)")
-    p.add_argument("--out", help="output directory")
+    p.add_argument("--out", metavar="DIR", help="output directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out: the same config, but for report.*, train.keep_checkpoints and a "
                         "larger train.episodes")
-    p.add_argument("--devices", type=int, default=None, help="use the first N devices (default: all)")
+    p.add_argument("--devices", type=int, default=None, metavar="N", help="use the first N devices (default: all)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--tensorboard", metavar="DIR", default=None,
                    help="TensorBoard event files of every episode's metrics, per agent (mean over seeds) and seed, "
@@ -99,8 +101,8 @@ def _stamp() -> str:
 
 # ---------------------------------------------------------------------------- train
 def _train_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default=None, help="config file (default: configs/paper.yaml, or with --resume "
-                                                  "the run's own config.yaml)")
+    p.add_argument("--config", default=None, metavar="FILE", help="config file (default: configs/paper.yaml, or "
+                                                                  "with --resume the run's own config.yaml)")
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     _run_flags(p)
 
@@ -237,8 +239,10 @@ def _print_stats(stats: dict) -> None:
 
 # ---------------------------------------------------------------------------- report
 def _report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--out", help="pool the run directories (one config, other seeds) into this new directory")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR",
+                   help="a run directory; several (with --out) to pool; or a sweep directory")
+    p.add_argument("--out", metavar="DIR",
+                   help="pool the run directories (one config, other seeds) into this new directory")
     p.add_argument("--clips", action="store_true", help="add a clip of the best and the worst seed of each agent")
 
 
@@ -275,11 +279,11 @@ def cmd_report(args, argv) -> int:
 
 # ---------------------------------------------------------------------------- sweep
 def _sweep_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file")
+    p.add_argument("file", metavar="SWEEP_FILE", help="a sweep file, e.g. configs/sweeps/gamma_f.yaml")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="a config file (or shipped preset, e.g. configs/smoke.yaml) in place of the sweep file's "
                         "base: (points with their own config: keep it)")
-    p.add_argument("--points", default=None,
+    p.add_argument("--points", default=None, metavar="LIST",
                    help="run only these points: comma-separated numbers or names, e.g. 0,3 or paper,td3")
     p.add_argument("--part", type=int, default=None, metavar="K",
                    help="train only part K of each of --points (points with 'parts:' in the sweep file); once "
@@ -332,10 +336,14 @@ def _sweep_summary(out: str, rows: list, notes: list) -> None:
 
 
 # ---------------------------------------------------------------------------- render, export, config
+def _run_dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (with actors.npz or checkpoints)")
+
+
 def _pick(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir")
-    p.add_argument("--agent", help="agent name in the run (default: the last one, e.g. apf_ddpg)")
-    p.add_argument("--seed", type=int, default=None,
+    _run_dir(p)
+    p.add_argument("--agent", metavar="NAME", help="agent name in the run (default: the last one, e.g. apf_ddpg)")
+    p.add_argument("--seed", type=int, default=None, metavar="ID",
                    help="seed id: train.seed onwards, as metrics.csv and the report name seeds (default: the run's "
                         "first)")
     _checkpoint_flag(p)
@@ -350,6 +358,18 @@ def _check_writable_file(path: str) -> None:
     if os.path.isdir(path):
         raise UserError(f"--out {path}: a directory; {allowed}")
     rundir.check_creatable(path, allowed, folder=os.path.dirname(os.path.abspath(path)))
+
+
+def _check_new_clip(path: str, force: bool) -> None:
+    """Refuse, before any work, a clip that would replace an existing file (unless
+    ``force``): the file asked for, or the GIF written in its place without a video
+    encoder."""
+    from apfjax.policies.clip_files import clip_path
+
+    target = clip_path(path)
+    if os.path.exists(target) and not force:
+        what = path if target == path else f"{path}: {target} (without a video encoder the clip is a GIF)"
+        raise UserError(f"--out {what} already exists; allowed: another file, or --force to overwrite it")
 
 
 def _checkpoint_flag(p: argparse.ArgumentParser) -> None:
@@ -368,8 +388,9 @@ def _loader(args):
 
 def _render_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
-    p.add_argument("--episodes", type=int, default=1, help="greedy episodes to show (default 1)")
-    p.add_argument("--out", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedID.mp4)")
+    p.add_argument("--episodes", type=int, default=1, metavar="N", help="greedy episodes to show (default 1)")
+    p.add_argument("--out", metavar="FILE", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedID.mp4)")
+    p.add_argument("--force", action="store_true", help="overwrite the file --out names if it exists")
 
 
 @command("render", "a video of one run's final greedy policy", _render_arguments)
@@ -380,6 +401,7 @@ def cmd_render(args, argv) -> int:
         raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
     if args.out:
         _check_writable_file(args.out)
+        _check_new_clip(args.out, args.force)
     from apfjax.policies import render  # first: it picks the OpenGL backend before mujoco loads
     from apfjax.policies.actors import PolicyFileError
 
@@ -401,7 +423,7 @@ def cmd_render(args, argv) -> int:
 
 def _export_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--force", action="store_true", help="overwrite the export files that --out already holds")
 
 
@@ -426,9 +448,10 @@ def cmd_export(args, argv) -> int:
 
 
 def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir")
-    p.add_argument("--agent", help="only this agent (default: every agent of the run)")
-    p.add_argument("--seed", type=int, default=None, help="only this seed id (train.seed onwards; default: every seed)")
+    _run_dir(p)
+    p.add_argument("--agent", metavar="NAME", help="only this agent (default: every agent of the run)")
+    p.add_argument("--seed", type=int, default=None, metavar="ID",
+                   help="only this seed id (train.seed onwards; default: every seed)")
     p.add_argument("--episodes", type=int, default=None, metavar="N",
                    help="greedy episodes per run (default: 1 towards a fixed goal, 100 for box goals)")
     p.add_argument("--goals", choices=("box", "fixed"), default=None,
@@ -452,15 +475,15 @@ def cmd_evaluate(args, argv) -> int:
 
 
 def _config_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--list", action="store_true", help="every field: type, default, allowed values, meaning")
+    p.add_argument("--list", action="store_true",
+                   help="every field: type, default, allowed values, meaning (what config alone prints too)")
 
 
-@command("config", "the config reference", _config_arguments)
+@command("config", "the config reference: every field, its type, default, allowed values and meaning",
+         _config_arguments)
 def cmd_config(args, argv) -> int:
     from apfjax.config.reference import as_text
 
-    if not args.list:
-        raise UserError("config: pass --list (the only action); allowed: apfjax config --list")
     print(as_text(), end="")
     return 0
 
@@ -488,11 +511,30 @@ def _clips(run_dir: str) -> None:
 
 
 # ---------------------------------------------------------------------------- main
+class _Version(argparse.Action):
+    """--version: the package version and the digest of the code that runs
+    (``apfjax.source.source_digest``, as command.txt records it), then exit 0."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=argparse.SUPPRESS, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from apfjax import __version__
+        from apfjax.source import source_digest
+
+        print(f"apfjax {__version__} (source digest {source_digest()})")
+        parser.exit(0)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="apfjax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    p.add_argument("--version", action=_Version, help="print the package version and the source digest, and exit")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND",
+                           title="commands (without one: train)")
     for name, cmd in COMMANDS.items():
-        cmd.add_arguments(sub.add_parser(name, help=cmd.help))
+        cmd.add_arguments(sub.add_parser(name, help=cmd.help, description=cmd.help))
+    # the default command's flags, in the top-level help too
+    p.epilog = "the default command, train:\n" + sub.choices["train"].format_help()
     return p
 
 
@@ -507,7 +549,7 @@ def main(argv=None) -> int:
         print(f"error: {given[0]!r} is not a command; allowed: {', '.join(COMMANDS)} "
               "(without one, train: python run.py --help)", file=sys.stderr)
         return 2
-    if not given or given[0] not in (*COMMANDS, "-h", "--help"):
+    if not given or given[0] not in (*COMMANDS, "-h", "--help", "--version"):
         args_list = ["train", *given]
     args = _parser().parse_args(args_list)
     from apfjax.host import provenance

@@ -476,6 +476,34 @@ def test_export_onto_an_export_is_refused_unless_forced(run_dir, exported, tmp_p
     assert {n: (out / n).read_bytes() for n in export.FILES} == before  # the same export again
 
 
+def test_render_onto_an_existing_file_is_refused_unless_forced(run_dir, tmp_path, capsys, monkeypatch):
+    """As export --out: an existing clip file is refused in one line before any work
+    (nothing rendered, the file unchanged); without a video encoder the file checked
+    is the GIF written in place of the .mp4 asked for."""
+    from apfjax.cli import main
+    from apfjax.policies import clip_files
+
+    clip, mp4 = tmp_path / "clip.gif", tmp_path / "clip.mp4"
+    clip.write_bytes(b"older")
+    assert main(["render", run_dir, "--out", str(clip)]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: --out {clip} already exists; allowed: another file, or --force to overwrite it"]
+    monkeypatch.setattr(clip_files, "video_encoder_available", lambda: False)
+    assert main(["render", run_dir, "--out", str(mp4)]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: --out {mp4}: {clip} (without a video encoder the clip is a GIF) already exists; allowed: another "
+        "file, or --force to overwrite it"]
+    assert clip.read_bytes() == b"older" and not mp4.exists()
+    monkeypatch.undo()
+    if clip_files.video_encoder_available():  # with an encoder the .mp4 itself is written, so no refusal
+        assert clip_files.clip_path(str(mp4)) == str(mp4)
+    why = _gl_available()
+    if why:
+        pytest.skip(f"--force renders, which needs an OpenGL backend for mujoco.Renderer: {why}")
+    assert main(["render", run_dir, "--out", str(clip), "--force", "--seed", "4"]) == 0
+    assert clip.read_bytes()[:6] == b"GIF89a"
+
+
 def test_an_unknown_command_lists_the_commands(capsys):
     from apfjax.cli import COMMANDS, main
 

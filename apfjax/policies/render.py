@@ -20,6 +20,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from apfjax.policies.clip_files import clip_path, video_encoder_available  # noqa: E402,F401 (part of this API)
+
 WIDTH, HEIGHT = 640, 480  # the MJCF's offscreen buffer (visual/global offwidth, offheight)
 FPS = 10
 _NO_PREEXEC = "IMAGEIO_FFMPEG_NO_PREVENT_SIGINT"  # imageio-ffmpeg's switch (see write_clip)
@@ -36,17 +38,6 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
         raise RenderUnavailable(
             f"no OpenGL renderer (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): {str(err).splitlines()[0]}"
         ) from None
-
-
-def video_encoder_available() -> bool:
-    try:
-        import imageio_ffmpeg
-
-        imageio_ffmpeg.get_ffmpeg_exe()
-        import imageio.v2  # noqa: F401
-    except Exception:
-        return False
-    return True
 
 
 def camera_for(model: mujoco.MjModel, data: mujoco.MjData, goal_world: np.ndarray) -> mujoco.MjvCamera:
@@ -133,10 +124,10 @@ def frames(cfg, episodes: dict, width: int = WIDTH, height: int = HEIGHT, max_fr
 
 def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
     """Write MP4 if ``path`` ends in .mp4 and an encoder is present, else a GIF next
-    to it (same name, .gif). Returns the path written."""
-    root, ext = os.path.splitext(path)
+    to it (same name, .gif): the file ``clip_path(path)`` names. Returns its path."""
+    target = clip_path(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    if ext.lower() == ".mp4" and video_encoder_available():
+    if os.path.splitext(target)[1].lower() == ".mp4":
         import imageio.v2 as imageio
 
         # imageio-ffmpeg starts ffmpeg in its own process group through a Python
@@ -157,10 +148,9 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
         return path
     from PIL import Image
 
-    gif = root + ".gif"
     images = [Image.fromarray(f) for f in frames_]
-    images[0].save(gif, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    return gif
+    images[0].save(target, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    return target
 
 
 def default_path(run_dir: str, agent: str, seed_id: int, tag: str = "") -> str:
