@@ -318,8 +318,10 @@ def test_tensorboard_scalars_are_the_metrics_of_every_episode(base, root):
     m = metrics(out)
     for a, agent in enumerate(m["agents"]):
         got = tfevents.scalars(root / "tb_base" / agent / "seed_0")
-        assert sorted(got) == sorted((*KEYS, "critic_loss", "apf_loss"))
-        for k in KEYS:
+        shown = [*KEYS, "critic_loss", "apf_loss"] if agent.startswith("apf_") else \
+            [*(k for k in KEYS if k != "apf_updates"), "critic_loss"]
+        assert sorted(got) == sorted(shown), agent
+        for k in (k for k in KEYS if k in shown):
             assert got[k] == {e: float(np.float32(m[k][a, 0, e])) for e in range(6)}, k
 
 

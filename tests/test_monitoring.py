@@ -116,25 +116,32 @@ def test_keep_checkpoints_keeps_that_many_and_may_change_on_resume(run):
 
 
 def test_tensorboard_holds_each_seed_and_the_mean_over_seeds_of_every_episode(run):
+    """Every metric of every episode, per seed and as the mean over seeds; the agent
+    without APF (ddpg) has no apf_loss and apf_updates series (they would be all 0)."""
     out, tb, _ = run
     m = io_utils.load_metrics(str(out))
     losses = _raw_checkpoint(out, 6, "episode_metrics")  # (runs, episodes), runs agent-major
     for a, agent in enumerate(m["agents"]):
+        apf = agent.startswith("apf_")
+        metric_names = [k for k in io_utils.METRIC_NAMES if apf or k != "apf_updates"]
+        loss_names = ["critic_loss", "apf_loss"] if apf else ["critic_loss"]
         seeds = [tfevents.scalars(tb / agent / f"seed_{s}") for s in range(2)]
         for s, got in enumerate(seeds):
-            for k in io_utils.METRIC_NAMES:
+            for k in metric_names:
                 assert got[k] == {e: float(np.float32(m[k][a, s, e])) for e in range(6)}, (agent, s, k)
-            for k in ("critic_loss", "apf_loss"):
+            for k in loss_names:
                 assert got[k] == {e: float(np.float32(losses[k][a * 2 + s, e])) for e in range(6)}, (agent, s, k)
+            assert ("apf_loss" in got, "apf_updates" in got) == (apf, apf), (agent, sorted(got))
         mean = tfevents.scalars(tb / agent / "mean")
         assert sorted(mean) == sorted(seeds[0])
-        assert {"success", "shaped_return", "apf_updates", "critic_loss", "apf_loss"} <= set(mean)
-        for k in io_utils.METRIC_NAMES:
+        assert {"success", "shaped_return", "critic_loss"} <= set(mean)
+        for k in metric_names:
             want = m[k][a].astype(np.float64).mean(axis=0)
             assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
-        for k in ("critic_loss", "apf_loss"):
+        for k in loss_names:
             want = np.asarray(losses[k][a * 2:a * 2 + 2], np.float64).mean(axis=0)
             assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
+    assert list(m["agents"]) == ["ddpg", "apf_ddpg"]  # one agent of each kind was checked
 
 
 

@@ -16,6 +16,8 @@ from apfjax.config import Config
 
 # EpisodeMetrics fields that TensorBoard shows; ``finite`` is true in every saved episode.
 NOT_SHOWN = ("finite",)
+# Fields of the potential alone: an agent without APF has none (they would be all 0).
+APF_ONLY = ("apf_loss", "apf_updates")
 
 
 class ChunkLog:
@@ -39,7 +41,8 @@ class ChunkLog:
             from apfjax.host.tensorboard import RunWriter
 
             labels = seeds.of_config(self.cfg)  # the seed ids
-            names = [k for k in metrics if k not in NOT_SHOWN]
+            shown = [k for k in metrics if k not in NOT_SHOWN]
+            names = [[k for k in shown if apf or k not in APF_ONLY] for apf in self.cfg.train.apf]
             self.writer = RunWriter(self.tensorboard, self.cfg.agents, labels, names, first_episode=start)
         self.writer.write(metrics, start, stop)
 

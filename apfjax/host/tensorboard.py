@@ -7,10 +7,10 @@ Layout under the ``--tensorboard`` directory (one TensorBoard "run" per folder):
   <agent>/mean/        each metric's mean over the agent's seeds, per episode
   <agent>/seed_<s>/    each metric of seed s, per episode
 
-Every folder holds the same tags (the metric names, e.g. ``env_return``), so one chart
-per metric overlays agents and seeds; TensorBoard's run filter (e.g. ``mean``) picks
-the curves to show. The step of a scalar is its episode index (0-based, as in
-metrics.csv). Events are written from the host between chunks of training, never
+Every folder holds the metric names as tags (e.g. ``env_return``), so one chart per
+metric overlays agents and seeds; an agent without APF has no ``apf_loss`` and
+``apf_updates``. TensorBoard's run filter (e.g. ``mean``) picks the curves to show.
+The step of a scalar is its episode index (0-based, as in metrics.csv). Events are written from the host between chunks of training, never
 from jitted code. A resumed run starts new event files whose first event tells
 TensorBoard to drop the older files' events from its first episode on, so episodes
 trained again after a fall-back to an older checkpoint are shown once.
@@ -52,14 +52,14 @@ class RunWriter:
     """Event files of one run directory's agents × seeds under ``directory``.
 
     ``agents``: the run's agent names; ``seed_labels``: the seeds as shown; ``names``:
-    the metrics to write; ``first_episode``: the first episode this writer will get
+    per agent, the metrics to write; ``first_episode``: the first episode this writer will get
     (> 0 for a resumed run: older events from it on are purged)."""
 
     def __init__(self, directory: str, agents, seed_labels, names, first_episode: int = 0):
         from tensorboardX import FileWriter
         from tensorboardX.proto.event_pb2 import Event, SessionLog
 
-        self.names, self.n_seeds = tuple(names), len(seed_labels)
+        self.names, self.n_seeds = [tuple(n) for n in names], len(seed_labels)
         folders = [[os.path.join(directory, a, "mean")] + [os.path.join(directory, a, f"seed_{s}")
                                                              for s in seed_labels] for a in agents]
         # one queue entry per episode and folder, flushed after every chunk; the suffix
@@ -80,14 +80,15 @@ class RunWriter:
         from tensorboardX.proto.summary_pb2 import Summary
 
         wall = time.time()
-        arrays = {k: np.asarray(metrics[k][..., start:stop], np.float64) for k in self.names}
+        every = sorted({k for names in self.names for k in names})
+        arrays = {k: np.asarray(metrics[k][..., start:stop], np.float64) for k in every}
         means = {k: v.mean(axis=1) for k, v in arrays.items()}
-        for a, row in enumerate(self.writers):
+        for a, (row, names) in enumerate(zip(self.writers, self.names)):
             for e in range(stop - start):
                 values = [(row[0], means, (a, e))] + [(row[1 + s], arrays, (a, s, e)) for s in range(self.n_seeds)]
                 for writer, source, index in values:
                     summary = Summary(value=[Summary.Value(tag=k, simple_value=float(source[k][index]))
-                                             for k in self.names])
+                                             for k in names])
                     writer.add_summary(summary, global_step=start + e, walltime=wall)
         for w in self._all():
             w.flush()
