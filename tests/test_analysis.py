@@ -277,6 +277,42 @@ def test_report_smoothed_clipped_and_single_agent(tmp_path, capsys):
     assert (one / "fig_returns.png").stat().st_size > 0
 
 
+def test_figures_tick_whole_episodes_and_name_the_window_they_use(tmp_path, monkeypatch):
+    """The smoke run's shape, 20 episodes and a last window of 5: every figure over
+    episodes has integer ticks only; fig_last100's title names the window used out of
+    the run's episodes: report.last_window, or all the episodes when the run is shorter
+    (the paper's 100)."""
+    figures = {}
+    save = plots._save
+
+    def keep(fig, out_dir, stem):
+        figures[stem] = fig
+        return save(fig, out_dir, stem)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    _synthetic_run(tmp_path)
+    n = 20
+    with np.load(tmp_path / "metrics.npz") as npz:
+        short = {k: (npz[k] if k == "agents" else npz[k][..., :n]) for k in npz.files}
+    np.savez(tmp_path / "metrics.npz", **short)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["train"]["episodes"], cfg["report"]["last_window"] = n, 5
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    write_report(tmp_path)
+    assert set(figures) == {"fig_returns", "fig_last100", "fig_success", "fig_length", "fig_time_to_success"}
+    for stem, fig in figures.items():
+        ax = fig.axes[0]
+        low, high = ax.get_xlim()
+        ticks = [t for t in ax.get_xticks() if low <= t <= high]
+        assert len(ticks) >= 2 and all(float(t).is_integer() for t in ticks), (stem, ticks)
+    title = figures["fig_last100"].axes[0].get_title()
+    assert title == "Final performance per seed: mean return over the last 5 of 20 episodes", title
+    cfg["report"]["last_window"] = 100
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    write_report(tmp_path)
+    assert figures["fig_last100"].axes[0].get_title().endswith("the last 20 of 20 episodes")
+
+
 # ------------------------------------------------------------------ Fisher
 
 def _hand_fisher_p(table):

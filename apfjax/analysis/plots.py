@@ -11,6 +11,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from apfjax.io_utils import atomic_path
 
@@ -88,6 +89,7 @@ def _band_figure(x, agents, window, out_dir, stem, ylabel, title, ylim=None):
         ax.plot(episodes, mean, color=color, lw=1.5, label=label)
         ax.fill_between(episodes, mean - std, mean + std, color=color, alpha=0.25, lw=0)
     ax.set_xlabel("Episode")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # episodes are whole numbers
     ax.set_ylabel(ylabel)
     ax.set_title(f"{title} ({w}-episode moving average, mean ± std over seeds)")
     if ylim is not None:
@@ -124,11 +126,13 @@ def fig_last100(env_return, agents: Sequence[str], window: int, threshold: float
     """Paper Fig. 4: each seed's mean return over its last `window` episodes, sorted.
 
     env_return: (agents, seeds, episodes). x = rank of the seed (1 = worst),
-    y = last-window mean return; the failure threshold is a dashed line.
+    y = last-window mean return; the failure threshold is a dashed line. The title
+    names the window used (at most the run's episodes) out of the run's episodes.
     Writes fig_last100.png / .pdf into out_dir and returns their paths.
     """
     x = _as_runs("env_return", env_return, agents)
-    w = min(int(window), x.shape[-1])
+    n = x.shape[-1]
+    w = min(int(window), n)
     fig = Figure(figsize=(7.0, 4.2))
     ax = fig.subplots()
     for runs, name, color in zip(x, agents, agent_colors(agents)):
@@ -138,8 +142,8 @@ def fig_last100(env_return, agents: Sequence[str], window: int, threshold: float
     ax.axhline(threshold, color="k", ls="--", lw=1, label=f"failure threshold ({threshold:g})")
     ax.set_xlabel("Seed rank (sorted ascending)")
     ax.set_ylabel(f"Mean return over last {w} episodes")
-    ax.set_title(f"Final performance per seed (last {w} episodes)")
-    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_title(f"Final performance per seed: mean return over the last {w} of {n} episodes")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     return _save(fig, out_dir, "fig_last100")
@@ -166,6 +170,7 @@ def fig_time_to_success(time_to_success: Mapping, agents: Sequence[str], out_dir
         ax.step(x, y, where="post", color=color, lw=1.5,
                 label=f"{agent_label(name)} ({entry['events']}/{len(entry['reached'])} seeds)")
     ax.set_xlabel("Episode")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("Fraction of seeds that reached it")
     ax.set_title(f"Time to a {tts['threshold']:.0%} success rate over {tts['window']} episodes "
                  "(Kaplan–Meier)")
