@@ -37,8 +37,10 @@ apf:
   hidden: [512, 256]          # paper's text
   lr: 0.02                    # paper's text
   gamma_f: 1.0                # paper's text: F = Φ(Z(s')) − Φ(Z(s))
-  warmup_updates: 0           # paper's text: no warm-up
-  warmup_rule: at_least       # our choice; with 0 warm-up updates shaping starts with the first APF update
+  warmup_updates: 1           # our choice (the paper is silent on when shaping starts; it names no warm-up):
+                              # shaping starts once Φ has had one update, never from the untrained Φ
+  warmup_rule: at_least       # our choice: shaping once APF updates >= warmup_updates, i.e. from the episode
+                              # after the first APF update
   queue_capacity: 2000        # paper's text
   good_fraction: 0.5          # paper's text
   good_batch: 32              # paper's text: half of the batch of 64

@@ -224,6 +224,36 @@ def test_warmup_boundary_at_100_and_101_updates(rule, on_at_100, on_at_101):
     np.testing.assert_array_equal(got, ref)
 
 
+def test_the_paper_preset_shapes_only_after_the_first_apf_update():
+    """Every stored transition of an APF run before its first Φ update carries exactly
+    its environment reward; after it, shaping changes some of them. The replay buffer
+    holds every step of the run (transition i is step i), and episode e's steps are
+    shaped by the Φ of the updates that ended episodes 0 .. e-1."""
+    from apfjax.training import train
+
+    cfg = config.load(os.path.join(ROOT, "configs", "paper.yaml"), {
+        "env.max_steps": 10, "agent.actor_hidden": [8], "agent.critic_hidden": [8], "agent.batch_size": 4,
+        "agent.buffer_size": 200, "apf.hidden": [8], "apf.queue_capacity": 4, "apf.good_batch": 1,
+        "apf.bad_batch": 1, "apf.min_trajectories": 3, "train.seeds": 1, "train.episodes": 12,
+        "train.chunk_episodes": 12,
+    })
+    assert (cfg.apf.warmup_updates, cfg.apf.warmup_rule) == (1, "at_least")
+    runs, m = jax.jit(train.train, static_argnums=0)(cfg, jax.random.PRNGKey(0))
+    run = list(cfg.agents).index("apf_ddpg")  # one seed: the run index is the agent's
+    updates, lengths = np.asarray(m.apf_updates)[:, run], np.asarray(m.length)[:, run]
+    first = int(np.argmax(updates >= 1))  # the episode whose end brought the first update
+    assert updates[first] == 1 and 0 < first < cfg.train.episodes - 2, updates
+    steps, before = int(lengths.sum()), int(lengths[: first + 1].sum())
+    assert int(runs.replay.size[run]) == steps <= cfg.agent.buffer_size
+    stored = replay.unpack(runs.replay.rows[run], train.make_env(cfg).observation_size)
+    env_r, shaped = np.asarray(stored.env_reward)[:steps], np.asarray(stored.reward)[:steps]
+    np.testing.assert_array_equal(shaped[:before], env_r[:before])
+    assert (shaped[before:] != env_r[before:]).any()
+    ret, shaped_ret = np.asarray(m.env_return)[:, run], np.asarray(m.shaped_return)[:, run]
+    np.testing.assert_array_equal(shaped_ret[: first + 1], ret[: first + 1])
+    assert (shaped_ret[first + 1:] != ret[first + 1:]).any()
+
+
 # ----------------------------------------------------------------------------- Adam
 
 

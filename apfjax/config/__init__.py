@@ -107,7 +107,9 @@ class APFConfig:
     hidden: tuple = setting((512, 256))
     lr: float = setting(0.02, vmap=True, low=0.0, low_open=True)
     gamma_f: float = setting(1.0, vmap=True, low=0.0, high=1.0)
-    warmup_updates: int = setting(0, vmap=True, low=0, doc="APF updates before shaping starts")
+    warmup_updates: int = setting(1, vmap=True, low=0,
+                             doc="APF updates before shaping starts (with at_least, 1 = once Φ has had one update; "
+                                 "0 shapes with the untrained Φ from the first episode)")
     warmup_rule: str = setting("at_least", choices=("at_least", "more_than"),
                           doc="shaping is on once APF updates >= warmup_updates (at_least) or "
                               "> warmup_updates (more_than, the authors' code)")
