@@ -68,6 +68,8 @@ report:
   failure_threshold: -20.0    # our choice: optimum is about -3; a stuck or colliding run is below -50
   primary_endpoint: failure_success   # our choice, fixed before the study: failures by last-100 success rate
   success_threshold: 0.5      # our choice: a seed that succeeds in under half its last 100 episodes fails
+  primary_test: mcnemar       # our choice, fixed before the study: exact McNemar on the seed pairs (both agents
+                              # of a seed share its key); Fisher's and Boschloo's tests beside it
   ttest_on: raw               # our choice
   bootstrap_samples: 2000     # our choice
   ci: 0.95                    # our choice

@@ -221,9 +221,11 @@ def test_write_report_end_to_end(synthetic_report):
     assert on_disk["ttest"]["t"] < 0
 
     last = env_return[..., -LAST:].mean(axis=-1)
-    ref_w = sps.ttest_ind(last[0], last[1], equal_var=False)
-    assert on_disk["welch"]["t"] == pytest.approx(ref_w.statistic, rel=1e-9)
-    assert on_disk["welch"]["on"] == "last_window_mean"
+    d = last[1] - last[0]  # paired by seed: the one-sample t of the differences, by hand
+    t_hand = d.mean() / (d.std(ddof=1) / np.sqrt(S))
+    assert on_disk["paired_t"]["t"] == pytest.approx(t_hand, rel=1e-9)
+    assert on_disk["paired_t"]["p"] == pytest.approx(2 * sps.t.sf(abs(t_hand), S - 1), rel=1e-9)
+    assert on_disk["paired_t"]["on"] == "last_window_mean" and "welch" not in on_disk
 
     fa = on_disk["failures"]
     assert fa["ddpg"] == 2 and fa["apf_ddpg"] == 0
@@ -245,7 +247,7 @@ def test_write_report_end_to_end(synthetic_report):
     md = (tmp_path / "report.md").read_text()
     assert "2/3" in md and "0/3" in md and "-19.1" in md and "6/20" in md
     assert fa["criterion"] in md
-    assert "Welch's test takes the seeds as the samples" in md
+    assert "The paired t-test takes the seeds as the samples" in md and "Welch" not in md
     for k in ("returns", "last100", "success", "length"):
         assert f"(fig_{k}.png)" in md
 
@@ -268,7 +270,7 @@ def test_report_smoothed_clipped_and_single_agent(tmp_path, capsys):
     np.savez(one / "metrics.npz", agents=np.array(["ddpg"]),
              env_return=env_return[:1, :1], success=np.zeros((1, 1, E), bool))
     st1 = write_report(one)
-    assert st1["ttest"]["t"] is None and st1["welch"]["p"] is None
+    assert st1["ttest"]["t"] is None and st1["paired_t"]["p"] is None
     text = (one / "stats.json").read_text()
     assert "NaN" not in text
     md = (one / "report.md").read_text()
@@ -501,7 +503,7 @@ def test_report_pair_statistics_end_to_end(synthetic_report):
     tmp_path, env_return, _, st = synthetic_report
     assert st["pairs"] == [["ddpg", "apf_ddpg"]]
     comp = st["comparisons"][0]
-    assert comp["ttest"] == st["ttest"] and comp["welch"] == st["welch"]
+    assert comp["ttest"] == st["ttest"] and comp["paired_t"] == st["paired_t"]
 
     ref = sps.fisher_exact([[2, 1], [0, 3]])
     assert comp["fisher"]["p"] == pytest.approx(ref.pvalue)
@@ -522,6 +524,14 @@ def test_report_pair_statistics_end_to_end(synthetic_report):
     curves = env_return.mean(axis=1)
     assert comp["ttest"]["n_eff_a"] == pytest.approx(stats.effective_sample_size(curves[0]))
     assert comp["ttest"]["n_eff_b"] == pytest.approx(stats.effective_sample_size(curves[1]))
+    # the curves share their seeds' keys: a paired t of the episodes, counted as the
+    # difference curve's effective sample size
+    diff_curve = curves[0] - curves[1]
+    n_eff = stats.effective_sample_size(diff_curve)
+    t_hand = diff_curve.mean() / (diff_curve.std(ddof=1) / np.sqrt(n_eff))
+    assert comp["ttest"]["n_eff_difference"] == pytest.approx(n_eff)
+    assert comp["ttest"]["t_n_eff"] == pytest.approx(t_hand)
+    assert comp["ttest"]["p_n_eff"] == pytest.approx(2 * sps.t.sf(abs(t_hand), n_eff - 1))
 
     p = comp["power"]
     assert p["failures"]["seeds_per_agent"] == stats.seeds_for_power_proportions(2 / 3, 0.0)
@@ -597,6 +607,11 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
     assert test == st["comparisons"][0]["primary"]
     assert test["fisher"]["p"] == pytest.approx(sps.fisher_exact(table).pvalue)
     assert test["boschloo"]["p"] == pytest.approx(sps.boschloo_exact(table.T).pvalue)
+    # paired by seed: DDPG alone fails seeds 0 and 2, neither agent fails seed 1
+    assert pr["decided_by"] == test["decided_by"] == "mcnemar"
+    mc = test["mcnemar"]
+    assert (mc["a_only"], mc["b_only"], mc["both"], mc["neither"]) == (2, 0, 0, 1)
+    assert mc["p"] == pytest.approx(sps.binomtest(2, 2, 0.5).pvalue)
     assert st["boschloo"] == st["comparisons"][0]["boschloo"] == test["boschloo"]
     d, lo, hi = stats.rate_difference_ci(2, S, 0, S, 0.9)
     assert test["rate_difference"]["difference"] == pytest.approx(-2 / 3)
@@ -628,10 +643,12 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
     assert nf["apf_ddpg"]["mean"] == pytest.approx(last[1].mean())
     assert nf["apf_ddpg"]["ci_low"] <= nf["apf_ddpg"]["mean"] <= nf["apf_ddpg"]["ci_high"]
 
-    # Welch's test on the per-seed AUC over all episodes
+    # the paired t-test on the per-seed AUC over all episodes; no Welch test of paired arms
     auc = env_return.mean(axis=-1)
-    welch = st["comparisons"][0]["auc"]["all"]["welch"]
-    assert welch["p"] == pytest.approx(sps.ttest_ind(auc[0], auc[1], equal_var=False).pvalue)
+    paired = st["comparisons"][0]["auc"]["all"]["paired_t"]
+    ref_paired = sps.ttest_rel(auc[1], auc[0])
+    assert paired["t"] == pytest.approx(ref_paired.statistic) and paired["p"] == pytest.approx(ref_paired.pvalue)
+    assert paired["df"] == S - 1 and "welch" not in st["comparisons"][0]["auc"]["all"]
 
     power = st["power"]
     assert power == st["comparisons"][0]["power"]
@@ -640,6 +657,9 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
     assert power["prespecified"]["power_at_run_seeds"] == \
         pytest.approx(stats.fisher_exact_power(0.3, 0.1, S))
     assert power["post_hoc_primary"]["seeds_per_agent"] == stats.seeds_for_power_fisher(2 / 3, 0.0)
+    mc_power = power["prespecified"]["mcnemar"]
+    assert mc_power["seeds_per_agent"] == 71 and mc_power["test"] == "mcnemar_exact_two_sided"
+    assert mc_power["power_at_run_seeds"] == pytest.approx(stats.mcnemar_exact_power(0.3, 0.1, S))
     assert "post hoc" in power["failures"]["label"] and "post hoc" in power["auc_all"]["label"]
 
     md = (tmp_path / "report.md").read_text()
@@ -647,7 +667,8 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
                                    "## Comparison with the paper", "## Area under",
                                    "## The paper's t-test", "## Seeds per agent")]
     assert order == sorted(order)
-    for needle in ("Boschloo", "Newcombe", "never learned", "collapsed", "log-rank",
+    for needle in ("Boschloo", "Newcombe", "never learned", "collapsed", "log-rank", "McNemar's exact test decides",
+                   "| 2 / 0 / 0 / 1 |", "**71 seed pairs**",
                    "Kaplan–Meier", "**69 seeds per agent**", "Post hoc", "Pre-specified",
                    "(fig_time_to_success.png)", "no full window, do not count"):
         assert needle in md, needle
@@ -655,7 +676,8 @@ def test_report_primary_and_secondary_endpoints(synthetic_report):
 
     lines = summary_lines(st)
     assert lines[0] == ("primary (success < 50% over the last 10): ddpg 2/3 failed, apf_ddpg 0/3; "
-                        f"Fisher p = {test['fisher']['p']:.2g}, Boschloo p = {test['boschloo']['p']:.2g}")
+                        f"McNemar p = 0.5, Fisher p = {test['fisher']['p']:.2g}, "
+                        f"Boschloo p = {test['boschloo']['p']:.2g} (McNemar's exact test decides)")
     assert lines[1].startswith("the paper's t-test (raw, per-episode): t = ")
 
 
@@ -758,3 +780,63 @@ def test_per_run_episodes_work_against_a_step_by_step_model():
                         if left[r] == 0 and todo[r]:
                             left[r] = todo[r].pop(0)
         assert work.per_run_episodes_work(lengths, chunk) == pytest.approx(loop_steps / lengths.max(axis=0).sum())
+
+
+# ------------------------------------------------------------------ pairing by seed id, pooled parts
+
+# the seed ids each agent fails (success 0 over the last window), the others succeed every episode
+FAILS_BY_ID = {"ddpg": {0, 3, 4}, "apf_ddpg": {3, 5}}
+
+
+def _part(path, first: int, seeds: int) -> None:
+    """A finished 6-episode run of seed ids first .. first + seeds - 1, failing as FAILS_BY_ID."""
+    import os
+
+    cfg = config_lib.load(os.path.join(os.path.dirname(__file__), "..", "configs", "smoke.yaml"),
+                          {"train.seed": first, "train.seeds": seeds, "train.episodes": 6,
+                           "train.chunk_episodes": 6, "report.last_window": 3, "report.smooth_window": 3,
+                           "report.bootstrap_samples": 50})
+    shape = (2, seeds, 6)
+    ids = list(range(first, first + seeds))
+    success = np.array([[[i not in FAILS_BY_ID[a]] * 6 for i in ids] for a in cfg.agents])
+    arrays = {k: np.zeros(shape) for k in metric_names.NAMES}
+    arrays.update(success=success, env_return=np.where(success, -3.0, -50.0), length=np.full(shape, 5))
+    path.mkdir()
+    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 6, csv_too=False, seed_ids=ids)
+    (path / "config.yaml").write_text(config_lib.dump(cfg))
+
+
+def test_pooled_parts_pair_their_seeds_by_id(tmp_path):
+    """Parts pooled in reverse order (seed ids 3, 4, 5, 0, 1, 2 on the pooled axis) give the
+    paired table of the seed ids: DDPG alone fails 0 and 4, APF-DDPG alone 5, both 3,
+    neither 1 and 2; the unsplit run of the same seeds gives the same McNemar test."""
+    from apfjax.host import pooling
+
+    _part(tmp_path / "first", 0, 3)
+    _part(tmp_path / "second", 3, 3)
+    _part(tmp_path / "whole", 0, 6)
+    st = pooling.pool([str(tmp_path / "second"), str(tmp_path / "first")], str(tmp_path / "pooled"),
+                      ["test"], csv=False)
+    assert st["seed_ids"] == [3, 4, 5, 0, 1, 2]
+    assert st["primary"]["seeds"] == {a: sorted(f, key=st["seed_ids"].index) for a, f in FAILS_BY_ID.items()}
+    mc = st["primary"]["pairs"][0]["mcnemar"]
+    assert (mc["a_only"], mc["b_only"], mc["both"], mc["neither"]) == (2, 1, 1, 2)
+    assert mc["p"] == pytest.approx(sps.binomtest(2, 3, 0.5).pvalue) and mc["pairing"] == "seed_id"
+    assert st["primary"]["decided_by"] == "mcnemar"
+    whole = write_report(tmp_path / "whole")
+    assert whole["seed_ids"] == [0, 1, 2, 3, 4, 5]
+    assert whole["primary"]["pairs"][0]["mcnemar"] == mc
+
+
+def test_a_report_refuses_a_seed_axis_that_repeats_an_id(tmp_path, capsys):
+    """Pairing by seed id needs each id once: a metrics.npz that repeats one is refused in
+    one line, and nothing is written."""
+    _part(tmp_path / "run", 0, 3)
+    with np.load(tmp_path / "run" / "metrics.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays[metric_names.SEED_IDS] = np.array([0, 1, 1], np.int32)
+    np.savez(tmp_path / "run" / "metrics.npz", **arrays)
+    assert main([str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "seed id" in err and "allowed" in err, err
+    assert not (tmp_path / "run" / "stats.json").exists()

@@ -1,7 +1,8 @@
 """Tests for the report's endpoint statistics (apfjax.analysis.stats): Boschloo and
-Fisher against scipy and a grid computation, Newcombe's interval against the values
-published with it, the log-rank test against a hand-built table, exact Fisher power
-against Monte Carlo, and the failure anatomy on synthetic curves."""
+Fisher against scipy and a grid computation, McNemar against scipy's binomial test on
+the discordant pairs, Newcombe's interval against the values published with it, the
+log-rank test against a hand-built table, exact Fisher and McNemar power against Monte
+Carlo, Holm's step-down by hand, and the failure anatomy on synthetic curves."""
 import math
 
 import numpy as np
@@ -203,6 +204,134 @@ def test_seeds_for_power_fisher_for_the_papers_effect():
     assert stats.seeds_for_power_fisher(0.25, 0.35, n_max=50) is None
     # no effect: the power is the test's size, at most alpha
     assert stats.fisher_exact_power(0.3, 0.3, 40) <= 0.05
+
+
+# ------------------------------------------------------------------ McNemar, paired by seed id
+
+
+@pytest.mark.parametrize("a_only,b_only", [(0, 0), (0, 1), (2, 0), (3, 10), (7, 7), (12, 4), (0, 25), (31, 52)])
+def test_mcnemar_matches_scipys_binomial_test_on_the_discordant_pairs(a_only, b_only):
+    got = stats.mcnemar_exact(a_only, b_only, both=5, neither=40)
+    m = a_only + b_only
+    ref = 1.0 if m == 0 else sps.binomtest(a_only, m, 0.5, alternative="two-sided").pvalue
+    assert got["p"] == pytest.approx(ref, rel=1e-12)
+    assert (got["a_only"], got["b_only"], got["both"], got["neither"]) == (a_only, b_only, 5, 40)
+    assert stats.mcnemar_exact(b_only, a_only)["p"] == pytest.approx(got["p"], rel=1e-12)  # symmetric
+
+
+def test_mcnemar_refuses_bad_counts():
+    with pytest.raises(ValueError, match="a_only must be a count"):
+        stats.mcnemar_exact(-1, 2)
+    with pytest.raises(ValueError, match="neither must be a count"):
+        stats.mcnemar_exact(1, 2, 0, 1.5)
+
+
+def test_paired_outcomes_pair_by_seed_id_not_by_position():
+    """Arm b lists the same seeds in another order (as pooled parts may): seed 7 failed
+    in both, 3 in a only, 9 in b only, 5 in neither."""
+    cells = stats.paired_outcomes([3, 5, 7, 9], [3, 7], [9, 7, 5, 3], [9, 7])
+    assert cells == {"a_only": 1, "b_only": 1, "both": 1, "neither": 1}
+    # b fails 9 and 5, at its positions 0 and 2; by position they would be a's 3 and 7
+    cells = stats.paired_outcomes([3, 5, 7, 9], [3, 7], [9, 7, 5, 3], [9, 5])
+    assert cells == {"a_only": 2, "b_only": 2, "both": 0, "neither": 0}
+
+
+def test_paired_outcomes_refuse_arms_with_other_seed_ids():
+    for ids_b, match in (([0, 1, 2, 4], r"only in the first 3, only in the second 4"),
+                         ([0, 1, 2], r"only in the first 3, only in the second none"),
+                         ([0, 1, 1, 2, 3], "repeats a seed id")):
+        with pytest.raises(ValueError, match=match) as err:
+            stats.paired_outcomes([0, 1, 2, 3], [1], ids_b, [])
+        assert "\n" not in str(err.value) and "allowed: " in str(err.value)  # one line, what is allowed
+    with pytest.raises(ValueError, match=r"failed seed ids \[8\] are not among"):
+        stats.paired_outcomes([0, 1], [8], [0, 1], [])
+
+
+def test_mcnemar_power_the_plans_reference_values():
+    """30% vs 10% failures, the arms independent: within 0.01 of Fisher's power."""
+    for alpha, mcnemar, fisher in ((0.05, 0.929, 0.935), (0.025, 0.889, 0.891)):
+        assert stats.mcnemar_exact_power(0.3, 0.1, 100, alpha) == pytest.approx(mcnemar, abs=5e-4)
+        assert stats.fisher_exact_power(0.3, 0.1, 100, alpha) == pytest.approx(fisher, abs=5e-4)
+    assert stats.seeds_for_power_mcnemar(0.3, 0.1) == 71
+    assert all(stats.mcnemar_exact_power(0.3, 0.1, n) < 0.8 for n in range(2, 71))
+    assert stats.seeds_for_power_mcnemar(0.2, 0.2) is None
+    assert stats.mcnemar_exact_power(0.3, 0.3, 60) <= 0.05  # no effect: at most the test's size
+    assert stats.mcnemar_exact_power(0.0, 0.0, 10) == 0.0  # never a discordant pair
+
+
+@pytest.mark.parametrize("n,pa,pb,alpha", [(100, 0.3, 0.1, 0.025), (30, 0.5, 0.2, 0.05)])
+def test_mcnemar_power_against_monte_carlo(n, pa, pb, alpha):
+    """Independent arms simulated seed by seed; each simulated study tested with scipy's
+    binomtest on its discordant pairs."""
+    draws = 40000
+    rng = np.random.default_rng(4)
+    fa, fb = rng.random((draws, n)) < pa, rng.random((draws, n)) < pb
+    a_only, b_only = (fa & ~fb).sum(1), (~fa & fb).sum(1)
+    pvalue = {(k, m - k): (1.0 if m == 0 else sps.binomtest(k, m, 0.5).pvalue)
+              for k, m in set(zip(a_only.tolist(), (a_only + b_only).tolist()))}
+    mc = np.mean([pvalue[key] <= alpha for key in zip(a_only.tolist(), b_only.tolist())])
+    exact = stats.mcnemar_exact_power(pa, pb, n, alpha)
+    assert abs(mc - exact) < 4 * math.sqrt(exact * (1 - exact) / draws), (mc, exact)
+
+
+# ------------------------------------------------------------------ Holm
+
+
+@pytest.mark.parametrize("p,alpha,levels,adjusted,reject", [
+    ([0.01, 0.03], 0.05, [0.025, 0.05], [0.02, 0.03], [True, True]),    # both rejected
+    ([0.03, 0.01], 0.05, [0.05, 0.025], [0.03, 0.02], [True, True]),    # order given is kept
+    ([0.02, 0.06], 0.05, [0.025, 0.05], [0.04, 0.06], [True, False]),   # the second above 0.05
+    ([0.03, 0.04], 0.05, [0.025, 0.05], [0.06, 0.06], [False, False]),  # 0.03 > 0.025: stop
+    ([0.001, 0.2, 0.011], 0.05, [0.05 / 3, 0.05, 0.025], [0.003, 0.2, 0.022], [True, False, True]),
+])
+def test_holm_step_down_by_hand(p, alpha, levels, adjusted, reject):
+    got = stats.holm(p, alpha)
+    assert got["levels"] == pytest.approx(levels) and got["adjusted"] == pytest.approx(adjusted)
+    assert got["reject"] == reject
+    assert got["reject"] == [a <= alpha for a in got["adjusted"]]
+
+
+def test_holm_refuses_bad_input():
+    with pytest.raises(ValueError, match="must lie in"):
+        stats.holm([0.2, 1.5])
+    with pytest.raises(ValueError, match="alpha"):
+        stats.holm([0.2], 0.0)
+
+
+# ------------------------------------------------------------------ paired t-tests
+
+
+def test_paired_ttest_is_the_one_sample_t_of_the_differences():
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=12)
+    b = a + 0.4 + rng.normal(scale=0.3, size=12)
+    d = b - a
+    t = d.mean() / (d.std(ddof=1) / math.sqrt(12))
+    got = stats.paired_ttest(a, b)
+    assert got["t"] == pytest.approx(t) and got["df"] == 11
+    assert got["p"] == pytest.approx(2 * sps.t.sf(abs(t), 11))
+    same = np.arange(6.0)
+    assert math.isnan(stats.paired_ttest(same, same + 1.0)["t"])  # every difference the same
+    with pytest.raises(ValueError, match="equal sizes"):
+        stats.paired_ttest(a, b[:5])
+
+
+def test_ttest_effective_paired_is_the_paired_t_at_full_n_eff():
+    """A white-noise difference has n_eff near n, so the test is close to scipy's
+    ttest_rel; a trending difference counts as far fewer episodes."""
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=400)
+    b = a + 0.1 + rng.normal(size=400)
+    got = stats.ttest_effective_paired(a, b)
+    d = a - b
+    assert got["n_eff"] == pytest.approx(stats.effective_sample_size(d))
+    t = d.mean() / (d.std(ddof=1) / math.sqrt(got["n_eff"]))
+    assert got["t"] == pytest.approx(t) and got["df"] == pytest.approx(got["n_eff"] - 1)
+    assert got["p"] == pytest.approx(2 * sps.t.sf(abs(t), got["n_eff"] - 1))
+    ref = sps.ttest_rel(a, b)
+    assert got["t"] == pytest.approx(ref.statistic, rel=0.2) and got["t"] < 0
+    trend = stats.ttest_effective_paired(a, a + np.linspace(0, 1, 400))
+    assert trend["n_eff"] < 40
 
 
 # ------------------------------------------------------------------ bootstrap of the mean

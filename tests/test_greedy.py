@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import stats as sps
 
 from apfjax import agents, config, io_utils
 from apfjax.training import hparams
@@ -276,6 +277,36 @@ def test_statistics_take_the_seed_as_the_unit():
     assert (c["a"], c["b"]) == ("ddpg", "apf_ddpg")
     assert c["success_rate"]["difference"] == pytest.approx(diff.mean())
     assert (c["success_rate"]["ci_low"], c["success_rate"]["ci_high"]) == pytest.approx(_hand_ci(diff))
+
+
+def test_one_goal_success_is_a_proportion_over_seeds_with_the_wilson_interval_evaluate_gives():
+    """Towards one goal each seed reached it or not: the report's interval is Wilson's
+    for k of n seeds, by hand, and the same as ``evaluate``'s for those policies; 0 of 2
+    seeds is [0%, 66%], not a bootstrap's [0%, 0%]."""
+    from apfjax.analysis import evaluation
+
+    z = sps.norm.ppf(0.95)  # SETTINGS: a 90% interval
+
+    def wilson(k, n):
+        p, half = k / n, z * np.sqrt(k / n * (1 - k / n) / n + z * z / (4 * n * n))
+        return ((p + z * z / (2 * n) - half) / (1 + z * z / n), (p + z * z / (2 * n) + half) / (1 + z * z / n))
+
+    success = np.array([[[False], [False]], [[True], [False]]])  # (agents, seeds, one goal)
+    st = greedy_stats_module.greedy_stats(["ddpg", "apf_ddpg"], {"greedy_success": success,
+                                                                 "greedy_final_distance": np.ones((2, 2, 1))},
+                                          [("ddpg", "apf_ddpg")], SETTINGS)
+    for i, a in enumerate(["ddpg", "apf_ddpg"]):
+        sr = st["agents"][a]["success_rate"]
+        k = int(success[i].sum())
+        assert sr["interval"] == "wilson over seeds" and sr["mean"] == k / 2
+        assert (sr["ci_low"], sr["ci_high"]) == pytest.approx(wilson(k, 2), abs=1e-9)
+        runs = [evaluation.run_entry({"env_return": np.zeros(1), "success": success[i, s], "final_distance":
+                                      np.ones(1), "length": np.ones(1)}, SETTINGS) for s in range(2)]
+        same = evaluation.agent_entry(runs, SETTINGS)["success_rate"]
+        assert (same["interval"], same["ci_low"], same["ci_high"]) == (sr["interval"], sr["ci_low"], sr["ci_high"])
+    assert st["agents"]["ddpg"]["success_rate"]["ci_high"] > 0.5  # 0 of 2 seeds leaves most rates possible
+    text = "\n".join(greedy_stats_module.greedy_lines({"agents": ["ddpg", "apf_ddpg"], "greedy": st}))
+    assert "| DDPG | 0/2 (0% [0%, 57%])" in text and "Wilson interval" in text
 
 
 def test_report_section_and_load_checks(extended, tmp_path):

@@ -3,9 +3,13 @@
 Primary: a seed fails when its rate over the last ``report.last_window`` episodes is
 below a threshold: the success rate below ``report.success_threshold``
 (``failure_success``, the default) or the mean environment return below
-``report.failure_threshold`` (``failure_return``); X and APF-X are compared with
-Fisher's and Boschloo's exact tests. Its failures split into seeds that never
-reached the threshold and seeds that reached it and fell back (the failure anatomy).
+``report.failure_threshold`` (``failure_return``). Both agents of a seed start from the
+same key, so X and APF-X are paired by seed id: the exact McNemar test on the seed
+pairs decides (``report.primary_test: mcnemar``, the default; ``fisher`` lets Fisher's
+test decide), and Fisher's and Boschloo's exact tests, which take the arms as
+independent samples, stand beside it as secondary tests. Its failures split into seeds
+that never reached the threshold and seeds that reached it and fell back (the failure
+anatomy).
 
 Secondary: the episodes until a seed's success rate over a full
 ``report.smooth_window`` first reaches ``report.success_threshold``, right-censored
@@ -13,7 +17,8 @@ at the end of the run, compared with the log-rank test; Kaplan–Meier medians.
 
 Seed planning: the seeds per agent at which Fisher's exact test reaches
 ``report.power`` for the paper's failure rates (pre-specified) and for the observed
-ones (post hoc), by exact enumeration.
+ones (post hoc), by exact enumeration; for the pre-specified rates also McNemar's
+test, enumerated exactly under independent arms (a lower bound for paired arms).
 """
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ __all__ = [
     "time_to_success",
     "primary_pair",
     "log_rank_pair",
+    "mcnemar_power_entry",
     "fisher_power_entries",
 ]
 
@@ -64,6 +70,8 @@ def primary_failures(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
     n_seeds = metrics["env_return"].shape[1]
     primary: dict[str, Any] = {
         "endpoint": settings["primary_endpoint"],
+        "decided_by": settings["primary_test"],
+        "pairing": "seed_id",
         "definition": (f"a seed fails when its {wording} over its last {last_window} "
                        f"episodes is strictly below {threshold:g} (training episodes, "
                        "with exploration noise)"),
@@ -146,17 +154,26 @@ def time_to_success(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
     return out
 
 
-def primary_pair(a: str, b: str, primary: Mapping, ci: float) -> dict:
-    """Fisher's and Boschloo's tests of one pair's primary failures, and the difference
-    of the failure rates (b - a) with Newcombe's interval."""
-    out: dict[str, Any] = {"a": a, "b": b, "endpoint": primary["endpoint"]}
+def primary_pair(a: str, b: str, primary: Mapping, ci: float, seed_ids: Sequence[int]) -> dict:
+    """The tests of one pair's primary failures: McNemar's exact test on the seeds
+    paired by id (``mcnemar``: its p and the four cells, a_only = seeds where ``a``
+    failed and ``b`` did not), Fisher's and Boschloo's, and the difference of the
+    failure rates (b - a) with Newcombe's interval; ``decided_by`` names the test that
+    decides. ``primary["seeds"]``: failing positions on the seed axis, whose ids are
+    ``seed_ids`` (both agents share the axis of one metrics.npz)."""
+    out: dict[str, Any] = {"a": a, "b": b, "endpoint": primary["endpoint"],
+                           "decided_by": primary["decided_by"]}
     if not primary["available"]:
-        return {**out, "fisher": None, "boschloo": None, "rate_difference": None,
+        return {**out, "mcnemar": None, "fisher": None, "boschloo": None, "rate_difference": None,
                 "note": primary["note"]}
     n = primary["out_of"]
     fa, fb = primary["failed"][a], primary["failed"][b]
     d, lo, hi = stats.rate_difference_ci(fa, n, fb, n, ci)
+    failed_ids = {x: [int(seed_ids[i]) for i in primary["seeds"][x]] for x in (a, b)}
+    cells = stats.paired_outcomes(seed_ids, failed_ids[a], seed_ids, failed_ids[b])
     out.update(
+        mcnemar={**stats.mcnemar_exact(**cells), "alternative": "two-sided", "pairing": "seed_id",
+                 "a": a, "b": b},
         fisher={**stats.fisher_failures(fa, n, fb, n), "alternative": "two-sided", "a": a, "b": b},
         boschloo={**stats.boschloo_failures(fa, n, fb, n), "alternative": "two-sided",
                   "a": a, "b": b},
@@ -199,14 +216,37 @@ def _exact_entry(rate_a: float, rate_b: float, settings: Mapping, run_seeds: int
     return entry
 
 
+def mcnemar_power_entry(rate_a: float, rate_b: float, alpha: float, power: float, run_seeds: int) -> dict:
+    """McNemar's exact power for failure rates ``rate_a`` / ``rate_b``: the seed pairs
+    that reach ``power`` at level ``alpha`` and the power at ``run_seeds`` pairs, by
+    exact enumeration under independent arms (a lower bound, see
+    stats.mcnemar_exact_power)."""
+    n = stats.seeds_for_power_mcnemar(rate_a, rate_b, alpha, power, EXACT_POWER_MAX_SEEDS)
+    entry: dict[str, Any] = {
+        "test": "mcnemar_exact_two_sided", "alpha": alpha,
+        "method": "exact_enumeration_under_independence",
+        "bound": "lower: common keys correlate the arms positively, which can only raise it",
+        "searched_up_to": EXACT_POWER_MAX_SEEDS, "seeds_per_agent": n,
+        "power_at_seeds_per_agent": None if n is None else stats.mcnemar_exact_power(rate_a, rate_b, n, alpha),
+        "run_seeds": run_seeds,
+        "power_at_run_seeds": stats.mcnemar_exact_power(rate_a, rate_b, run_seeds, alpha),
+    }
+    if n is None:
+        entry["note"] = ("equal failure rates: the effect is zero" if rate_a == rate_b else
+                         f"more than {EXACT_POWER_MAX_SEEDS} seeds per agent")
+    return entry
+
+
 def fisher_power_entries(a: str, b: str, primary: Mapping, settings: Mapping,
                          run_seeds: int) -> dict:
-    """Fisher exact power entries of one pair's ``power`` section: ``prespecified``
-    (the paper's failure rates, fixed before the run) and ``post_hoc_primary`` (this
-    run's primary failure rates)."""
+    """Exact power entries of one pair's ``power`` section: ``prespecified`` (the
+    paper's failure rates, fixed before the run: Fisher's test, and McNemar's in its
+    ``mcnemar`` entry) and ``post_hoc_primary`` (this run's primary failure rates,
+    Fisher's test)."""
     pre = {"label": f"pre-specified: the paper's failure rates, {PAPER['failures'][PAPER['pair'][0]]}"
                     f"/{PAPER['seeds']} vs {PAPER['failures'][PAPER['pair'][1]]}/{PAPER['seeds']}",
-           **_exact_entry(*PRESPECIFIED_RATES, settings, run_seeds)}
+           **_exact_entry(*PRESPECIFIED_RATES, settings, run_seeds),
+           "mcnemar": mcnemar_power_entry(*PRESPECIFIED_RATES, settings["alpha"], settings["power"], run_seeds)}
     post: dict[str, Any] = {"label": "post hoc: this run's primary failure rates"}
     if primary["available"]:
         post.update(_exact_entry(primary["rate"][a], primary["rate"][b], settings, run_seeds))

@@ -7,10 +7,13 @@ greedy episode (no exploration noise) towards each fixed goal ended at the goal,
 step in m (written by the runner, see ``apfjax.policies.rollout.evaluate_agents``).
 
 The seed is the unit: each seed gets its success rate over the goals and its mean
-final distance; an agent gets the mean of those over its seeds, with a percentile
-bootstrap that resamples seeds (not seeds × goals: the goals of one seed share its
-policy). A pair (X, APF-X) gets the mean over seed indices of APF-X − X, seed i of
-both agents paired as in the AUC comparison.
+final distance; an agent gets the mean of those over its seeds. Towards one goal a
+seed's success is 0 or 1, so the agent's rate is a proportion over seeds, with the
+Wilson score interval (as ``evaluate`` gives it); over several goals the rate is a
+mean of per-seed fractions, with a percentile bootstrap that resamples seeds (not
+seeds × goals: the goals of one seed share its policy), as is the final distance. A
+pair (X, APF-X) gets the mean over seed indices of APF-X − X, seed i of both agents
+paired as in the AUC comparison.
 """
 from __future__ import annotations
 
@@ -47,7 +50,16 @@ def check_arrays(metrics: Mapping[str, np.ndarray], shape: tuple) -> None:
 def _mean_ci(per_seed: np.ndarray, settings: Mapping) -> dict:
     """Mean over seeds with the report's seed bootstrap."""
     mean, lo, hi = stats.mean_bootstrap_ci(per_seed, settings["bootstrap_samples"], settings["ci"], settings["seed"])
-    return {"mean": mean, "ci_low": lo, "ci_high": hi}
+    return {"mean": mean, "ci_low": lo, "ci_high": hi, "interval": "bootstrap over seeds"}
+
+
+def _success_ci(rate: np.ndarray, n_goals: int, settings: Mapping) -> dict:
+    """An agent's greedy success rate over its seeds (rate: (seeds,) per-seed rates):
+    with one goal a proportion over seeds with its Wilson interval, else _mean_ci."""
+    if n_goals > 1:
+        return _mean_ci(rate, settings)
+    mean, lo, hi = stats.wilson_interval(int(rate.sum()), rate.size, settings["ci"])
+    return {"mean": mean, "ci_low": lo, "ci_high": hi, "interval": "wilson over seeds"}
 
 
 def greedy_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray], pairs: Sequence[tuple[str, str]],
@@ -56,7 +68,8 @@ def greedy_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray], pairs
 
     Per agent: ``success_rate_per_seed`` and ``final_distance_per_seed`` (seeds,),
     ``success_rate`` and ``final_distance`` (the means over seeds with ``ci_low`` /
-    ``ci_high``), and ``seeds_all_goals`` / ``seeds_no_goal``, the seeds whose policy
+    ``ci_high`` and the ``interval`` method: Wilson over seeds for one goal's success
+    rate, else a bootstrap over seeds), and ``seeds_all_goals`` / ``seeds_no_goal``, the seeds whose policy
     reached every goal / none. Per pair in ``comparisons``: the paired differences
     APF-X − X of both, with their intervals."""
     success = np.asarray(metrics["greedy_success"], np.float64)
@@ -70,7 +83,9 @@ def greedy_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray], pairs
         "definition": ("one greedy episode (no exploration noise) of each seed's final policy per fixed goal; "
                        "a seed's success rate is the fraction of goals its episode ends at, its final "
                        "distance the mean tip-goal distance after the episodes' last steps (m); intervals: "
-                       "percentile bootstrap over seeds"),
+                       + ("Wilson over seeds for the success rate (one goal: each seed reached it or not), "
+                          if n_goals == 1 else "") + "percentile bootstrap over seeds"
+                       + (" for the final distance" if n_goals == 1 else "")),
         "ci": settings["ci"],
         "samples": settings["bootstrap_samples"],
         "agents": {},
@@ -79,7 +94,7 @@ def greedy_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray], pairs
         out["agents"][a] = {
             "success_rate_per_seed": rate[i].tolist(),
             "final_distance_per_seed": dist[i].tolist(),
-            "success_rate": _mean_ci(rate[i], settings),
+            "success_rate": _success_ci(rate[i], n_goals, settings),
             "final_distance": _mean_ci(dist[i], settings),
             "seeds_all_goals": int((rate[i] == 1.0).sum()),
             "seeds_no_goal": int((rate[i] == 0.0).sum()),
@@ -117,7 +132,9 @@ def greedy_lines(st: Mapping) -> list[str]:
     md = ["## Greedy evaluation of the final policies", "",
           f"Each seed's final policy, without exploration noise, runs one episode towards {goals}. "
           "The training episodes' success rates include exploration noise; these do not. "
-          f"Means over seeds with {ci} seed-bootstrap intervals.", ""]
+          + (f"The success rate is a proportion over seeds, with its {ci} Wilson interval; the final "
+             f"distance a mean over seeds, with a {ci} seed-bootstrap interval." if n_goals == 1 else
+             f"Means over seeds with {ci} seed-bootstrap intervals."), ""]
     if n_goals == 1:
         md += ["| Agent | Seeds at the goal | Final distance, m (mean over seeds) |", "|---|---|---|"]
     else:

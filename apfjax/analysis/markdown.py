@@ -82,7 +82,7 @@ def _paper_section(st: Mapping) -> list[str]:
     comp = next((c for c in st["comparisons"] if (c["a"], c["b"]) == PAPER["pair"]), None)
     if comp is None:
         return []
-    tt, we, fa, n_seeds = comp["ttest"], comp["welch"], st["failures"], st["seeds"]
+    tt, pt, fa, n_seeds = comp["ttest"], comp["paired_t"], st["failures"], st["seeds"]
     md = ["## Comparison with the paper", "",
           f"The paper used {PAPER['seeds']} seeds × 2000 episodes per agent; "
           "the comparison is only like for like when this run does too.", "",
@@ -91,10 +91,10 @@ def _paper_section(st: Mapping) -> list[str]:
     md.append(f"| The paper's test: Student's t, seed-averaged curves, {tt['on']}{_pair_label(tt)} | "
               f"{fmt(tt['t'], '.4g')}{note} | {PAPER['ttest']['t']} |")
     md.append(f"| p-value (two-sided) | {fmt(tt['p'])} | {PAPER['ttest']['p']:.1e} |")
-    note = f" — {we['note']}" if we.get("note") else ""
-    md.append(f"| Welch's t, per-seed last-{we['window']} means{_pair_label(we)} | "
-              f"{fmt(we['t'], '.4g')}{note} | not reported |")
-    md.append(f"| Welch's p | {fmt(we['p'])} | not reported |")
+    note = f" — {pt['note']}" if pt.get("note") else ""
+    md.append(f"| Paired t, per-seed last-{pt['window']} means, APF-X − X{_pair_label(pt)} | "
+              f"{fmt(pt['t'], '.4g')}{note} | not reported |")
+    md.append(f"| Paired t's p | {fmt(pt['p'])} | not reported |")
     for a in PAPER["pair"]:
         md.append(f"| Failed seeds (last-{fa['window']} return below {fa['threshold']:g}), "
                   f"{plots.agent_label(a)} | {fa[a]}/{n_seeds} | "
@@ -102,7 +102,8 @@ def _paper_section(st: Mapping) -> list[str]:
     md += ["", "Student's t is the paper's test: it takes the episodes of the two "
            "seed-averaged curves as independent samples, so its p-value ignores how "
            "much the seeds vary and comes out tiny for small, seed-driven differences. "
-           "Welch's test takes the seeds as the samples.", ""]
+           "The paired t-test takes the seeds as the samples, seed i of X with seed i of "
+           "APF-X (both start from the same key).", ""]
     return md
 
 
@@ -113,19 +114,25 @@ def _pct(v, signed: bool = False) -> str:
     return "unavailable" if v is None else format(v, "+.0%" if signed else ".0%")
 
 
+# the primary pair's tests by their stats.json keys (report.primary_test names the deciding one)
+TEST_NAMES = {"mcnemar": "McNemar's exact test", "fisher": "Fisher's exact test", "boschloo": "Boschloo's exact test"}
+
+
 def _reading(test: Mapping, alpha: float) -> str:
-    """What the two exact tests of one pair's primary failures show, in words."""
-    fp, bp = test["fisher"]["p"], test["boschloo"]["p"]
-    d = test["rate_difference"]["difference"]
-    if fp is None or bp is None:
+    """What the deciding test of one pair's primary failures shows, in words, and which
+    of the secondary exact tests agree."""
+    decided = test["decided_by"]
+    p = test[decided]["p"]
+    if p is None:
         return "unavailable"
-    which = {(True, True): "both tests", (False, True): "Boschloo's test only",
-             (True, False): "Fisher's test only"}.get((fp <= alpha, bp <= alpha))
-    if which is None:
-        return f"no detectable difference at α = {alpha:g}"
-    more = "less" if d < 0 else "more"
+    others = [k for k in ("mcnemar", "fisher", "boschloo") if k != decided and test[k]["p"] is not None]
+    agree = [TEST_NAMES[k] for k in others if (test[k]["p"] <= alpha) == (p <= alpha)]
+    also = f"; {' and '.join(agree)} agree" if agree else f"; {' and '.join(TEST_NAMES[k] for k in others)} differ"
+    if p > alpha:
+        return f"no detectable difference ({TEST_NAMES[decided]}, α = {alpha:g}{also})"
+    more = "less" if test["rate_difference"]["difference"] < 0 else "more"
     return (f"{plots.agent_label(test['b'])} fails {more} often than "
-            f"{plots.agent_label(test['a'])} ({which}, α = {alpha:g})")
+            f"{plots.agent_label(test['a'])} ({TEST_NAMES[decided]}, α = {alpha:g}{also})")
 
 
 def _primary_heading(pr: Mapping) -> str:
@@ -150,8 +157,8 @@ def summary_lines(st: Mapping) -> list[str]:
             f"{a} {pr['failed'][a]}/{n}" + (" failed" if i == 0 else "")
             for i, a in enumerate(st["agents"]))
         tests = [f"{t['a']} vs {t['b']}: " if len(pr["pairs"]) > 1 else "" for t in pr["pairs"]]
-        tests = [f"{lead}Fisher p = {fmt(t['fisher']['p'], '.2g')}, "
-                 f"Boschloo p = {fmt(t['boschloo']['p'], '.2g')}"
+        tests = [f"{lead}McNemar p = {fmt(t['mcnemar']['p'], '.2g')}, Fisher p = {fmt(t['fisher']['p'], '.2g')}, "
+                 f"Boschloo p = {fmt(t['boschloo']['p'], '.2g')} ({TEST_NAMES[t['decided_by']]} decides)"
                  for lead, t in zip(tests, pr["pairs"])]
         first += "".join(f"; {t}" for t in tests)
     tt = st["ttest"]
@@ -178,9 +185,15 @@ def _primary_section(st: Mapping) -> list[str]:
         return md + [f"Unavailable: {pr['note']}.", ""]
     ci_pct = f"{cfg['ci']:.0%}"
     what = _metric_words(pr)
+    decides = TEST_NAMES[pr["decided_by"]]
     md += [f"Definition: {pr['definition']}; `report.primary_endpoint` = `{pr['endpoint']}`. "
-           "Fisher's exact test and Boschloo's exact test (both two-sided) ask whether X "
-           "and APF-X fail at the same rate; the interval of the difference APF-X − X in "
+           "Seed i of X and seed i of APF-X start from the same key, so the agents are "
+           "paired by seed id. The exact McNemar test (two-sided) asks whether X and APF-X "
+           "fail at the same rate from the discordant seeds alone: X only failed, APF-X only "
+           "failed. Fisher's and Boschloo's exact tests (both two-sided) ask the same of the "
+           "two failure counts taken as independent samples. "
+           f"{decides} decides (`report.primary_test` = `{pr['decided_by']}`); the other "
+           "two are secondary. The interval of the difference APF-X − X in "
            f"failure rates is Newcombe's {ci_pct} hybrid score interval. A failed seed "
            f"*never learned* when its {what} over a full window of {nl['window']} episodes "
            f"never reached {pr['threshold']:g} (the first {nl['window'] - 1} episodes, with "
@@ -198,11 +211,13 @@ def _primary_section(st: Mapping) -> list[str]:
         md.append(f"| {label(a)} | {pr['failed'][a]}/{n_seeds} | {pr['rate'][a]:.0%} | "
                   f"{nl['count'][a]} | {co['count'][a]} | {ret} |")
     if pr["pairs"]:
-        md += ["", f"| Pair | Δ failure rate, APF-X − X [{ci_pct} CI] | Fisher's p | "
-               "Boschloo's p | Reading |", "|---|---|---|---|---|"]
+        md += ["", f"| Pair | Seeds: X only failed / APF-X only / both / neither | McNemar's p | "
+               f"Δ failure rate, APF-X − X [{ci_pct} CI] | Fisher's p | Boschloo's p | Reading |",
+               "|---|---|---|---|---|---|---|"]
         for t in pr["pairs"]:
-            rd = t["rate_difference"]
-            md.append(f"| {label(t['b'])} vs {label(t['a'])} | {_pct(rd['difference'], True)} "
+            rd, mc = t["rate_difference"], t["mcnemar"]
+            md.append(f"| {label(t['b'])} vs {label(t['a'])} | {mc['a_only']} / {mc['b_only']} / "
+                      f"{mc['both']} / {mc['neither']} | {fmt(mc['p'])} | {_pct(rd['difference'], True)} "
                       f"[{_pct(rd['ci_low'], True)}, {_pct(rd['ci_high'], True)}] | "
                       f"{fmt(t['fisher']['p'])} | {fmt(t['boschloo']['p'])} | "
                       f"{_reading(t, cfg['alpha'])} |")
@@ -278,8 +293,8 @@ def _auc_section(st: Mapping) -> list[str]:
           f"APF-X − X pairs the agents by seed index, the mean over i of AUC(APF-X, seed i) − "
           f"AUC(X, seed i) (seed i of both agents starts from the same seed key), with a "
           f"{ci_pct} percentile-bootstrap interval that resamples the seed indices "
-          f"({cfg['bootstrap_samples']} resamples, generator seed {cfg['seed']}); Welch's "
-          "test (two-sided) compares the per-seed AUCs of the two agents.", "",
+          f"({cfg['bootstrap_samples']} resamples, generator seed {cfg['seed']}), and the "
+          "paired t-test (two-sided) of the per-seed differences.", "",
           f"| Agent | AUC, all episodes (mean ± std over seeds) | "
           f"AUC, episodes 0–{w['used'] - 1} (exploratory) |", "|---|---|---|"]
     for a in st["agents"]:
@@ -287,13 +302,13 @@ def _auc_section(st: Mapping) -> list[str]:
         md.append(f"| {label(a)} | {al['mean']:.2f} ± {al['std']:.2f} | "
                   f"{e['mean']:.2f} ± {e['std']:.2f} |")
     if comps:
-        md += ["", f"| Pair | Δ AUC all [{ci_pct} CI] | Welch's p, AUC all | "
-               f"Δ AUC 0–{w['used'] - 1}, exploratory [{ci_pct} CI] | Welch's p, exploratory |",
+        md += ["", f"| Pair | Δ AUC all [{ci_pct} CI] | paired t's p, AUC all | "
+               f"Δ AUC 0–{w['used'] - 1}, exploratory [{ci_pct} CI] | paired t's p, exploratory |",
                "|---|---|---|---|---|"]
         for c in comps:
             cells = [f"{fmt(c['auc'][k]['difference'], '.2f')} "
                      f"[{fmt(c['auc'][k]['ci_low'], '.2f')}, "
-                     f"{fmt(c['auc'][k]['ci_high'], '.2f')}] | {fmt(c['auc'][k]['welch']['p'])}"
+                     f"{fmt(c['auc'][k]['ci_high'], '.2f')}] | {fmt(c['auc'][k]['paired_t']['p'])}"
                      for k in ("all", "early")]
             md.append(f"| {label(c['b'])} − {label(c['a'])} | {cells[0]} | {cells[1]} |")
     return md + [""]
@@ -343,16 +358,22 @@ def _seeds(v, note: str | None = None) -> str:
 def _power_section(st: Mapping) -> list[str]:
     comps, label, cfg, n_seeds = st["comparisons"], plots.agent_label, st["settings"], st["seeds"]
     pre = comps[0]["power"]["prespecified"]
+    mc = pre["mcnemar"]
     md = [f"## Seeds per agent for {cfg['power']:.0%} power", "",
           f"Pre-specified: for the paper's failure rates, {pre['rate_a']:.0%} vs "
-          f"{pre['rate_b']:.0%} ({pre['label'].split(', ', 1)[1]}), Fisher's exact test "
-          f"(two-sided, α = {cfg['alpha']:g}) reaches power {cfg['power']:g} first at "
+          f"{pre['rate_b']:.0%} ({pre['label'].split(', ', 1)[1]}), at α = {cfg['alpha']:g} "
+          f"(two-sided), McNemar's exact test reaches power {cfg['power']:g} first at "
+          f"**{_seeds(mc['seeds_per_agent'], mc.get('note'))} seed pairs** (power "
+          f"{fmt(mc['power_at_seeds_per_agent'], '.3f')}; {fmt(mc['power_at_run_seeds'], '.2f')} at "
+          f"this run's {n_seeds}) and Fisher's exact test at "
           f"**{_seeds(pre['seeds_per_agent'], pre.get('note'))} seeds per agent** (power "
-          f"{fmt(pre['power_at_seeds_per_agent'], '.3f')}); at this run's {n_seeds} seeds "
-          f"its power is {fmt(pre['power_at_run_seeds'], '.2f')}. The power is exact: the sum "
-          "over both agents' binomial failure counts of the tables Fisher's test rejects; "
-          "it rises in a saw-tooth with n, so the figure is the smallest n that reaches the "
-          "target.", "",
+          f"{fmt(pre['power_at_seeds_per_agent'], '.3f')}; {fmt(pre['power_at_run_seeds'], '.2f')} at "
+          f"this run's {n_seeds}). Both powers are exact and rise in a saw-tooth with n, so each "
+          "figure is the smallest n that reaches the target. Fisher's sums, over both agents' "
+          "binomial failure counts, the tables it rejects; McNemar's sums, over the discordant "
+          "pairs, the counts it rejects when the agents fail independently: a lower bound for "
+          "these runs, since the common keys correlate the agents' outcomes positively, which "
+          "can only raise it.", "",
           f"Post hoc, from this run's observed effects (estimates from {n_seeds} seed(s) per "
           "agent, as uncertain as they are): the primary failure rates with the same exact "
           "Fisher power; the return-threshold failure rates with the normal-approximation "

@@ -91,6 +91,9 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
     ids = seeds.of_metrics(stored_ids, seeds.of_raw_config(config), shape[1])
     if len(ids) != shape[1]:
         raise ValueError(f"metrics.npz:seed_ids has {len(ids)} ids for {shape[1]} seeds")
+    repeated = sorted({i for i in ids if ids.count(i) > 1})
+    if repeated:  # the agents are paired by seed id
+        raise ValueError(f"metrics.npz:seed_ids repeats the seed id {repeated[0]}; allowed: each seed id once")
     metrics[metric_names.SEED_IDS] = np.asarray(ids)
     return agents, metrics, config
 
@@ -148,7 +151,8 @@ def _failure_criterion(window: int, threshold: float) -> str:
 
 def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict:
     """The paper's Student t between two seed-averaged curves (episodes,), beside the
-    effective sample size of each curve and Welch's t recomputed with it."""
+    effective sample size of each curve and the paired t of the episodes with the
+    difference curve's effective sample size (the curves share their seeds' keys)."""
     a, b = curves[ia], curves[ib]
     n = a.size
     out: dict[str, Any] = {"t": None, "p": None, "on": on}
@@ -162,41 +166,43 @@ def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict
     if not math.isfinite(out["t"]):
         out["note"] = "undefined: both curves are constant"
     ne_a, ne_b = stats.effective_sample_size(a), stats.effective_sample_size(b)
-    eff = stats.ttest_effective(a, b, ne_a, ne_b)
-    out.update(n_eff_a=ne_a, n_eff_b=ne_b, n_eff_method="geyer_initial_positive_sequence",
+    eff = stats.ttest_effective_paired(a, b)
+    out.update(n_eff_a=ne_a, n_eff_b=ne_b, n_eff_difference=eff["n_eff"],
+               n_eff_method="geyer_initial_positive_sequence", n_eff_test="paired_t_of_the_difference_curve",
                t_n_eff=eff["t"], p_n_eff=eff["p"], df_n_eff=eff["df"])
     return out
 
 
-def _welch(x, y, what: str, **fields) -> dict:
-    """Welch's test of two agents' per-seed values (seeds,) as a stats.json entry:
-    {"t", "p", **fields}, with a ``note`` where it is undefined."""
-    out: dict[str, Any] = {"t": None, "p": None, **fields}
+def _paired_t(x, y, what: str, **fields) -> dict:
+    """The paired t-test of two agents' per-seed values (seeds,), seed i of both paired
+    (they start from one key), as a stats.json entry: {"t", "p", "df", **fields}, t > 0
+    when the second agent is higher; a ``note`` where it is undefined."""
+    out: dict[str, Any] = {"t": None, "p": None, "df": None, **fields, "pairing": "seed_index"}
     n_seeds = len(x)
     if n_seeds < 2:
         out["note"] = f"needs at least 2 seeds per agent, run has {n_seeds}"
     else:
-        out.update(stats.welch_ttest(x, y))
+        out.update(stats.paired_ttest(x, y))
         if not math.isfinite(out["t"]):
-            out["note"] = f"undefined: every seed of both agents has the same {what}"
+            out["note"] = f"undefined: every seed's {what} differs between the agents by the same amount"
     return out
 
 
 def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.ndarray,
                 last: Mapping, auc: Mapping, failures: Mapping, settings: Mapping,
-                sw: int, primary: Mapping, tts: Mapping) -> dict:
+                sw: int, primary: Mapping, tts: Mapping, seed_ids: Sequence[int]) -> dict:
     """Every two-agent statistic of one (X, apf_X) pair."""
     n_seeds = env.shape[1]
     alpha, power = settings["alpha"], settings["power"]
     out: dict[str, Any] = {"a": a, "b": b}
-    out["primary"] = endpoints.primary_pair(a, b, primary, settings["ci"])
+    out["primary"] = endpoints.primary_pair(a, b, primary, settings["ci"], seed_ids)
     out["boschloo"] = out["primary"]["boschloo"]
     out["log_rank"] = endpoints.log_rank_pair(a, b, tts)
     tt = _paper_ttest(curves, ia, ib, settings["ttest_on"], sw)
     out["ttest"] = {**tt, "a": a, "b": b}
 
-    out["welch"] = _welch(last[a], last[b], "score", on="last_window_mean",
-                          window=failures["window"], a=a, b=b)
+    out["paired_t"] = _paired_t(last[a], last[b], "score", on="last_window_mean",
+                                window=failures["window"], a=a, b=b)
 
     fisher = stats.fisher_failures(failures[a], n_seeds, failures[b], n_seeds)
     out["fisher"] = {**fisher, "alternative": "two-sided"}
@@ -211,8 +217,8 @@ def _pair_stats(a: str, b: str, ia: int, ib: int, env: np.ndarray, curves: np.nd
                             "ci_low": lo, "ci_high": hi, "ci": settings["ci"],
                             "samples": settings["bootstrap_samples"], "pairing": "seed_index",
                             "exploratory": kind == "early"}
-        out["auc"][kind]["welch"] = _welch(auc[a][kind]["per_seed"], auc[b][kind]["per_seed"],
-                                           "AUC", on="per_seed_auc")
+        out["auc"][kind]["paired_t"] = _paired_t(auc[a][kind]["per_seed"], auc[b][kind]["per_seed"],
+                                                 "AUC", on="per_seed_auc")
         entry: dict[str, Any] = {"label": "post hoc: this run's Cohen's d", "cohens_d": None,
                                  "seeds_per_agent": None, "method": "two_sample_t_noncentral_t"}
         if n_seeds < 2:
@@ -249,9 +255,10 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
 
     metrics arrays: (agents, seeds, episodes), and optionally ``seed_ids`` (seeds,)
     (default 0, 1, ...); settings: from report_settings(); notes: caveats about the
-    run, copied to ``notes``. ``ttest``, ``welch``, ``boschloo``, ``log_rank`` and
+    run, copied to ``notes``. ``ttest``, ``paired_t``, ``boschloo``, ``log_rank`` and
     ``power`` repeat the first pair's entries of ``comparisons``;
-    ``primary["pairs"]`` holds each pair's primary tests.
+    ``primary["pairs"]`` holds each pair's primary tests (``mcnemar``, ``fisher``,
+    ``boschloo``) and ``primary["decided_by"]`` the one that decides.
 
     Seeds: ``seed_ids`` lists the seed id of each position on the seed axis, the
     order of every per-seed list (``*_per_seed``, ``last_window_mean``,
@@ -322,19 +329,19 @@ def compute_stats(agents: Sequence[str], metrics: Mapping[str, np.ndarray],
     curves = (env if on == "raw" else stats.moving_average(env, sw)).mean(axis=1)
     out["comparisons"] = [
         _pair_stats(a, b, agents.index(a), agents.index(b), env, curves, last, auc,
-                    failures, settings, sw, primary, tts)
+                    failures, settings, sw, primary, tts, seed_ids)
         for a, b in pairs
     ]
     primary["pairs"] = [c["primary"] for c in out["comparisons"]]
     if out["comparisons"]:
         first = out["comparisons"][0]
-        for key in ("ttest", "welch", "boschloo", "log_rank", "power"):
+        for key in ("ttest", "paired_t", "boschloo", "log_rank", "power"):
             out[key] = first[key]
     else:
         note = (f"needs an agent X and its APF variant {APF_PREFIX}X; this run has "
                 f"{', '.join(agents)}")
         out["ttest"] = {"t": None, "p": None, "on": on, "note": note}
-        out["welch"] = {"t": None, "p": None, "on": "last_window_mean", "window": lw, "note": note}
+        out["paired_t"] = {"t": None, "p": None, "on": "last_window_mean", "window": lw, "note": note}
         out["boschloo"] = {"p": None, "note": note}
         out["log_rank"] = {"statistic": None, "p": None, "note": note}
         out["power"] = {"note": note}

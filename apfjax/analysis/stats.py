@@ -20,10 +20,13 @@ __all__ = [
     "last_window_mean",
     "student_ttest",
     "welch_ttest",
+    "paired_ttest",
     "iqm",
     "iqm_bootstrap_ci",
     "mean_bootstrap_ci",
     "count_failures",
+    "paired_outcomes",
+    "mcnemar_exact",
     "fisher_failures",
     "boschloo_failures",
     "rate_difference_ci",
@@ -36,11 +39,15 @@ __all__ = [
     "fisher_pvalues_equal_n",
     "fisher_exact_power",
     "seeds_for_power_fisher",
+    "mcnemar_exact_power",
+    "seeds_for_power_mcnemar",
+    "holm",
     "learning_curve_auc",
     "paired_bootstrap_ci",
     "autocorrelation",
     "effective_sample_size",
     "ttest_effective",
+    "ttest_effective_paired",
     "seeds_for_power_proportions",
     "ttest_power",
     "seeds_for_power_ttest",
@@ -144,6 +151,24 @@ def welch_ttest(a, b) -> dict:
     return {"t": float(res.statistic), "p": float(res.pvalue)}
 
 
+def paired_ttest(a, b) -> dict:
+    """The paired t-test (two-sided) of per-seed values, b[i] paired with a[i].
+
+    a, b: (seeds,) with at least 2 pairs, e.g. two agents' per-seed AUCs when seed i
+    of both starts from the same key. The one-sample t-test of the differences b - a
+    (scipy.stats.ttest_rel(b, a)): t > 0 when b is higher. Returns {"t", "p", "df"};
+    t and p are NaN when every difference is the same.
+    """
+    a, b = _two_sample(a, b)
+    if a.size != b.size:
+        raise ValueError(f"paired samples must have equal sizes, got {a.size} and {b.size}")
+    d = b - a
+    if (d == d[0]).all():  # no spread: the t statistic has no finite value
+        return {"t": float("nan"), "p": float("nan"), "df": int(a.size - 1)}
+    res = _sps.ttest_rel(b, a)
+    return {"t": float(res.statistic), "p": float(res.pvalue), "df": int(a.size - 1)}
+
+
 def iqm(x) -> float:
     """Interquartile mean: mean of the middle 50% (25% trimmed from each end).
 
@@ -214,6 +239,64 @@ def count_failures(last_means, threshold: float) -> tuple[int, list[int]]:
     arr = check_finite("last_means", last_means).ravel()
     idx = [int(i) for i in np.flatnonzero(arr < threshold)]
     return len(idx), idx
+
+
+def paired_outcomes(ids_a, failed_a, ids_b, failed_b) -> dict:
+    """Two arms' failures paired by seed id: the four cells of the paired 2x2 table.
+
+    ids_a, ids_b: each arm's seed ids (its seed axis, any order); failed_a, failed_b:
+    the seed ids among them that failed. Seed s of one arm is paired with seed s of the
+    other, never with another position, so pooled parts in any order pair alike.
+    Returns {"a_only", "b_only", "both", "neither"}: a_only counts the seeds where the
+    first arm failed and the second did not. Raises ValueError (one line) when an arm
+    repeats a seed id, when the arms' seed ids differ, or when a failed id is not one
+    of its arm's.
+    """
+    sets = []
+    for name, ids, failed in (("first", ids_a, failed_a), ("second", ids_b, failed_b)):
+        ids, failed = [int(i) for i in ids], {int(i) for i in failed}
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"the {name} arm repeats a seed id; allowed: each seed id once per arm")
+        if not failed <= set(ids):
+            raise ValueError(f"the {name} arm's failed seed ids {sorted(failed - set(ids))} are not among its "
+                             "seed ids")
+        sets.append((set(ids), failed))
+    (all_a, fail_a), (all_b, fail_b) = sets
+    if all_a != all_b:
+        raise ValueError(f"can't pair the arms by seed: seed ids only in the first {_ids_text(all_a - all_b)}, "
+                         f"only in the second {_ids_text(all_b - all_a)}; allowed: arms with the same seed ids")
+    return {"a_only": len(fail_a - fail_b), "b_only": len(fail_b - fail_a), "both": len(fail_a & fail_b),
+            "neither": len(all_a - fail_a - fail_b)}
+
+
+def _ids_text(ids: set) -> str:
+    ids = sorted(ids)
+    return "none" if not ids else ", ".join(map(str, ids[:5])) + (f" … ({len(ids)})" if len(ids) > 5 else "")
+
+
+def _mcnemar_p(k, m) -> np.ndarray:
+    """Two-sided exact McNemar p of k of m discordant pairs falling one way (arrays
+    broadcast): under H0 k ~ Binom(m, 1/2), a symmetric law, so the outcomes at most
+    as likely as k are the two tails beyond min(k, m - k): p = min(1, 2 P(K <= min(k, m - k)))."""
+    k, m = np.asarray(k), np.asarray(m)
+    return np.minimum(1.0, 2.0 * _sps.binom.cdf(np.minimum(k, m - k), m, 0.5))
+
+
+def mcnemar_exact(a_only: int, b_only: int, both: int = 0, neither: int = 0) -> dict:
+    """The exact McNemar test (two-sided) of paired failures.
+
+    Only the discordant pairs carry information on a difference: a_only (the first arm
+    failed, the second did not) and b_only. Under equal failure rates a_only is
+    Binom(a_only + b_only, 1/2); p is the two-sided exact binomial p-value, 1 without
+    discordant pairs. ``both`` and ``neither`` (the concordant cells) are returned, not
+    used. Returns {"p", "a_only", "b_only", "both", "neither"}.
+    """
+    for name, v in (("a_only", a_only), ("b_only", b_only), ("both", both), ("neither", neither)):
+        if int(v) != v or v < 0:
+            raise ValueError(f"{name} must be a count >= 0, got {v!r}")
+    m = int(a_only) + int(b_only)
+    p = 1.0 if m == 0 else float(_mcnemar_p(int(a_only), m))
+    return {"p": p, "a_only": int(a_only), "b_only": int(b_only), "both": int(both), "neither": int(neither)}
 
 
 def fisher_failures(failed_a: int, n_a: int, failed_b: int, n_b: int) -> dict:
@@ -444,6 +527,76 @@ def seeds_for_power_fisher(p_a: float, p_b: float, alpha: float = 0.05, power: f
     return None
 
 
+def mcnemar_exact_power(p_a: float, p_b: float, n: int, alpha: float = 0.05) -> float:
+    """Power of the two-sided exact McNemar test at level alpha over n seed pairs, when
+    the arms fail independently with rates p_a and p_b.
+
+    Exact: a pair is discordant a-only with q_a = p_a (1 - p_b) and b-only with
+    q_b = (1 - p_a) p_b; the m discordant pairs are Binom(n, q_a + q_b) and, given m,
+    the a-only ones Binom(m, q_a / (q_a + q_b)). The power sums these probabilities over
+    the (m, k) the test rejects (its p <= alpha). Common random numbers correlate the
+    arms' outcomes positively, which leaves fewer discordant pairs for the same rates
+    and raises the power, so this is a lower bound for the paired design.
+    """
+    for name, p in (("p_a", p_a), ("p_b", p_b)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must lie in [0, 1], got {p!r}")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie in (0, 1), got {alpha!r}")
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    n = int(n)
+    q_a, q_b = p_a * (1.0 - p_b), (1.0 - p_a) * p_b
+    q = q_a + q_b
+    if q == 0.0:
+        return 0.0  # no pair is ever discordant: the test never rejects
+    m = np.arange(n + 1)[:, None]
+    k = np.arange(n + 1)[None, :]
+    valid = k <= m
+    reject = valid & (_mcnemar_p(np.minimum(k, m), m) <= alpha)
+    weight = _sps.binom.pmf(m, n, q) * np.where(valid, _sps.binom.pmf(np.minimum(k, m), m, q_a / q), 0.0)
+    return float(np.sum(weight * reject))
+
+
+def seeds_for_power_mcnemar(p_a: float, p_b: float, alpha: float = 0.05, power: float = 0.8,
+                            n_max: int = 200) -> int | None:
+    """Smallest seed pairs n at which mcnemar_exact_power reaches `power`; every n from
+    2 up is tried (the exact power saw-tooths in n). None when p_a == p_b or no
+    n <= n_max suffices."""
+    _check_power(alpha, power)
+    if p_a == p_b:
+        return None
+    for n in range(2, int(n_max) + 1):
+        if mcnemar_exact_power(p_a, p_b, n, alpha) >= power:
+            return n
+    return None
+
+
+def holm(pvalues, alpha: float = 0.05) -> dict:
+    """Holm's step-down correction of m hypotheses at family-wise level alpha.
+
+    pvalues: (m,). The smallest p is tested at alpha / m, the next at alpha / (m - 1)
+    only if the first was rejected, and so on: testing stops at the first p above its
+    level. Returns, each in the order given, {"levels": the level each p is tested at
+    (by its rank), "adjusted": Holm's adjusted p-values (max over the smaller ranks of
+    min(1, (m - rank) p)), "reject": bool}. A hypothesis is rejected exactly when its
+    adjusted p is <= alpha.
+    """
+    p = check_finite("pvalues", pvalues).ravel()
+    if ((p < 0) | (p > 1)).any():
+        raise ValueError("p-values must lie in [0, 1]")
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie in (0, 1), got {alpha!r}")
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    level = alpha / (m - np.arange(m))
+    passed = np.cumprod(p[order] <= level).astype(bool)  # step-down: stop at the first failure
+    adjusted = np.maximum.accumulate(np.minimum(1.0, (m - np.arange(m)) * p[order]))
+    out = {"levels": np.empty(m), "adjusted": np.empty(m), "reject": np.empty(m, bool)}
+    out["levels"][order], out["adjusted"][order], out["reject"][order] = level, adjusted, passed
+    return {k: v.tolist() for k, v in out.items()}
+
+
 def learning_curve_auc(x, episodes: int | None = None) -> tuple[np.ndarray, int]:
     """Area under each seed's learning curve, as a mean return per episode.
 
@@ -534,6 +687,29 @@ def ttest_effective(a, b, n_eff_a: float, n_eff_b: float) -> dict:
     df = (va + vb) ** 2 / (va ** 2 / (n_eff_a - 1) + vb ** 2 / (n_eff_b - 1)) \
         if va + vb > 0 else float("nan")
     return {"t": float(res.statistic), "p": float(res.pvalue), "df": float(df)}
+
+
+def ttest_effective_paired(a, b) -> dict:
+    """The paired t-test of two curves that share their random numbers, each episode a
+    pair, with the difference curve counted as n_eff values.
+
+    a, b: (episodes,), e.g. two agents' seed-averaged curves. d = a - b (t < 0 when b is
+    higher, as in the paper's test); n_eff = effective_sample_size(d);
+    t = mean(d) / (sd(d, ddof=1) / sqrt(n_eff)), df = n_eff - 1, two-sided p from
+    Student's t. Returns {"t", "p", "df", "n_eff"}; t, p and df are NaN unless
+    n_eff > 1 and d varies.
+    """
+    a, b = _two_sample(a, b)
+    if a.size != b.size:
+        raise ValueError(f"paired curves must have equal lengths, got {a.size} and {b.size}")
+    d = a - b
+    n_eff = effective_sample_size(d)
+    sd = d.std(ddof=1)
+    if not (n_eff > 1.0 and sd > 0.0):
+        return {"t": float("nan"), "p": float("nan"), "df": float("nan"), "n_eff": n_eff}
+    t = d.mean() / (sd / math.sqrt(n_eff))
+    df = n_eff - 1.0
+    return {"t": float(t), "p": float(2.0 * _sps.t.sf(abs(t), df)), "df": float(df), "n_eff": n_eff}
 
 
 def _check_power(alpha: float, power: float) -> None:

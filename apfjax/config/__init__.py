@@ -178,6 +178,11 @@ class ReportConfig:
                                    "last-window mean return is below failure_threshold")
     success_threshold: float = setting(0.5, low=0.0, high=1.0, doc="success rate a seed must reach: below it over the last "
                                   "window is a failure; its first full smooth window at or above it ends the time to success")
+    primary_test: str = setting("mcnemar", choices=("mcnemar", "fisher"),
+                           doc="the test that decides the primary endpoint: mcnemar, the exact McNemar test on the "
+                               "seed pairs (both agents of a seed start from the same key), or fisher, Fisher's exact "
+                               "test of the two failure counts as independent samples; the other tests are reported "
+                               "beside it as secondary")
 
 
 SECTIONS = {
