@@ -1,7 +1,8 @@
-"""What a study part brings back from the GPU machine (benchmarks/lib/gpu_tools.py):
-compressed metrics with every array, no metrics.csv, the best actor of each agent
-only where asked, and the size check of what travels. No training: the run
-directory is written by hand."""
+"""The study's decision rule (configs/sweeps/study.yaml's co-primary hypotheses under
+Holm's step-down, as comparison.md applies it), and what a study part brings back
+from the GPU machine (benchmarks/lib/gpu_tools.py): compressed metrics with every
+array, no metrics.csv, the best actor of each agent only where asked, and the size
+check of what travels. No training: the run directory is written by hand."""
 
 from __future__ import annotations
 
@@ -23,6 +24,56 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 _spec = importlib.util.spec_from_file_location("gpu_tools", os.path.join(ROOT, "benchmarks", "lib", "gpu_tools.py"))
 gpu_tools = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(gpu_tools)
+
+
+# ------------------------------------------------------------------------ the co-primary hypotheses
+@pytest.mark.parametrize("p1,p2,rejected", [
+    (0.02, 0.04, (True, True)),    # the smaller at 0.025, then the other at 0.05
+    (0.04, 0.02, (True, True)),    # whichever is smaller goes first
+    (0.03, 0.04, (False, False)),  # 0.03 > 0.025: the other is not tested
+    (0.01, 0.2, (True, False)),
+    (0.2, 0.024, (False, True)),
+    (0.026, 0.026, (False, False)),
+])
+def test_the_study_decides_its_two_hypotheses_by_holm_at_0_05(p1, p2, rejected):
+    from apfjax.host import comparison, sweep
+
+    path = os.path.join(ROOT, "configs", "sweeps", "study.yaml")
+    points = sweep.load_sweep(path)
+    plan = comparison.confirmatory_plan(sweep.read_sweep(path)["confirmatory"],
+                                        {p.name: p.cfg.train.seeds for p in points})
+    rows = [{"point": point, "agent": agent, "pair": "ddpg/apf_ddpg", "decided_by": "mcnemar", "mcnemar_p": p,
+             "fisher_p": 0.5, "failure_rate_diff": -0.2, "seeds": 100}
+            for point, p in (("authors_kinematic", p1), ("authors_kinematic_clean", p2))
+            for agent in ("ddpg", "apf_ddpg")]
+    got = comparison.holm_decisions(plan, rows)
+    assert [(e["label"], e["point"], e["p"], e["test"]) for e in got] == [
+        ("H1", "authors_kinematic", p1, "mcnemar"), ("H2", "authors_kinematic_clean", p2, "mcnemar")]
+    assert tuple(e["rejected"] for e in got) == rejected
+    # by hand: the smaller p at 0.05 / 2, the larger at 0.05 only after a rejection
+    small, large = sorted((p1, p2))
+    assert sorted(e["level"] for e in got) == [0.025, 0.05]
+    assert sum(rejected) == (small <= 0.025) * (1 + (large <= 0.05))
+    for e in got:  # each at 100 seeds per agent: at least 0.889 at the first step, 0.929 at 0.05
+        assert e["seeds"] == 100 and round(e["power"]["first_step"], 3) == 0.889
+        assert round(e["power"]["family_alpha"], 3) == 0.929
+    md = "\n".join(comparison.confirmatory_lines(plan, rows))
+    assert "## Confirmatory hypotheses (Holm, family-wise α = 0.05)" in md and "tested at 0.025, 0.05 in turn" in md
+    for e in got:
+        assert f"| {e['label']} | {e['point']} | {e['states']} | 100 | {e['p']:.2g} (mcnemar) |" in md
+        assert ("rejected: APF-X fails less often than X" if e["rejected"] else "not rejected") in md
+    assert "≥ 0.889 · ≥ 0.929" in md
+
+
+def test_the_study_waits_for_both_hypotheses_before_deciding():
+    from apfjax.host import comparison
+
+    plan = comparison.confirmatory_plan({"hypotheses": [{"point": "a", "states": "A"}, {"point": "b", "states": "B"}]},
+                                        {"a": 100, "b": 100})
+    rows = [{"point": "a", "agent": "ddpg", "pair": "ddpg/apf_ddpg", "decided_by": "mcnemar", "mcnemar_p": 0.001,
+             "seeds": 100}]
+    got = comparison.holm_decisions(plan, rows)
+    assert [e["p"] for e in got] == [0.001, None] and [e["rejected"] for e in got] == [None, None]
 
 
 def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:

@@ -219,22 +219,62 @@ def test_the_study_file_states_its_plan_and_order():
     path = os.path.join(ROOT, "configs", "sweeps", "study.yaml")
     points = sweep.load_sweep(path)
     names = [p.name for p in points]
-    assert names[:5] == ["authors_kinematic", "paper_authors_lr", "paper", "td3", "sac"]
-    assert names[-1] == "authors_dynamic" and all(n.startswith("factor_") for n in names[5:-1])
+    assert names[:6] == ["authors_kinematic", "authors_kinematic_clean", "paper_authors_lr", "paper", "td3", "sac"]
+    assert names[-1] == "authors_dynamic" and all(n.startswith("factor_") for n in names[6:-1])
     seeds = {p.name: (p.cfg.train.seeds, p.parts) for p in points}
-    assert seeds["authors_kinematic"] == (100, 3) and seeds["paper_authors_lr"] == (70, 2)
-    assert all(seeds[n] == (20, 1) for n in names[2:])
+    assert seeds["authors_kinematic"] == seeds["authors_kinematic_clean"] == (100, 3)
+    assert seeds["paper_authors_lr"] == (70, 2) and all(seeds[n] == (20, 1) for n in names[3:])
     assert points[0].cfg.preset == "authors_code_kinematic_fixed" and points[-1].cfg.env.step_mode == "dynamic"
+    # H1 trains the authors' code as published; H2 differs from it in the done rule alone
+    authors, clean = points[0].cfg, points[1].cfg
+    assert authors.agent.done_quirk and authors.apf.warmup_updates == 100 and authors.apf.warmup_rule == "more_than"
+    assert list(sweep.config.differences(authors, clean)) == [("agent.done_quirk", True, False)]
     # each one-factor point is paper_authors_lr with some of authors_kinematic's values
-    base, authors = points[1].cfg, points[0].cfg
-    for p in points[5:-1]:
+    base = points[2].cfg
+    for p in points[6:-1]:
         changed = [(k, b) for k, a, b in sweep.config.differences(base, p.cfg) if k != "train.seeds"]
         assert changed and all(getattr(getattr(authors, k.split(".")[0]), k.split(".")[1]) == v for k, v in changed), p.name
-    plan = " ".join(sweep.read_sweep(path)["description"].split())
-    for needle in ("below 50%", "Fisher's exact test, two-sided", "Boschloo", "log-rank", "right-censored",
-                   "Significance level 0.05", "30% without APF, 10% with it", "power 0.93 at 100",
-                   "0.81 at 70", "Only the primary test of authors_kinematic is confirmatory"):
-        assert needle in plan, needle
+    raw = sweep.read_sweep(path)
+    # the co-primary hypotheses, in order, under Holm's step-down at a family-wise 0.05
+    plan = raw["confirmatory"]
+    assert (plan["family_alpha"], plan["correction"]) == (0.05, "holm")
+    assert [h["point"] for h in plan["hypotheses"]] == ["authors_kinematic", "authors_kinematic_clean"]
+    text = " ".join(raw["description"].split())
+    for needle in ("below 50%", "exact McNemar test, two-sided", "Fisher's exact test, two-sided", "Boschloo",
+                   "secondary tests", "log-rank", "right-censored", "Holm's correction at a family-wise 0.05",
+                   "H1, authors_kinematic", "H2, authors_kinematic_clean", "tested at 0.025, the other at 0.05 only if "
+                   "the first is rejected", "Every other point and test is exploratory",
+                   "30% without APF, 10% with it", "power 0.889 at 100 seeds per agent and α = 0.025",
+                   "paired t-test", "revised before any part ran"):
+        assert needle in text, needle
+    for wrong in ("device", "Welch", "Only the primary test of authors_kinematic"):
+        assert wrong not in open(path).read(), wrong
+    # the plan's figures are what the code computes
+    from apfjax.analysis import stats
+
+    assert round(stats.mcnemar_exact_power(0.3, 0.1, 100, 0.025), 3) == 0.889
+    assert round(stats.mcnemar_exact_power(0.3, 0.1, 100, 0.05), 3) == 0.929
+    assert round(stats.fisher_exact_power(0.3, 0.1, 100, 0.025), 3) == 0.891
+    assert round(stats.mcnemar_exact_power(0.3, 0.1, 70, 0.05), 2) == 0.80
+
+
+def test_a_sweeps_confirmatory_section_is_checked(tmp_path):
+    def load(section):
+        path = tmp_path / "sweep.yaml"
+        path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "points": [
+            {"name": "a"}, {"name": "b", "agent.tau": 0.01}], "confirmatory": section}))
+        return sweep.load_sweep(str(path))
+
+    assert len(load({"hypotheses": [{"point": "a", "states": "x"}]})) == 2
+    for section, needle in (
+            ({"hypotheses": [{"point": "c", "states": "x"}]}, r"point='c' is not a point of the sweep; allowed: one of \['a', 'b'\]"),
+            ({"hypotheses": [{"point": "a", "states": "x"}, {"point": "a", "states": "y"}]}, "is named twice"),
+            ({"hypotheses": []}, "non-empty list"),
+            ({"family_alpha": 1.5, "hypotheses": [{"point": "a", "states": "x"}]}, r"family_alpha=1.5; allowed"),
+            ({"correction": "bonferroni", "hypotheses": [{"point": "a", "states": "x"}]}, "allowed: holm"),
+            ({"alpha": 0.05}, "unknown key 'alpha'")):
+        with pytest.raises(sweep.config.ConfigError, match=needle):
+            load(section)
 
 
 # ------------------------------------------------------------------------ the comparison, without training
@@ -265,7 +305,8 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
                   "gpu:NVIDIA H100 80GB HBM3" if k == 0 else "gpu:NVIDIA H200")
     _fake_run(tmp_path / "p", cfg, 2, 0.0)
     pair = {"a": "ddpg", "b": "apf_ddpg",
-            "primary": {"fisher": {"p": 0.00071}, "boschloo": {"p": 0.00043},
+            "primary": {"decided_by": "mcnemar", "mcnemar": {"p": 0.0039}, "fisher": {"p": 0.00071},
+                        "boschloo": {"p": 0.00043},
                         "rate_difference": {"difference": -0.5, "ci_low": -0.81, "ci_high": 0.09}},
             "log_rank": {"p": 0.012}, "ttest": {"t": -19.1, "p": 5.8e-78, "p_n_eff": 0.22}}
     stats = {  # shaped as analysis.report.compute_stats writes them
@@ -287,20 +328,22 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
     comparison.write_comparison(str(tmp_path), rows, ["r: part 1 of 2 missing"], comparison.criteria([bare, full]))
     md = (tmp_path / "comparison.md").read_text().splitlines()
     p_row = next(line for line in md if line.startswith("| p |"))
-    assert p_row == ("| p | ddpg · apf_ddpg | 4 | 3/4 · 1/4 | 0.00071 | 0.00043 | -0.50 [-0.81, +0.09] | "
+    assert p_row == ("| p | ddpg · apf_ddpg | 4 | 3/4 · 1/4 | 0.0039 (decides) | 0.00071 | 0.00043 | "
+                     "-0.50 [-0.81, +0.09] | "
                      "812 (3/4) · not reached (1/4) | 0.012 | 2/1 · 1/0 | 85% [80, 90] · 90% | "
                      "t = -19.1, p = 5.8e-78 | 1200 s | "
                      "gpu:NVIDIA H100 80GB HBM3; gpu:NVIDIA H200 |")
     q_row = next(line for line in md if line.startswith("| q |"))
-    assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
+    assert q_row == "| q | ddpg · apf_ddpg | 4 | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a |"
     assert "- r: part 1 of 2 missing" in md
     legend = next(line for line in md if line.startswith("Cells with two values"))
     assert "Primary endpoint: a seed fails when X;" in legend and "Secondary endpoint: episodes until Y;" in legend
     with open(tmp_path / "comparison.csv") as fh:
         table = list(csv.DictReader(fh))
-    assert [(r["point"], r["agent"], r["primary_failed"], r["greedy_success"], r["fisher_p"]) for r in table] == [
-        ("p", "ddpg", "3", "0.85", "0.00071"), ("p", "apf_ddpg", "1", "0.9", "0.00071"),
-        ("q", "ddpg", "", "", ""), ("q", "apf_ddpg", "", "", "")]
+    assert [(r["point"], r["agent"], r["primary_failed"], r["greedy_success"], r["mcnemar_p"], r["fisher_p"])
+            for r in table] == [("p", "ddpg", "3", "0.85", "0.0039", "0.00071"),
+                                ("p", "apf_ddpg", "1", "0.9", "0.0039", "0.00071"),
+                                ("q", "ddpg", "", "", "", ""), ("q", "apf_ddpg", "", "", "", "")]
 
 
 def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_changes(tmp_path):
@@ -311,7 +354,9 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,
                                     "set": {"train.episodes": 6, "train.chunk_episodes": 3},
-                                    "points": [{"name": "split", "train.seeds": 3, "parts": 2}, {"name": "idle"}]}))
+                                    "points": [{"name": "split", "train.seeds": 3, "parts": 2}, {"name": "idle"}],
+                                    "confirmatory": {"hypotheses": [{"point": "split", "states": "S"},
+                                                                    {"point": "idle", "states": "I"}]}}))
     points = sweep.load_sweep(str(path))
     out = tmp_path / "out"
     out.mkdir()
@@ -334,6 +379,14 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     assert rows[0]["fisher_p"] == st["comparisons"][0]["primary"]["fisher"]["p"] is not None
     assert rows[0]["log_rank_p"] == st["comparisons"][0]["log_rank"]["p"]
     assert rows[0]["paper_t"] == st["ttest"]["t"] is not None
+    # the sweep's hypotheses lead comparison.md: H1 has its McNemar p, H2 (not run) none, so no decision yet
+    md = (out / "comparison.md").read_text().splitlines()
+    assert md[2] == "## Confirmatory hypotheses (Holm, family-wise α = 0.05)"
+    h1 = next(line for line in md if line.startswith("| H1 |"))
+    mcnemar = st["comparisons"][0]["primary"]["mcnemar"]["p"]
+    assert h1.startswith(f"| H1 | split | S | 3 | {mcnemar:.2g} (mcnemar) | n/a | n/a | pending: waits for every "
+                         "hypothesis's result | ≥ ")
+    assert "| H2 | idle | I | 2 | n/a | n/a | n/a | pending: no result yet | ≥ " in "\n".join(md)
     by_hand = tmp_path / "by_hand"
     pooling.pool([str(out / "split_part0"), str(out / "split_part1")], str(by_hand))
     for k, v in io_utils.load_metrics(str(by_hand)).items():

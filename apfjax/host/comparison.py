@@ -1,10 +1,13 @@
 """The comparison across a sweep's points, written into the sweep directory.
 
-- ``comparison.md``: the endpoint table (one row per point and agent pair X /
-  APF-X, in the sweep's order: the primary and secondary endpoints with their tests
-  and intervals, the failures split into never learned and collapsed, greedy
-  success, the paper's t-test, wall time and device), the final performance per
-  agent, and the points without a complete result (e.g. parts still missing);
+- ``comparison.md``: the confirmatory hypotheses, when the sweep file names them
+  (``confirmatory``: each hypothesis a point, its primary test's p-value, Holm's
+  step-down decision at the family-wise level, and McNemar's power), the endpoint
+  table (one row per point and agent pair X / APF-X, in the sweep's order: the
+  primary and secondary endpoints with their tests and intervals, the failures split
+  into never learned and collapsed, greedy success, the paper's t-test, wall time and
+  device), the final performance per agent, and the points without a complete result
+  (e.g. parts still missing);
 - ``comparison.csv`` and ``comparison.json``: one row per point and agent with the
   same numbers;
 - ``fig_sweep.png``: each point's last-window return per agent.
@@ -17,13 +20,16 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Callable, NamedTuple
+from typing import Callable, Mapping, NamedTuple
 
 import numpy as np
 
 from apfjax import io_utils
+from apfjax.config import ConfigError
 
 NA = "n/a"  # a statistic the point's report does not hold
+CONFIRMATORY_KEYS = ("family_alpha", "correction", "hypotheses")
+HYPOTHESIS_KEYS = ("point", "states")
 
 
 class PointResult(NamedTuple):
@@ -61,7 +67,8 @@ def endpoint_values(stats: dict | None, agent: str) -> dict:
     not hold the statistic. The keys read (``comparisons[i]`` is the agent's pair):
 
     - ``primary.failed.<agent>``, ``primary.out_of``: the primary endpoint's failed
-      seeds; ``comparisons[i].primary``: ``fisher.p``, ``boschloo.p`` and
+      seeds; ``comparisons[i].primary``: ``decided_by`` (the test that decides),
+      ``mcnemar.p``, ``fisher.p``, ``boschloo.p`` and
       ``rate_difference.{difference, ci_low, ci_high}`` (APF-X minus X);
     - ``never_learned.count.<agent>``, ``collapsed.count.<agent>``: the failures that
       never reached the threshold, and that reached it and fell back;
@@ -82,6 +89,8 @@ def endpoint_values(stats: dict | None, agent: str) -> dict:
         "pair": None if found is None else "/".join(found[1]),
         "primary_failed": _get(stats, "primary", "failed", agent),
         "primary_out_of": _get(stats, "primary", "out_of"),
+        "decided_by": _get(pair, "primary", "decided_by"),
+        "mcnemar_p": _get(pair, "primary", "mcnemar", "p"),
         "fisher_p": _get(pair, "primary", "fisher", "p"),
         "boschloo_p": _get(pair, "primary", "boschloo", "p"),
         "failure_rate_diff": _get(pair, "primary", "rate_difference", "difference"),
@@ -220,6 +229,11 @@ def _paper(r: dict) -> str:
     return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}"  # as the paper reports it (its n_eff p: the CSV)
 
 
+def _decides(r: dict, test: str) -> str:
+    """A mark on the p-value of the test that decides the point's primary endpoint."""
+    return " (decides)" if r.get("decided_by") == test and r.get(f"{test}_p") is not None else ""
+
+
 def _wall(r: dict) -> str:
     return NA if r.get("wall_s") is None else f"{r['wall_s']:.0f} s"
 
@@ -230,7 +244,8 @@ ENDPOINT_COLUMNS: list[tuple[str, Callable[[dict, dict | None], str]]] = [
     ("agents", lambda a, b: _both(a, b, lambda r: r["agent"])),
     ("seeds per agent", lambda a, b: str(a["seeds"])),
     ("failed seeds (primary)", lambda a, b: _both(a, b, _failed)),
-    ("Fisher p", lambda a, b: _num(a.get("fisher_p"), ".2g")),
+    ("McNemar p", lambda a, b: _num(a.get("mcnemar_p"), ".2g") + _decides(a, "mcnemar")),
+    ("Fisher p", lambda a, b: _num(a.get("fisher_p"), ".2g") + _decides(a, "fisher")),
     ("Boschloo p", lambda a, b: _num(a.get("boschloo_p"), ".2g")),
     ("failure rate APF-X − X [95% CI]",
      lambda a, b: _interval(a.get("failure_rate_diff"), a.get("failure_rate_diff_lo"), a.get("failure_rate_diff_hi"),
@@ -268,8 +283,10 @@ def _pairs(rows: list[dict]) -> list[tuple[dict, dict | None]]:
 def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
     """The endpoint table's markdown lines."""
     md = ["## Endpoints", "",
-          "Cells with two values give X · APF-X. Primary endpoint: " + definitions["primary"] + "; Fisher's "
-          "and Boschloo's exact tests, two-sided, and Newcombe's interval of the difference. Secondary endpoint: "
+          "Cells with two values give X · APF-X. Primary endpoint: " + definitions["primary"] + "; McNemar's "
+          "exact test on the seed pairs (both agents of a seed start from the same key), and Fisher's and "
+          "Boschloo's exact tests of the two failure counts, all two-sided; the one marked (decides) is the "
+          "point's report.primary_test, the others secondary; Newcombe's interval of the difference. Secondary endpoint: "
           + definitions["secondary"] + "; log-rank test, Kaplan-Meier median. Never learned / collapsed: failed seeds "
           "that never reached the threshold / reached it and fell back. Greedy success: the final policies "
           "without exploration. The paper's t-test compares the seed-averaged per-episode curves, as the paper "
@@ -282,10 +299,135 @@ def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
     return md
 
 
+# ------------------------------------------------------------------------ the confirmatory hypotheses
+def check_confirmatory(section, names, path: str) -> None:
+    """Refuse a sweep file's ``confirmatory`` section unless it is a mapping of
+    ``family_alpha`` (in (0, 1); default 0.05), ``correction`` (holm, the default) and
+    ``hypotheses``: a non-empty list of {point: a point's name, states: what it tests},
+    each point once. ``names``: the sweep's point names. Raises ConfigError in one line."""
+    if section is None:
+        return
+    where = f"sweep file {path}: confirmatory"
+    if not isinstance(section, Mapping):
+        raise ConfigError(f"{where} must be a mapping with keys {list(CONFIRMATORY_KEYS)}")
+    unknown = [k for k in section if k not in CONFIRMATORY_KEYS]
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {list(CONFIRMATORY_KEYS)}")
+    alpha = section.get("family_alpha", 0.05)
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
+        raise ConfigError(f"{where}.family_alpha={alpha!r}; allowed: a number > 0 and < 1")
+    if section.get("correction", "holm") != "holm":
+        raise ConfigError(f"{where}.correction={section['correction']!r}; allowed: holm")
+    hypotheses = section.get("hypotheses")
+    if not isinstance(hypotheses, list) or not hypotheses:
+        raise ConfigError(f"{where}.hypotheses must be a non-empty list of {{point: NAME, states: TEXT}}")
+    seen = set()
+    for i, h in enumerate(hypotheses):
+        if not isinstance(h, Mapping) or set(h) != set(HYPOTHESIS_KEYS) or not isinstance(h["states"], str):
+            raise ConfigError(f"{where}.hypotheses[{i}]={h!r}; allowed: a mapping {{point: NAME, states: TEXT}}")
+        if h["point"] not in names or h["point"] in seen:
+            what = "is named twice" if h["point"] in seen else "is not a point of the sweep"
+            raise ConfigError(f"{where}.hypotheses[{i}].point={h['point']!r} {what}; allowed: one of {sorted(names)}, "
+                            "each once")
+        seen.add(h["point"])
+
+
+def confirmatory_plan(section, seeds: Mapping[str, int]) -> dict | None:
+    """The checked ``confirmatory`` section with its defaults, each hypothesis labelled
+    H1, H2, ... in order and given its point's seeds per agent (``seeds``: point name ->
+    train.seeds); None without the section."""
+    if section is None:
+        return None
+    return {"family_alpha": float(section.get("family_alpha", 0.05)), "correction": "holm",
+            "hypotheses": [{"label": f"H{i + 1}", "point": h["point"], "states": h["states"],
+                            "seeds": seeds.get(h["point"])} for i, h in enumerate(section["hypotheses"])]}
+
+
+def _decisive_row(rows: list[dict], point: str) -> dict | None:
+    """The X row of ``point``'s (first) pair, which carries the pair's tests."""
+    for r in rows:
+        if r["point"] == point and r.get("pair") and r["agent"] == r["pair"].split("/")[0]:
+            return r
+    return None
+
+
+def holm_decisions(plan: dict, rows: list[dict]) -> list[dict]:
+    """Each hypothesis of ``plan`` (confirmatory_plan) with its point's primary p-value
+    (the test its report names in ``decided_by``), and Holm's step-down at
+    ``family_alpha`` once every hypothesis has one: ``level`` (the level its p is tested
+    at), ``adjusted`` (Holm's adjusted p), ``rejected``; all None while one is missing.
+    ``power``: McNemar's exact power for the pre-specified failure rates at the point's
+    seeds, at the first step's level (family_alpha / m) and at family_alpha, by exact
+    enumeration under independent arms (a lower bound)."""
+    from apfjax.analysis import stats
+    from apfjax.analysis.endpoints import PRESPECIFIED_RATES
+
+    alpha, m = plan["family_alpha"], len(plan["hypotheses"])
+    out = []
+    for h in plan["hypotheses"]:
+        row = _decisive_row(rows, h["point"])
+        test = (row or {}).get("decided_by")
+        p = None if row is None or test is None else row.get(f"{test}_p")
+        seeds = (row or {}).get("seeds") or h["seeds"]
+        power = None if not seeds else {
+            "first_step": stats.mcnemar_exact_power(*PRESPECIFIED_RATES, seeds, alpha / m),
+            "family_alpha": stats.mcnemar_exact_power(*PRESPECIFIED_RATES, seeds, alpha)}
+        out.append({**h, "seeds": seeds, "test": test, "p": p, "difference": (row or {}).get("failure_rate_diff"),
+                    "level": None, "adjusted": None, "rejected": None, "power": power})
+    if all(e["p"] is not None for e in out):
+        holm = stats.holm([e["p"] for e in out], alpha)
+        for e, level, adjusted, rejected in zip(out, holm["levels"], holm["adjusted"], holm["reject"]):
+            e.update(level=level, adjusted=adjusted, rejected=rejected)
+    return out
+
+
+def _decision(e: dict) -> str:
+    if e["p"] is None:
+        return "pending: no result yet"
+    if e["rejected"] is None:
+        return "pending: waits for every hypothesis's result"
+    if not e["rejected"]:
+        return "not rejected"
+    more = "less" if (e["difference"] or 0) < 0 else "more"
+    return f"rejected: APF-X fails {more} often than X"
+
+
+def confirmatory_lines(plan: dict, rows: list[dict]) -> list[str]:
+    """comparison.md's section on the confirmatory hypotheses (see holm_decisions)."""
+    from apfjax.analysis.endpoints import PRESPECIFIED_RATES
+
+    entries = holm_decisions(plan, rows)
+    alpha, m = plan["family_alpha"], len(entries)
+    rate_a, rate_b = PRESPECIFIED_RATES
+    levels = ", ".join(f"{alpha / (m - i):.3g}" for i in range(m))
+    md = [f"## Confirmatory hypotheses (Holm, family-wise α = {alpha:g})", "",
+          f"{' and '.join(e['label'] for e in entries)} are the co-primary hypotheses; every other point and test "
+          "is exploratory. Each states that, at its point, APF-X and X fail the primary endpoint at different "
+          "rates, and is tested with the test the point's report names (McNemar's exact test on the seed pairs, "
+          f"two-sided, unless report.primary_test says otherwise). Holm's step-down over their {m} p-values: "
+          f"taken from the smallest up, they are tested at {levels} in turn, each only if every smaller one was "
+          f"rejected, so a hypothesis is rejected when its Holm-adjusted p is at most {alpha:g}. Power: McNemar's exact test for the pre-specified failure rates ({rate_a:.0%} without APF, "
+          f"{rate_b:.0%} with it) at the point's seeds per agent, at the first step's level {alpha / m:.3g} and at "
+          f"{alpha:g}, by exact enumeration with the agents failing independently; a lower bound, as the common "
+          "keys correlate the agents' outcomes positively, which can only raise it.", "",
+          "| hypothesis | point | states | seeds per agent | p (test) | Holm level | Holm-adjusted p | decision | "
+          f"power at {alpha / m:.3g} · at {alpha:g} |", "|" + "---|" * 9]
+    for e in entries:
+        test = f" ({e['test']})" if e["test"] else ""
+        power = NA if e["power"] is None else \
+            f"≥ {e['power']['first_step']:.3f} · ≥ {e['power']['family_alpha']:.3f}"
+        md.append(f"| {e['label']} | {e['point']} | {e['states']} | {e['seeds'] or NA} | {_num(e['p'], '.2g')}{test} | "
+                  f"{_num(e['level'], '.3g')} | {_num(e['adjusted'], '.2g')} | {_decision(e)} | {power} |")
+    return md + [""]
+
+
 # ------------------------------------------------------------------------ files
-def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict | None = None) -> None:
+def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict | None = None,
+                     confirmatory: dict | None = None) -> None:
     """comparison.md, .csv and .json over ``rows`` (``agent_rows`` of each point), and
-    fig_sweep.png; ``notes``: one line per point without a complete result."""
+    fig_sweep.png; ``notes``: one line per point without a complete result;
+    ``confirmatory``: the sweep's hypotheses (confirmatory_plan), whose section leads
+    comparison.md."""
     keys = []
     for r in rows:
         keys += [k for k in r if k not in keys]
@@ -296,6 +438,8 @@ def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict
         return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
 
     md = ["# Sweep comparison", ""]
+    if confirmatory:
+        md += confirmatory_lines(confirmatory, rows)
     md += endpoint_table(rows, definitions or criteria([]))
     head = ["point", "agent", "last-window return (mean ± std)", "IQM [95% CI]", "success", "failures"]
     md += ["", "## Final performance per agent", "",

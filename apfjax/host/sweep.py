@@ -13,6 +13,10 @@ Sweep file::
       - {name: big, train.seeds: 100, parts: 3}   # 100 seeds per agent, in 3 run directories
     grid:                        # ... and/or a Cartesian grid (optional)
       apf.gamma_f: [1.0, 0.99]
+    confirmatory:                # the hypotheses the sweep tests (optional; see comparison.py)
+      family_alpha: 0.05         # Holm's step-down over their primary p-values
+      hypotheses:
+        - {point: big, states: APF-X fails at another rate than X}
 
 Points = points × grid. A point entry's own keys are ``name``, ``config`` (a config
 file relative to the sweep file, or a mapping) and ``parts``; the others are dotted
@@ -60,7 +64,7 @@ from apfjax import config
 from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
 from apfjax.errors import Interrupted, TrainingDiverged, UserError
 
-SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description")
+SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description", "confirmatory")
 POINT_KEYS = ("name", "config", "parts")  # a point entry's own keys; the others are dotted overrides
 
 
@@ -216,6 +220,7 @@ def load_sweep(path: str, overrides: dict | None = None, base: str | None = None
                                          "< seeds")
             points.append(Point(name, over, cfg, parts))
     _check_directory_names(points, path)
+    comparison.check_confirmatory(raw.get("confirmatory"), {p.name for p in points}, path)
     return points
 
 
@@ -236,7 +241,7 @@ def self_contained(path: str, overrides: dict | None = None, base: str | None = 
     and each point's ``config``) and ``overrides`` merged into ``set``: the copy a
     sweep directory keeps, which expands to the same points."""
     raw = read_sweep(path, has_base=base is not None)
-    out = {k: raw[k] for k in ("description",) if k in raw}
+    out = {k: raw[k] for k in ("description", "confirmatory") if k in raw}
     if "base" in raw or base is not None:
         out["base"] = _resolved(_base(raw, path, base))
     shared = dict(raw.get("set") or {})
@@ -634,7 +639,9 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
         results.append(comparison.PointResult(p.name, p.overrides, run_dir, timed, p.cfg.report.last_window,
                                               stats if report else None))
     rows = [row for r in results for row in comparison.agent_rows(r)]
-    write_comparison(out_dir, rows, notes, comparison.criteria(results))
+    plan = comparison.confirmatory_plan(read_sweep(os.path.join(out_dir, "sweep.yaml")).get("confirmatory"),
+                                        {p.name: p.cfg.train.seeds for p in points})
+    write_comparison(out_dir, rows, notes, comparison.criteria(results), plan)
     return rows, notes
 
 
