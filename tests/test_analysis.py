@@ -524,14 +524,6 @@ def test_report_pair_statistics_end_to_end(synthetic_report):
     curves = env_return.mean(axis=1)
     assert comp["ttest"]["n_eff_a"] == pytest.approx(stats.effective_sample_size(curves[0]))
     assert comp["ttest"]["n_eff_b"] == pytest.approx(stats.effective_sample_size(curves[1]))
-    # the curves share their seeds' keys: a paired t of the episodes, counted as the
-    # difference curve's effective sample size
-    diff_curve = curves[0] - curves[1]
-    n_eff = stats.effective_sample_size(diff_curve)
-    t_hand = diff_curve.mean() / (diff_curve.std(ddof=1) / np.sqrt(n_eff))
-    assert comp["ttest"]["n_eff_difference"] == pytest.approx(n_eff)
-    assert comp["ttest"]["t_n_eff"] == pytest.approx(t_hand)
-    assert comp["ttest"]["p_n_eff"] == pytest.approx(2 * sps.t.sf(abs(t_hand), n_eff - 1))
 
     p = comp["power"]
     assert p["failures"]["seeds_per_agent"] == stats.seeds_for_power_proportions(2 / 3, 0.0)
@@ -543,9 +535,10 @@ def test_report_pair_statistics_end_to_end(synthetic_report):
     for needle in ("Fisher's exact test", "min(500, episodes)", "exploratory",
                    "seed index", "80% power", "noncentral t", "episodes 0–29"):
         assert needle in md, needle
-    # the per-episode n_eff p-value stays in stats.json only; IQM likewise
+    # the curves' effective sample sizes stay in stats.json only; IQM likewise. The curves
+    # share their seeds' keys, so no Welch test of them is recomputed with n_eff
     assert "n_eff" not in md and "initial positive sequence" not in md and "IQM" not in md
-    assert {"n_eff_a", "n_eff_b", "p_n_eff", "t_n_eff"} <= set(comp["ttest"])
+    assert {"n_eff_a", "n_eff_b"} <= set(comp["ttest"]) and "p_n_eff" not in comp["ttest"]
     assert set(st["iqm"]) == set(AGENTS)
 
 

@@ -316,24 +316,6 @@ def test_paired_ttest_is_the_one_sample_t_of_the_differences():
         stats.paired_ttest(a, b[:5])
 
 
-def test_ttest_effective_paired_is_the_paired_t_at_full_n_eff():
-    """A white-noise difference has n_eff near n, so the test is close to scipy's
-    ttest_rel; a trending difference counts as far fewer episodes."""
-    rng = np.random.default_rng(6)
-    a = rng.normal(size=400)
-    b = a + 0.1 + rng.normal(size=400)
-    got = stats.ttest_effective_paired(a, b)
-    d = a - b
-    assert got["n_eff"] == pytest.approx(stats.effective_sample_size(d))
-    t = d.mean() / (d.std(ddof=1) / math.sqrt(got["n_eff"]))
-    assert got["t"] == pytest.approx(t) and got["df"] == pytest.approx(got["n_eff"] - 1)
-    assert got["p"] == pytest.approx(2 * sps.t.sf(abs(t), got["n_eff"] - 1))
-    ref = sps.ttest_rel(a, b)
-    assert got["t"] == pytest.approx(ref.statistic, rel=0.2) and got["t"] < 0
-    trend = stats.ttest_effective_paired(a, a + np.linspace(0, 1, 400))
-    assert trend["n_eff"] < 40
-
-
 # ------------------------------------------------------------------ bootstrap of the mean
 
 

@@ -308,7 +308,7 @@ def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
             "primary": {"decided_by": "mcnemar", "mcnemar": {"p": 0.0039}, "fisher": {"p": 0.00071},
                         "boschloo": {"p": 0.00043},
                         "rate_difference": {"difference": -0.5, "ci_low": -0.81, "ci_high": 0.09}},
-            "log_rank": {"p": 0.012}, "ttest": {"t": -19.1, "p": 5.8e-78, "p_n_eff": 0.22}}
+            "log_rank": {"p": 0.012}, "ttest": {"t": -19.1, "p": 5.8e-78}}
     stats = {  # shaped as analysis.report.compute_stats writes them
         "pairs": [["ddpg", "apf_ddpg"]], "comparisons": [pair],
         "primary": {"definition": "a seed fails when X", "out_of": 4, "failed": {"ddpg": 3, "apf_ddpg": 1}},

@@ -151,8 +151,7 @@ def _failure_criterion(window: int, threshold: float) -> str:
 
 def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict:
     """The paper's Student t between two seed-averaged curves (episodes,), beside the
-    effective sample size of each curve and the paired t of the episodes with the
-    difference curve's effective sample size (the curves share their seeds' keys)."""
+    effective sample size of each curve: how many independent episodes it is worth."""
     a, b = curves[ia], curves[ib]
     n = a.size
     out: dict[str, Any] = {"t": None, "p": None, "on": on}
@@ -165,11 +164,8 @@ def _paper_ttest(curves: np.ndarray, ia: int, ib: int, on: str, sw: int) -> dict
     out["n_per_sample"] = n
     if not math.isfinite(out["t"]):
         out["note"] = "undefined: both curves are constant"
-    ne_a, ne_b = stats.effective_sample_size(a), stats.effective_sample_size(b)
-    eff = stats.ttest_effective_paired(a, b)
-    out.update(n_eff_a=ne_a, n_eff_b=ne_b, n_eff_difference=eff["n_eff"],
-               n_eff_method="geyer_initial_positive_sequence", n_eff_test="paired_t_of_the_difference_curve",
-               t_n_eff=eff["t"], p_n_eff=eff["p"], df_n_eff=eff["df"])
+    out.update(n_eff_a=stats.effective_sample_size(a), n_eff_b=stats.effective_sample_size(b),
+               n_eff_method="geyer_initial_positive_sequence")
     return out
 
 

@@ -47,7 +47,6 @@ __all__ = [
     "autocorrelation",
     "effective_sample_size",
     "ttest_effective",
-    "ttest_effective_paired",
     "seeds_for_power_proportions",
     "ttest_power",
     "seeds_for_power_ttest",
@@ -687,29 +686,6 @@ def ttest_effective(a, b, n_eff_a: float, n_eff_b: float) -> dict:
     df = (va + vb) ** 2 / (va ** 2 / (n_eff_a - 1) + vb ** 2 / (n_eff_b - 1)) \
         if va + vb > 0 else float("nan")
     return {"t": float(res.statistic), "p": float(res.pvalue), "df": float(df)}
-
-
-def ttest_effective_paired(a, b) -> dict:
-    """The paired t-test of two curves that share their random numbers, each episode a
-    pair, with the difference curve counted as n_eff values.
-
-    a, b: (episodes,), e.g. two agents' seed-averaged curves. d = a - b (t < 0 when b is
-    higher, as in the paper's test); n_eff = effective_sample_size(d);
-    t = mean(d) / (sd(d, ddof=1) / sqrt(n_eff)), df = n_eff - 1, two-sided p from
-    Student's t. Returns {"t", "p", "df", "n_eff"}; t, p and df are NaN unless
-    n_eff > 1 and d varies.
-    """
-    a, b = _two_sample(a, b)
-    if a.size != b.size:
-        raise ValueError(f"paired curves must have equal lengths, got {a.size} and {b.size}")
-    d = a - b
-    n_eff = effective_sample_size(d)
-    sd = d.std(ddof=1)
-    if not (n_eff > 1.0 and sd > 0.0):
-        return {"t": float("nan"), "p": float("nan"), "df": float("nan"), "n_eff": n_eff}
-    t = d.mean() / (sd / math.sqrt(n_eff))
-    df = n_eff - 1.0
-    return {"t": float(t), "p": float(2.0 * _sps.t.sf(abs(t), df)), "df": float(df), "n_eff": n_eff}
 
 
 def _check_power(alpha: float, power: float) -> None:

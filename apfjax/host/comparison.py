@@ -76,8 +76,8 @@ def endpoint_values(stats: dict | None, agent: str) -> dict:
       endpoint (Kaplan-Meier median, seeds that reached it); ``comparisons[i].log_rank.p``;
     - ``greedy.agents.<agent>.success_rate.{mean, ci_low, ci_high}``: the greedy
       evaluation of the final policies;
-    - ``comparisons[i].ttest.{t, p, p_n_eff}``: the paper's t-test on the seed-averaged
-      per-episode curves, and its p with the curves' effective sample sizes.
+    - ``comparisons[i].ttest.{t, p}``: the paper's t-test on the seed-averaged
+      per-episode curves.
     """
     stats = stats or {}
     found = _pair_of(stats, agent)
@@ -106,7 +106,6 @@ def endpoint_values(stats: dict | None, agent: str) -> dict:
         "greedy_success_hi": greedy.get("ci_high"),
         "paper_t": _get(pair, "ttest", "t"),
         "paper_p": _get(pair, "ttest", "p"),
-        "paper_p_n_eff": _get(pair, "ttest", "p_n_eff"),
     }
 
 
@@ -226,7 +225,7 @@ def _greedy(r: dict) -> str:
 def _paper(r: dict) -> str:
     if r.get("paper_t") is None:
         return NA
-    return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}"  # as the paper reports it (its n_eff p: the CSV)
+    return f"t = {r['paper_t']:.3g}, p = {r['paper_p']:.2g}"  # as the paper reports it
 
 
 def _decides(r: dict, test: str) -> str:
