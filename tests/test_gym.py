@@ -1,6 +1,7 @@
 """The Gymnasium env on C MuJoCo against the MJX env: same observations, rewards,
 terminations and truncations step for step on random actions, for both goal modes;
-in dynamic mode the same joints and collision verdicts under both collision checks;
+in dynamic mode the same joints under both collision checks, and the same collision
+verdicts except at grazing contacts;
 and Gymnasium's own env checker."""
 
 from __future__ import annotations
@@ -145,8 +146,8 @@ def dynamic_runs():
 @pytest.mark.parametrize("check", CHECKS)
 def test_dynamic_mode_agrees_with_the_mjx_env_over_1000_random_steps(dynamic_runs, check):
     """Same joints (all seven) to 1e-3 rad after every step, same tip and observation,
-    and the same collision verdicts: C MuJoCo (float64) and MJX (float32) integrate the
-    same servo equations. The joints agree to about 1e-6 rad on all but a few of these
+    and the same collision verdicts but at grazing contacts: C MuJoCo (float64) and MJX
+    (float32) integrate the same servo equations. The joints agree to about 1e-6 rad on all but a few of these
     steps: one starts with S1 and E1 resting on their limits while S0 swings, and the two
     engines' limit constraints respond differently (9e-4 rad, 3e-5 two steps later). A
     verdict may differ only where the deepest contact is within 0.1 mm of touching,
