@@ -821,6 +821,24 @@ def test_pooled_parts_pair_their_seeds_by_id(tmp_path):
     assert whole["primary"]["pairs"][0]["mcnemar"] == mc
 
 
+def test_pooling_refuses_parts_whose_agents_differ(tmp_path):
+    """Agent i of each part is one arm of the pairs: a part listing its agents in another
+    order is refused in one line, before anything is written."""
+    from apfjax.errors import UserError
+    from apfjax.host import pooling
+
+    _part(tmp_path / "first", 0, 3)
+    _part(tmp_path / "second", 3, 3)
+    with np.load(tmp_path / "second" / "metrics.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays[metric_names.AGENTS] = arrays[metric_names.AGENTS][::-1]
+    np.savez(tmp_path / "second" / "metrics.npz", **arrays)
+    with pytest.raises(UserError, match=r"lists the agents \['apf_ddpg', 'ddpg'\].*allowed: parts with the same "
+                                        "agents in the same order") as err:
+        pooling.pool([str(tmp_path / "first"), str(tmp_path / "second")], str(tmp_path / "pooled"), ["test"])
+    assert "\n" not in str(err.value) and not (tmp_path / "pooled").exists()
+
+
 def test_a_report_refuses_a_seed_axis_that_repeats_an_id(tmp_path, capsys):
     """Pairing by seed id needs each id once: a metrics.npz that repeats one is refused in
     one line, and nothing is written."""
@@ -833,3 +851,19 @@ def test_a_report_refuses_a_seed_axis_that_repeats_an_id(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "seed id" in err and "allowed" in err, err
     assert not (tmp_path / "run" / "stats.json").exists()
+
+
+def test_report_primary_test_fisher_lets_fishers_test_decide(tmp_path):
+    """report.primary_test = fisher: Fisher's test decides; McNemar's stays beside it."""
+    _synthetic_run(tmp_path)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg["report"]["primary_test"] = "fisher"
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    st = write_report(tmp_path)
+    test = st["primary"]["pairs"][0]
+    assert st["primary"]["decided_by"] == test["decided_by"] == "fisher"
+    assert test["mcnemar"]["p"] == pytest.approx(0.5) and test["fisher"]["p"] == pytest.approx(0.4)
+    md = (tmp_path / "report.md").read_text()
+    assert "Fisher's exact test decides (`report.primary_test` = `fisher`)" in md
+    assert "no detectable difference (Fisher's exact test, α = 0.05; McNemar's exact test and" in md
+    assert summary_lines(st)[0].endswith("(Fisher's exact test decides)")

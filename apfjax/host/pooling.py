@@ -54,7 +54,8 @@ def read_metrics(run_dir: str) -> dict:
 
 def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict], list[list[int]]]:
     """Each part's (config, metrics, seed ids), refusing parts that can't be pooled: another
-    config (naming the field), unfinished, or overlapping seed ids."""
+    config (naming the field), unfinished, other agents (or another order of them), or
+    overlapping seed ids."""
     if len(set(map(os.path.abspath, run_dirs))) != len(run_dirs):
         raise UserError("report: a run directory is given twice; allowed: distinct run directories")
     cfgs, parts = [], []
@@ -74,6 +75,10 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
         if diff:
             raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)
                             + f" (allowed to differ: {', '.join(SEED_FIELDS)})")
+    for d, m in zip(run_dirs[1:], parts[1:]):  # agent i of every part is one arm: its seeds pair by id
+        if [str(a) for a in m[AGENTS]] != [str(a) for a in parts[0][AGENTS]]:
+            raise UserError(f"{d}/metrics.npz lists the agents {[str(a) for a in m[AGENTS]]}, {run_dirs[0]} "
+                            f"{[str(a) for a in parts[0][AGENTS]]}; allowed: parts with the same agents in the same order")
     # each part's seed ids: its metrics.npz's, or (a file written without them) its config's
     ids = [seeds.of_metrics(m, seeds.of_config(c), c.train.seeds) for c, m in zip(cfgs, parts)]
     for i in range(len(cfgs)):
