@@ -37,8 +37,10 @@ apf:
   hidden: [512, 256]          # paper's text
   lr: 0.02                    # paper's text
   gamma_f: 1.0                # paper's text: F = Φ(Z(s')) − Φ(Z(s))
-  warmup_updates: 0           # paper's text: no warm-up
-  warmup_rule: at_least       # our choice; with 0 warm-up updates shaping starts with the first APF update
+  warmup_updates: 1           # our choice (the paper is silent on when shaping starts; it names no warm-up):
+                              # shaping starts once Φ has had one update, never from the untrained Φ
+  warmup_rule: at_least       # our choice: shaping once APF updates >= warmup_updates, i.e. from the episode
+                              # after the first APF update
   queue_capacity: 2000        # paper's text
   good_fraction: 0.5          # paper's text
   good_batch: 32              # paper's text: half of the batch of 64
@@ -66,6 +68,8 @@ report:
   failure_threshold: -20.0    # our choice: optimum is about -3; a stuck or colliding run is below -50
   primary_endpoint: failure_success   # our choice, fixed before the study: failures by last-100 success rate
   success_threshold: 0.5      # our choice: a seed that succeeds in under half its last 100 episodes fails
+  primary_test: mcnemar       # our choice, fixed before the study: exact McNemar on the seed pairs (both agents
+                              # of a seed share its key); Fisher's and Boschloo's tests beside it
   ttest_on: raw               # our choice
   bootstrap_samples: 2000     # our choice
   ci: 0.95                    # our choice

@@ -107,7 +107,9 @@ class APFConfig:
     hidden: tuple = setting((512, 256))
     lr: float = setting(0.02, vmap=True, low=0.0, low_open=True)
     gamma_f: float = setting(1.0, vmap=True, low=0.0, high=1.0)
-    warmup_updates: int = setting(0, vmap=True, low=0, doc="APF updates before shaping starts")
+    warmup_updates: int = setting(1, vmap=True, low=0,
+                             doc="APF updates before shaping starts (with at_least, 1 = once Φ has had one update; "
+                                 "0 shapes with the untrained Φ from the first episode)")
     warmup_rule: str = setting("at_least", choices=("at_least", "more_than"),
                           doc="shaping is on once APF updates >= warmup_updates (at_least) or "
                               "> warmup_updates (more_than, the authors' code)")
@@ -176,6 +178,11 @@ class ReportConfig:
                                    "last-window mean return is below failure_threshold")
     success_threshold: float = setting(0.5, low=0.0, high=1.0, doc="success rate a seed must reach: below it over the last "
                                   "window is a failure; its first full smooth window at or above it ends the time to success")
+    primary_test: str = setting("mcnemar", choices=("mcnemar", "fisher"),
+                           doc="the test that decides the primary endpoint: mcnemar, the exact McNemar test on the "
+                               "seed pairs (both agents of a seed start from the same key), or fisher, Fisher's exact "
+                               "test of the two failure counts as independent samples; the other tests are reported "
+                               "beside it as secondary")
 
 
 SECTIONS = {
