@@ -69,9 +69,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from apfjax import agents, io_utils
-from apfjax.core import compaction, replay
+from apfjax.core import replay, schedule
 from apfjax.training import experiment, hparams, parallel
-from apfjax.training.train import make_train
+from apfjax.training.train import agent_spec, make_train
 
 from lib import hlo_stats  # benchmarks/lib: support modules of these scripts
 
@@ -81,7 +81,7 @@ NAIVE_STEPS = 200
 
 def naive_probe(cfg: config.Config, n_runs: int, obs_size: int, act_size: int, repeats: int) -> dict:
     """µs per step of ``vmap(agent.update)`` over ``n_runs`` runs, unmasked, in ``lax.scan``."""
-    agent = agents.make(cfg, obs_size, act_size)
+    agent = agents.make(agent_spec(cfg), obs_size, act_size)
     hp = hparams.stack([cfg] * n_runs)
     cap, batch_size = cfg.agent.buffer_size, cfg.agent.batch_size
 
@@ -194,8 +194,8 @@ def loop_row(loop: Loop, first_s: float, timed: list, profile: bool) -> dict:
     shard = n_pad // parallel.n_devices(loop.mesh)
     # each device loops until its own longest run ends; the slowest device sets the wall time
     loop_steps = max(int(lengths[d:d + shard].max(axis=0).sum()) for d in range(0, n_pad, shard))
-    sub_sizes = compaction.sizes(shard, loop.cfg.train.compaction)
-    computed = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum()) for d in range(0, n_pad, shard))
+    sub_sizes = schedule.sizes(shard, loop.cfg.train.compaction)
+    computed = sum(int(schedule.rows_stepped(lengths[d:d + shard], sub_sizes).sum()) for d in range(0, n_pad, shard))
     taken = int(lengths[: loop.n_runs].sum())
     compile_s = loop.compile_s if loop.compile_s is not None else max(first_s - wall, 0.0)
     row = {
@@ -247,7 +247,7 @@ def proxy(loop: Loop) -> dict:
     param_shapes = {tuple(x.shape[1:]) for x in jax.tree.leaves(agent_state) if np.prod(x.shape[1:]) > 1}
     stats = hlo_stats.loop_stats(loop.hlo, param_shapes)
     shard = loop.n_pad // parallel.n_devices(loop.mesh)
-    sizes = (shard,) + compaction.sizes(shard, loop.cfg.train.compaction)
+    sizes = (shard,) + schedule.sizes(shard, loop.cfg.train.compaction)
     for level, size in zip(stats["levels"], sizes):
         level["batch"] = size
         level["bytes_written_per_run_step"] = level["bytes_written"] / size
@@ -323,7 +323,7 @@ def compaction_costs(cfg: config.Config, base: dict, schedules: list, episodes: 
     cost at a sub-batch size s is the plain loop's at s runs (train.seeds = s / agents)."""
     n, n_agents = base["runs"], len(cfg.train.apf)
     per_size = {n: base["us_per_loop_step"]}
-    sizes = sorted({s for sched in schedules for s in compaction.sizes(n, sched)}, reverse=True)
+    sizes = sorted({s for sched in schedules for s in schedule.sizes(n, sched)}, reverse=True)
     loops = {}
     for size in sizes:
         if size % n_agents:
@@ -342,18 +342,18 @@ def compaction_costs(cfg: config.Config, base: dict, schedules: list, episodes: 
            "schedules": []}
     full_s = None
     if lengths is not None:
-        full = compaction.batch_sizes(lengths, ())
+        full = schedule.batch_sizes(lengths, ())
         full_s = base["compile_s"] + (full > 0).sum() * per_size[n] * 1e-6
         out["no_compaction_from_replay_s"] = full_s
     for sched in schedules:
         t0 = time.perf_counter()
         compiled = build_loop(cfg.replace(**{"train.compaction": tuple(sched)}), episodes, 1, run=False)
-        entry = {"compaction": list(sched), "sub_batches": list(compaction.sizes(n, sched)),
+        entry = {"compaction": list(sched), "sub_batches": list(schedule.sizes(n, sched)),
                  "compile_s": compiled.compile_s, "build_s": time.perf_counter() - t0,
                  "proxy_ops_by_level": [lv["ops"] for lv in proxy(compiled)["levels"]]}
-        subs = compaction.sizes(n, sched)
+        subs = schedule.sizes(n, sched)
         if lengths is not None and all(s in per_size for s in subs):
-            batch = compaction.batch_sizes(lengths, subs)
+            batch = schedule.batch_sizes(lengths, subs)
             step_s = sum(per_size[b] * int((batch == b).sum()) for b in per_size) * 1e-6
             entry.update(run_steps_computed_fraction=float(batch.sum() / full.sum()),
                          from_replay_s=compiled.compile_s + step_s)

@@ -18,12 +18,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 
 from apfjax import agents, config
 from apfjax.agents.base import INFO_KEYS
 from apfjax.core import replay
 from apfjax.policies import actors as policy
 from apfjax.training import hparams
+from apfjax.training.train import agent_spec
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
@@ -51,7 +53,7 @@ def agent_case(request):
     """(cfg, agent, hp, state, jitted update) of one registered agent, small networks."""
     cfg = config.load(SMOKE, {"agent.algorithm": request.param, "agent.actor_hidden": [8, 8],
                               "agent.critic_hidden": [8]})
-    agent, hp = agents.make(cfg, OBS, ACT), hparams.of(cfg)
+    agent, hp = agents.make(agent_spec(cfg), OBS, ACT), hparams.of(cfg)
     state = jax.jit(agent.init)(jax.random.PRNGKey(0), hp)
     return cfg, agent, hp, state, jax.jit(agent.update)
 
@@ -113,7 +115,7 @@ def test_the_greedy_actor_round_trips_through_the_actors_file(agent_case, tmp_pa
 
 def test_an_agent_without_a_greedy_actor_is_refused_in_one_line(tmp_path):
     cfg = config.load(SMOKE)
-    no_greedy = agents.make(cfg, OBS, ACT)._replace(greedy=None)
+    no_greedy = agents.make(agent_spec(cfg), OBS, ACT)._replace(greedy=None)
     policy.write_from_state(str(tmp_path), cfg, cfg.agents, 1, no_greedy, None, 0, 3, OBS, ACT)
     assert policy.read_meta(str(tmp_path))["greedy"] is False
     with pytest.raises(policy.PolicyFileError, match=r"'ddpg' run holds no actor.*no greedy actor"):
@@ -140,13 +142,15 @@ CONFIG = NoisyTD3Config
 make = td3.make
 '''
 
-# The recipe's one registry line, run before anything reads REGISTRY, then the CLI.
+# The recipe's one registry line, run after the config has been imported and has
+# built a config (the registry is read whenever a config is built), then the CLI.
 BOOT = '''\
 import importlib, sys
 sys.path.insert(0, {folder!r})
+from apfjax import cli, config
+config.load({smoke!r})
 from apfjax import agents
 agents.REGISTRY["noisy_td3"] = importlib.import_module("noisy_td3")
-from apfjax import cli
 for argv in {commands!r}:
     status = cli.main(argv)
     print("STATUS", argv[0], status, flush=True)
@@ -156,8 +160,9 @@ for argv in {commands!r}:
 
 
 def test_an_agent_added_by_the_recipe_trains_reports_renders_and_exports(tmp_path):
-    """A module in a temporary folder (not in apfjax/agents/), one registry line: the
-    CLI trains it with and without APF, reports, renders and exports it."""
+    """A module in a temporary folder (not in apfjax/agents/), one registry line made
+    after a config was loaded: the CLI trains it with and without APF at smoke size
+    (config.yaml holding its own section only), reports, renders and exports it."""
     (tmp_path / "noisy_td3.py").write_text(VARIANT)
     run, exported, clip = tmp_path / "run", tmp_path / "exported", tmp_path / "clip.gif"
     commands = [
@@ -166,7 +171,7 @@ def test_an_agent_added_by_the_recipe_trains_reports_renders_and_exports(tmp_pat
         ["render", str(run), "--out", str(clip)],
         ["export", str(run), "--out", str(exported)],
     ]
-    proc = subprocess.run([sys.executable, "-c", BOOT.format(folder=str(tmp_path), commands=commands)], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-c", BOOT.format(folder=str(tmp_path), smoke=SMOKE, commands=commands)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600, env=dict(os.environ, MUJOCO_GL="egl"))
     statuses = [line.split()[1:] for line in proc.stdout.splitlines() if line.startswith("STATUS ")]
     if proc.returncode != 0 and ["render", "2"] in statuses and "OpenGL" in proc.stderr:
@@ -177,6 +182,8 @@ def test_an_agent_added_by_the_recipe_trains_reports_renders_and_exports(tmp_pat
     assert (run / "report.md").exists() and "noisy_td3" in (run / "report.md").read_text()
     cfg_text = (run / "config.yaml").read_text()
     assert "noisy_td3:\n  target_noise: 0.4" in cfg_text  # its own section, under its own name
+    assert [k for k in yaml.safe_load(cfg_text) if k in agents.REGISTRY or k == "noisy_td3"] == ["noisy_td3"]
+    assert "- `noisy_td3`: `target_noise=0.4`, `noise_clip=0.5`, `policy_delay=2`" in (run / "report.md").read_text()
     meta = policy.read_meta(str(run))
     assert meta["algorithm"] == "noisy_td3" and meta["greedy"] is True
     assert clip.exists() and clip.stat().st_size > 0

@@ -680,6 +680,22 @@ def test_stats_and_report_name_seeds_by_id(tmp_path):
     assert st["primary"]["failed"]["ddpg"] == 2 and len(st["final"]["ddpg"]["last_window_mean"]) == 3
 
 
+def test_report_configuration_shows_the_agents_own_section(tmp_path):
+    """report.md's configuration names the agent's own section and its values (a
+    file holding every agent's section shows the one in use)."""
+    _synthetic_run(tmp_path)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg.update(agent={"algorithm": "td3", "tau": 0.01}, ddpg={}, td3={"target_noise": 0.3, "policy_delay": 3},
+               sac={"log_std_min": -5.0})
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    write_report(tmp_path)
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    assert "- `td3`: `target_noise=0.3`, `policy_delay=3`" in lines
+    assert not [line for line in lines if line.startswith(("- `sac`", "- `ddpg`"))]
+    assert lines.index("- `td3`: `target_noise=0.3`, `policy_delay=3`") == lines.index(
+        "- `agent`: `algorithm=td3`, `tau=0.01`") + 1
+
+
 def test_report_primary_on_return_and_notes(tmp_path, capsys):
     """report.primary_endpoint = failure_return makes the return failures the primary
     ones; run_info.json's notes head report.md and are copied into stats.json."""

@@ -1,4 +1,4 @@
-"""Compaction (``apfjax/compaction.py``): the sub-batch sizes, the gather/scatter
+"""Compaction (``core/compaction.py``, ``core/schedule.py``): the sub-batch sizes, the gather/scatter
 round trip, and ``step_until_done`` against a plain while loop and a Python model of
 which rows get computed at every step."""
 
@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax.core import compaction
+from apfjax.core import compaction, schedule
 
 
 class Toy(NamedTuple):
@@ -64,11 +64,11 @@ def _model(lengths, sub_sizes):
 
 
 def test_sizes_keep_only_shrinking_levels():
-    assert compaction.sizes(40, (0.5, 0.25)) == (20, 10)
-    assert compaction.sizes(4, (0.5, 0.25)) == (2, 1)
-    assert compaction.sizes(3, (0.5, 0.4)) == (2,)  # ceil(1.2) = 2 would not shrink
-    assert compaction.sizes(1, (0.5,)) == ()
-    assert compaction.sizes(40, ()) == ()
+    assert schedule.sizes(40, (0.5, 0.25)) == (20, 10)
+    assert schedule.sizes(4, (0.5, 0.25)) == (2, 1)
+    assert schedule.sizes(3, (0.5, 0.4)) == (2,)  # ceil(1.2) = 2 would not shrink
+    assert schedule.sizes(1, (0.5,)) == ()
+    assert schedule.sizes(40, ()) == ()
 
 
 def test_live_rows_and_round_trip():
@@ -90,7 +90,7 @@ def test_live_rows_and_round_trip():
 def test_step_until_done_equals_the_plain_loop_and_skips_finished_runs(seed, fractions):
     rng = np.random.default_rng(seed)
     lengths = rng.integers(0, HORIZON + 4, size=10)  # some end at once, some hit the horizon
-    sub_sizes = compaction.sizes(10, fractions)
+    sub_sizes = schedule.sizes(10, fractions)
     plain = jax.jit(lambda c: jax.lax.while_loop(_toy_live, _toy_step, c))(_toy(lengths))
     compact = jax.jit(lambda c: compaction.step_until_done(c, _toy_step, _toy_live, sub_sizes))(_toy(lengths))
     for name in ("t", "active", "remaining", "total"):
@@ -104,7 +104,7 @@ def test_rows_stepped_counts_the_batch_in_use():
     lengths = rng.integers(0, HORIZON + 1, size=(10, 6))  # at most the horizon, as in training
     lengths[:, 0] = 0  # an episode with no step
     for fractions in [(), (0.5,), (0.5, 0.25)]:
-        sub_sizes = compaction.sizes(10, fractions)
+        sub_sizes = schedule.sizes(10, fractions)
         want = [_model(lengths[:, e], sub_sizes)[1] for e in range(6)]
-        np.testing.assert_array_equal(compaction.rows_stepped(lengths, sub_sizes), want)
-    np.testing.assert_array_equal(compaction.rows_stepped(lengths, ()), 10 * lengths.max(axis=0))
+        np.testing.assert_array_equal(schedule.rows_stepped(lengths, sub_sizes), want)
+    np.testing.assert_array_equal(schedule.rows_stepped(lengths, ()), 10 * lengths.max(axis=0))

@@ -15,6 +15,7 @@ import pytest
 from apfjax.core import apf, networks, replay
 from apfjax import config
 from apfjax.training import hparams
+from apfjax.training.train import agent_spec
 from apfjax.core import trajectory_queue as tq
 from apfjax.agents import ddpg
 from apfjax.core.networks import Potential
@@ -204,7 +205,7 @@ def _tree(f, *trees):
 def test_one_ddpg_update_matches_hand_computed_reference():
     cfg = config.Config().replace(**{"agent.actor_hidden": [5], "agent.critic_hidden": [4], "agent.tau": 0.1})
     obs_size, act_size, batch_size = 3, 2, 6
-    agent = ddpg.make(cfg, obs_size, act_size)
+    agent = ddpg.make(agent_spec(cfg), obs_size, act_size)
     hp = hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(0), hp)
     # distinct targets so that the target networks matter
@@ -292,7 +293,7 @@ def test_padded_product_equals_sliced_product(monkeypatch):
 def test_exploration_modes():
     cfg = config.Config().replace(**{"agent.actor_hidden": [8], "agent.epsilon": 0.3})
     hp = hparams.of(cfg)
-    agent = ddpg.make(cfg, 6, 3)
+    agent = ddpg.make(agent_spec(cfg), 6, 3)
     state = agent.init(jax.random.PRNGKey(0), hp)
     obs = jnp.ones(6)
     greedy = np.asarray(agent.act(state, obs, jax.random.PRNGKey(0), hp, False))
@@ -301,7 +302,7 @@ def test_exploration_modes():
     assert abs((1 - is_greedy.mean()) - 0.3) < 0.03 and np.abs(acts).max() <= 1.0
     gauss = config.Config().replace(**{"agent.actor_hidden": [8], "agent.exploration": "gaussian", "agent.noise_sigma": 0.2})
     hp_g = hparams.of(gauss)
-    agent_g = ddpg.make(gauss, 6, 3)
+    agent_g = ddpg.make(agent_spec(gauss), 6, 3)
     acts = np.asarray(jax.vmap(lambda k: agent_g.act(state, obs, k, hp_g, True))(jax.random.split(jax.random.PRNGKey(2), 4000)))
     inside = np.abs(acts) < 0.999
     noise = (acts - greedy)[inside]
@@ -393,7 +394,7 @@ def test_two_td3_updates_match_hand_computed_reference_with_the_delayed_actor_st
         "td3.target_noise": 0.6, "td3.noise_clip": 0.3, "td3.policy_delay": 2,
     })
     obs_size, act_size, batch_size = 3, 2, 6
-    agent, hp = td3.make(cfg, obs_size, act_size), hparams.of(cfg)
+    agent, hp = td3.make(agent_spec(cfg), obs_size, act_size), hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(0), hp)
     state = state._replace(
         target_actor=_tree(lambda x: x * 3.0, state.target_actor),
@@ -491,7 +492,7 @@ def test_two_sac_updates_match_hand_computed_reference_with_the_temperature_loss
         "sac.target_entropy": -1.0, "sac.log_std_min": -0.3, "sac.log_std_max": 0.3,
     })
     obs_size, act_size, batch_size = 3, 2, 6
-    agent, hp = sac.make(cfg, obs_size, act_size), hparams.of(cfg)
+    agent, hp = sac.make(agent_spec(cfg), obs_size, act_size), hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(1), hp)
     state = state._replace(target_critics=(_tree(lambda x: x + 0.05, state.target_critics[0]),
                                            _tree(lambda x: x - 0.05, state.target_critics[1])))
@@ -562,7 +563,7 @@ def test_sac_acts_greedy_as_tanh_mean_and_explores_by_sampling():
     from apfjax.agents import sac
 
     cfg = config.Config().replace(**{"agent.algorithm": "sac", "agent.actor_hidden": [8]})
-    agent, hp = sac.make(cfg, 6, 3), hparams.of(cfg)
+    agent, hp = sac.make(agent_spec(cfg), 6, 3), hparams.of(cfg)
     state = agent.init(jax.random.PRNGKey(0), hp)
     obs = jnp.ones(6)
     mean, log_std = sac.GaussianActor((8,), 3, -20.0, 2.0).apply(state.actor, obs)

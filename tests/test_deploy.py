@@ -415,7 +415,7 @@ def test_config_list_names_every_field_with_its_default():
             cells = [c.strip() for c in row[0].strip("|").split("|")]
             assert cells[1] == str(f.type).replace(" | ", " or ") or cells[1] == getattr(f.type, "__name__", "")
             assert cells[2] == config_reference._default_text(f.default), key
-            assert cells[4], f"{key} has no meaning line: add doc= in config.py or a MEANINGS entry"
+            assert cells[4], f"{key} has no meaning line: add doc= to its setting"
             if f.metadata.get("choices"):
                 assert cells[3] == ", ".join(map(str, f.metadata["choices"])), key
     n_fields = sum(len(dataclasses.fields(c)) for c in config.SECTIONS.values())

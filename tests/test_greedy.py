@@ -20,6 +20,7 @@ import pytest
 
 from apfjax import agents, config, io_utils
 from apfjax.training import hparams
+from apfjax.training.train import agent_spec
 from apfjax.policies import actors as policy, rollout
 from apfjax.host import pooling, runner
 from apfjax.analysis import greedy as greedy_stats_module
@@ -156,7 +157,7 @@ def test_pooled_parts_keep_every_parts_notes(smoke_cfg, extended, tmp_path):
 def _agent_states(cfg, n_runs: int):
     """A fresh DDPG state and HyperParams per run (leading axis (n_runs,))."""
     env = _gym_env(cfg)
-    agent = agents.make(cfg, env.observation_space.shape[0], env.action_space.shape[0])
+    agent = agents.make(agent_spec(cfg), env.observation_space.shape[0], env.action_space.shape[0])
     hp = hparams.stack([cfg] * n_runs)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n_runs))
     return jax.jit(jax.vmap(agent.init))(keys, hp), hp

@@ -18,8 +18,9 @@ import pytest
 from apfjax import config
 from apfjax.agents import ddpg, td3
 from apfjax.analysis import work
-from apfjax.core import compaction, optim, replay
+from apfjax.core import compaction, optim, replay, schedule
 from apfjax.training import hparams
+from apfjax.training.train import agent_spec
 from test_agents import ACT, OBS, _batch  # (B,) batches of one seed each
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,7 +36,7 @@ def _train(module, cfg, layout, steps=4):
     """A few masked updates of 3 runs (the middle one masked off at step 1)."""
     cfg = cfg.replace(**{"train.adam_layout": layout})
     obs_size, act_size, runs = OBS, ACT, 3
-    agent = module.make(cfg, obs_size, act_size)
+    agent = module.make(agent_spec(cfg), obs_size, act_size)
     hp = hparams.stack([cfg] * runs)
     state = jax.vmap(agent.init)(jax.random.split(jax.random.PRNGKey(0), runs), hp)
     update = jax.jit(jax.vmap(agent.update))
@@ -139,11 +140,11 @@ def test_vmapped_masked_replay_writes_touch_only_their_slot():
 
 
 def test_compaction_counts_and_fractions():
-    assert compaction.sizes(40, (20, 10)) == compaction.sizes(40, (0.5, 0.25)) == (20, 10)
-    assert compaction.sizes(120, (16, 4)) == (16, 4)
-    assert compaction.sizes(12, (16, 4)) == (4,)  # 16 would not shrink 12 runs
-    assert compaction.sizes(40, (0.5, 8)) == (20, 8)
-    assert not compaction.is_count(0.5) and not compaction.is_count(True) and compaction.is_count(3)
+    assert schedule.sizes(40, (20, 10)) == schedule.sizes(40, (0.5, 0.25)) == (20, 10)
+    assert schedule.sizes(120, (16, 4)) == (16, 4)
+    assert schedule.sizes(12, (16, 4)) == (4,)  # 16 would not shrink 12 runs
+    assert schedule.sizes(40, (0.5, 8)) == (20, 8)
+    assert not schedule.is_count(0.5) and not schedule.is_count(True) and schedule.is_count(3)
     cfg = config.Config().replace(**{"train.compaction": (16, 4)})
     assert cfg.train.compaction == (16, 4)
     for bad in ((4, 16), (0.25, 0.5), (0,), (1.5,), (True,)):
@@ -156,11 +157,11 @@ def test_compaction_counts_and_fractions():
 
 def test_batch_sizes_replay_the_batch_in_use():
     lengths = np.asarray([[3, 1], [5, 1], [2, 0], [5, 2]])  # (runs, episodes)
-    got = compaction.batch_sizes(lengths, (2, 1))
+    got = schedule.batch_sizes(lengths, (2, 1))
     # episode 0: live 4,4,3,2,2 -> batches 4,4,4,2,2; episode 1: live 3,1 -> 4,1
     np.testing.assert_array_equal(got[:, 0], [4, 4, 4, 2, 2])
     np.testing.assert_array_equal(got[:, 1], [4, 1, 0, 0, 0])
-    np.testing.assert_array_equal(got.sum(axis=0), compaction.rows_stepped(lengths, (2, 1)))
+    np.testing.assert_array_equal(got.sum(axis=0), schedule.rows_stepped(lengths, (2, 1)))
 
 
 # ----------------------------------------------------------------------------- the HLO proxy

@@ -122,3 +122,75 @@ def test_run_info_rewrite_keeps_the_notes(tmp_path):
     provenance.write_run_info(str(tmp_path), [seg, dict(seg, episodes=[10, 20])], 4, 20)
     again = json.loads((tmp_path / "run_info.json").read_text())
     assert again["notes"] == info["notes"] and again["episodes_done"] == 20 and again["wall_s"] == 2.0
+
+
+# ----------------------------------------------------------------------------- the config and the agent registry
+LATE_AGENT = """
+import dataclasses, sys, types
+from apfjax import config
+smoke = config.load("configs/smoke.yaml")  # a config built: the registry has been read once
+from apfjax import agents
+from apfjax.agents import td3
+from apfjax.fields import setting
+
+@dataclasses.dataclass(frozen=True)
+class SlowTD3Config(td3.TD3Config):
+    policy_delay: int = setting(4, vmap=True, low=1, doc="critic updates per actor update")
+
+variant = types.ModuleType("slow_td3")
+variant.CONFIG, variant.make = SlowTD3Config, td3.make
+agents.REGISTRY["slow_td3"] = variant
+cfg = config.load("configs/smoke.yaml", {"agent.algorithm": "slow_td3", "slow_td3.noise_clip": 0.25})
+text = config.dump(cfg)
+print(type(cfg.own).__name__, cfg.own.policy_delay, cfg.own.noise_clip, cfg.agents)
+print([line for line in text.splitlines() if line and not line.startswith(" ")])
+print(config.from_dict(config.to_dict(cfg)) == cfg)
+from apfjax.config import reference
+print([r["key"] for r in reference.fields() if r["key"].startswith("slow_td3.")])
+print([r["allowed"] for r in reference.fields() if r["key"] == "agent.algorithm"])
+"""
+
+
+def test_an_agent_registered_after_a_config_was_loaded_is_one_of_the_choices():
+    """The registry is read when a config is built, not when apfjax.config is
+    imported: a module registered afterwards is an agent.algorithm, its own section
+    is written under its name (and no other agent's), and config --list lists it."""
+    proc = subprocess.run([sys.executable, "-c", LATE_AGENT], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    own, top, again, fields, allowed = proc.stdout.strip().splitlines()
+    assert own == "SlowTD3Config 4 0.25 ('slow_td3', 'apf_slow_td3')"
+    assert top == "['preset: smoke', 'env:', 'agent:', 'slow_td3:', 'apf:', 'train:', 'report:']"
+    assert again == "True"
+    assert fields == "['slow_td3.target_noise', 'slow_td3.noise_clip', 'slow_td3.policy_delay']"
+    assert allowed == "['ddpg, td3, sac, slow_td3']"
+
+
+def test_importing_the_config_loads_no_jax():
+    code = "import sys; from apfjax import config; print(sorted(m for m in ('jax', 'flax', 'optax') if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stderr[-2000:]
+
+
+def test_config_yaml_holds_the_chosen_agents_section_and_older_files_load():
+    """config.yaml names only the agent in use's own section; a file of the earlier
+    form, with every registered agent's section, loads to the same config (so its run
+    resumes and reports), and a bad value in an unused section is still refused."""
+    import yaml
+
+    from apfjax import config
+
+    smoke = os.path.join(ROOT, "configs", "smoke.yaml")
+    for algorithm, own in (("ddpg", {}), ("td3", {"target_noise": 0.2, "noise_clip": 0.5, "policy_delay": 3})):
+        cfg = config.load(smoke, {"agent.algorithm": algorithm, **({"td3.policy_delay": 3} if own else {})})
+        raw = yaml.safe_load(config.dump(cfg))
+        assert list(raw) == ["preset", "env", "agent", algorithm, "apf", "train", "report"]
+        assert raw[algorithm] == own
+        every = {**raw, "ddpg": {}, "td3": {"target_noise": 0.2, "noise_clip": 0.5, "policy_delay": 2},
+                 "sac": {"init_temperature": 1.0, "temperature_lr": 0.0003, "target_entropy": -1.0,
+                         "log_std_min": -20.0, "log_std_max": 2.0}, algorithm: own}
+        assert config.from_dict(every) == cfg and config.resume_conflicts(config.from_dict(every), cfg) == []
+    for d in sorted(os.listdir(os.path.join(ROOT, "results"))):  # committed runs, written before either form
+        if os.path.exists(os.path.join(ROOT, "results", d, "config.yaml")):
+            assert config.read_run_config(os.path.join(ROOT, "results", d)).own == config.Config().own
+    with pytest.raises(config.ConfigError, match=r"sac\.log_std_min=3\.0 must be < sac\.log_std_max=2\.0"):
+        config.from_dict({**raw, "sac": {"log_std_min": 3.0}})

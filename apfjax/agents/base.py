@@ -1,13 +1,15 @@
 """The agent contract (``Agent``, ``GreedyActor``) and the small pieces the agents share.
 
-Everything outside ``apfjax/agents/`` learns about an agent from these two types, its
+Everything outside ``apfjax/agents/`` learns about an agent from these types, its
 module's ``CONFIG`` (and optional ``check``) and ``REGISTRY``: nothing else names an
-algorithm or reads a field of an agent's state.
+algorithm or reads a field of an agent's state. An agent is built from an
+``AgentSpec``, the values it reads, never from the whole config.
 """
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from dataclasses import dataclass
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +18,19 @@ from apfjax.core.networks import Actor
 
 # The info keys every update returns (an agent may add its own).
 INFO_KEYS = ("critic_loss", "actor_loss", "q")
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """What an agent's ``make`` reads: the config's shared ``agent:`` section
+    (``shared``: algorithm, network widths, exploration, Adam form, batch and buffer
+    sizes, each a plain value), the agent's own section (``own``: an instance of its
+    module's ``CONFIG``) and how the optimiser lays out its moments
+    (``adam_layout``: ``train.adam_layout``, "leaves" or "flat")."""
+
+    shared: Any
+    own: Any
+    adam_layout: str = "leaves"
 
 
 class GreedyActor(NamedTuple):
@@ -49,7 +64,7 @@ class Agent(NamedTuple):
     shared ``agent:`` section (actor_lr, critic_lr, gamma, tau, epsilon, noise_sigma)
     and ``hp.own`` those of the agent's own section (its ``CONFIG``'s ``vmap=True``
     fields; absent when it has none), each a () array. Static fields of the own
-    section are ``cfg.own`` in ``make``. Neither depends on the name the agent is
+    section are ``spec.own`` in ``make``. Neither depends on the name the agent is
     registered under.
 
     init(rng (2,) key, hp) -> state
@@ -75,7 +90,7 @@ class Agent(NamedTuple):
 
     The agent's module exports ``CONFIG``, the dataclass of its own config section
     (fields made with ``fields.setting``; ``vmap=True`` ones go into ``hp.own``), and
-    ``make(cfg, obs_size, action_size) -> Agent`` with ``cfg`` the whole ``Config``;
+    ``make(spec, obs_size, action_size) -> Agent`` with ``spec`` an ``AgentSpec``;
     optionally ``check(section, name) -> str | None``, a one-line problem with its
     section (shown under the registered ``name``).
     """
@@ -87,11 +102,12 @@ class Agent(NamedTuple):
     info_keys: tuple = INFO_KEYS
 
 
-def behaviour_action(cfg, action: jax.Array, rng: jax.Array, hp) -> jax.Array:
-    """Behaviour action of a deterministic policy, by ``cfg.agent.exploration``:
-    ``gaussian`` adds N(0, noise_sigma²) and clips to [-1, 1]; ``epsilon_greedy``
-    takes a uniform action in [-1, 1]^A with probability epsilon."""
-    if cfg.agent.exploration == "gaussian":
+def behaviour_action(exploration: str, action: jax.Array, rng: jax.Array, hp) -> jax.Array:
+    """Behaviour action of a deterministic policy, by ``exploration``
+    (``agent.exploration``): ``gaussian`` adds N(0, noise_sigma²) and clips to
+    [-1, 1]; ``epsilon_greedy`` takes a uniform action in [-1, 1]^A with probability
+    epsilon."""
+    if exploration == "gaussian":
         noise = hp.agent.noise_sigma * jax.random.normal(rng, action.shape)
         return jnp.clip(action + noise, -1.0, 1.0)
     k_coin, k_uniform = jax.random.split(rng)

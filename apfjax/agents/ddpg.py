@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import Agent, GreedyActor, behaviour_action
+from apfjax.agents.base import Agent, AgentSpec, GreedyActor, behaviour_action
 from apfjax.core.networks import Actor, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer, polyak
 from apfjax.core.pytrees import select
@@ -40,12 +40,12 @@ class DDPGState(NamedTuple):
     critic_opt: optax.OptState
 
 
-def make(cfg, obs_size: int, action_size: int) -> Agent:
-    """DDPG for ``cfg`` (a Config): exploration and network sizes are static."""
-    a_cfg = cfg.agent
-    actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    layout = cfg.train.adam_layout
-    tx = make_optimizer(a_cfg.adam, layout)
+def make(spec: AgentSpec, obs_size: int, action_size: int) -> Agent:
+    """DDPG for ``spec``: exploration and network sizes are static."""
+    shared = spec.shared
+    actor, critic = Actor(tuple(shared.actor_hidden), action_size), Critic(tuple(shared.critic_hidden))
+    layout = spec.adam_layout
+    tx = make_optimizer(shared.adam, layout)
 
     def init(rng, hp) -> DDPGState:
         k_actor, k_critic = jax.random.split(rng)
@@ -56,7 +56,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
 
     def act(state: DDPGState, obs, rng, hp, explore: bool):
         action = actor.apply(state.actor, obs)
-        return behaviour_action(cfg, action, rng, hp) if explore else action
+        return behaviour_action(shared.exploration, action, rng, hp) if explore else action
 
     def update(state: DDPGState, batch, hp, mask=True, rng=None):
         """One DDPG update; with ``mask`` false the state comes back unchanged, exactly.
@@ -95,4 +95,4 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = select(mask, new, state)
         return new, {"critic_loss": c_loss, "actor_loss": a_loss, "q": jnp.mean(q)}
 
-    return Agent(init, act, update, greedy=GreedyActor(tuple(a_cfg.actor_hidden), lambda state: state.actor))
+    return Agent(init, act, update, greedy=GreedyActor(tuple(shared.actor_hidden), lambda state: state.actor))

@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import INFO_KEYS, Agent, GreedyActor
+from apfjax.agents.base import INFO_KEYS, Agent, AgentSpec, GreedyActor
 from apfjax.fields import setting
 from apfjax.core.networks import MLP, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer, polyak
@@ -114,12 +114,12 @@ class SACState(NamedTuple):
     alpha_opt: optax.OptState
 
 
-def make(cfg, obs_size: int, action_size: int) -> Agent:
-    """SAC for ``cfg`` (a Config): network sizes and the log σ clip are static."""
-    a_cfg, s_cfg = cfg.agent, cfg.own
-    actor = GaussianActor(tuple(a_cfg.actor_hidden), action_size, s_cfg.log_std_min, s_cfg.log_std_max)
-    critic = Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer(a_cfg.adam, cfg.train.adam_layout)
+def make(spec: AgentSpec, obs_size: int, action_size: int) -> Agent:
+    """SAC for ``spec``: network sizes and the log σ clip are static."""
+    shared, own, layout = spec.shared, spec.own, spec.adam_layout
+    actor = GaussianActor(tuple(shared.actor_hidden), action_size, own.log_std_min, own.log_std_max)
+    critic = Critic(tuple(shared.critic_hidden))
+    tx = make_optimizer(shared.adam, layout)
 
     def init(rng, hp) -> SACState:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
@@ -178,7 +178,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
         new = SACState(
             actor=optax.apply_updates(state.actor, a_upd),
             critics=critics,
-            target_critics=polyak(critics, state.target_critics, tau, cfg.train.adam_layout),
+            target_critics=polyak(critics, state.target_critics, tau, layout),
             log_alpha=optax.apply_updates(state.log_alpha, t_upd),
             actor_opt=actor_opt,
             critic_opt=critic_opt,
@@ -189,6 +189,6 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
                 "temperature_loss": t_loss, "entropy": entropy}
         return new, info
 
-    greedy = GreedyActor(tuple(a_cfg.actor_hidden), lambda state: mean_actor(state.actor, action_size))
+    greedy = GreedyActor(tuple(shared.actor_hidden), lambda state: mean_actor(state.actor, action_size))
     info_keys = INFO_KEYS + ("temperature", "temperature_loss", "entropy")
     return Agent(init, act, update, greedy=greedy, info_keys=info_keys)

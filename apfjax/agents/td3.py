@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from apfjax.agents.base import INFO_KEYS, Agent, GreedyActor, behaviour_action
+from apfjax.agents.base import INFO_KEYS, Agent, AgentSpec, GreedyActor, behaviour_action
 from apfjax.fields import setting
 from apfjax.core.networks import Actor, Critic
 from apfjax.core.optim import init_with_lr, make_optimizer, polyak
@@ -51,11 +51,11 @@ class TD3State(NamedTuple):
     updates: jax.Array  # () int32, critic updates done
 
 
-def make(cfg, obs_size: int, action_size: int) -> Agent:
-    """TD3 for ``cfg`` (a Config): exploration and network sizes are static."""
-    a_cfg = cfg.agent
-    actor, critic = Actor(tuple(a_cfg.actor_hidden), action_size), Critic(tuple(a_cfg.critic_hidden))
-    tx = make_optimizer(a_cfg.adam, cfg.train.adam_layout)
+def make(spec: AgentSpec, obs_size: int, action_size: int) -> Agent:
+    """TD3 for ``spec``: exploration and network sizes are static."""
+    shared, layout = spec.shared, spec.adam_layout
+    actor, critic = Actor(tuple(shared.actor_hidden), action_size), Critic(tuple(shared.critic_hidden))
+    tx = make_optimizer(shared.adam, layout)
 
     def init(rng, hp) -> TD3State:
         k_actor, k_q1, k_q2 = jax.random.split(rng, 3)
@@ -67,7 +67,7 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
 
     def act(state: TD3State, obs, rng, hp, explore: bool):
         action = actor.apply(state.actor, obs)
-        return behaviour_action(cfg, action, rng, hp) if explore else action
+        return behaviour_action(shared.exploration, action, rng, hp) if explore else action
 
     def update(state: TD3State, batch, hp, mask=True, rng=None):
         """One TD3 update; with ``mask`` false the state comes back unchanged, exactly."""
@@ -98,12 +98,12 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
             actor=optax.apply_updates(state.actor, a_upd),
             critics=critics,
             target_actor=None,
-            target_critics=polyak(critics, state.target_critics, tau, cfg.train.adam_layout),
+            target_critics=polyak(critics, state.target_critics, tau, layout),
             actor_opt=actor_opt,
             critic_opt=critic_opt,
             updates=updates,
         )
-        delayed = delayed._replace(target_actor=polyak(delayed.actor, state.target_actor, tau, cfg.train.adam_layout))
+        delayed = delayed._replace(target_actor=polyak(delayed.actor, state.target_actor, tau, layout))
         critic_only = state._replace(critics=critics, critic_opt=critic_opt, updates=updates)
         actor_step = updates % h.policy_delay == 0
         new = select(actor_step, delayed, critic_only)
@@ -112,5 +112,5 @@ def make(cfg, obs_size: int, action_size: int) -> Agent:
                 "actor_step": actor_step.astype(jnp.float32)}
         return new, info
 
-    greedy = GreedyActor(tuple(a_cfg.actor_hidden), lambda state: state.actor)
+    greedy = GreedyActor(tuple(shared.actor_hidden), lambda state: state.actor)
     return Agent(init, act, update, greedy=greedy, info_keys=INFO_KEYS + ("actor_step",))

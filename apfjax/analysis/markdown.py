@@ -56,10 +56,14 @@ def _config_lines(config: Mapping, st: Mapping) -> list[str]:
     if train.get("seeds") is not None or train.get("episodes") is not None:
         lines.append(f"- Configured: {train.get('seeds', '?')} seeds × "
                      f"{train.get('episodes', '?')} episodes")
-    for name in ("env", "agent", "apf", "train"):
-        items = _scalars(config.get(name))
+    agent = config.get("agent") if isinstance(config.get("agent"), Mapping) else {}
+    own = agent.get("algorithm")  # the agent's own section bears its name
+    for name in ("env", "agent", own, "apf", "train"):
+        items = _scalars(config.get(name)) if name is not None else []
         if items:
             lines.append(f"- `{name}`: " + ", ".join(f"`{s}`" for s in items))
+        elif name == own and isinstance(config.get(name), Mapping):
+            lines.append(f"- `{name}`: no fields of its own")
     w = st["windows"]
     for kind, label in (("smooth", "smoothing window"), ("last", "final-performance window"),
                         ("auc", "early learning-curve window")):

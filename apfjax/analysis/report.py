@@ -123,7 +123,7 @@ def report_settings(config: Mapping) -> dict:
     if not isinstance(section, Mapping):
         raise config_lib.ConfigError("config 'report' section must be a mapping")
     section = {k: v for k, v in section.items() if v is not None}
-    settings = dataclasses.asdict(config_lib.from_dict({"report": section}).report)
+    settings = dataclasses.asdict(config_lib.checked_section("report", section))
     for key in ("alpha", "power"):  # 1.0 is allowed by the config range but has no answer
         if settings[key] >= 1.0:
             raise config_lib.ConfigError(f"report.{key}={settings[key]!r} is out of range; "

@@ -4,7 +4,7 @@
         [--chunk-episodes N]
 
 Reads the episode lengths in ``metrics.npz`` and, per list of fractions, gives the
-run-steps computed (``compaction.rows_stepped``: a masked run in the batch counts)
+run-steps computed (``schedule.rows_stepped``: a masked run in the batch counts)
 relative to no compaction, next to the run-steps actually taken (the floor). This
 counts work, not time: what a run-step costs at a smaller batch is for a benchmark
 on the device to say. The lengths are those of the run as it ran; a run trained with
@@ -15,9 +15,6 @@ resets as soon as its own episode ends, so a chunk of N episodes lasts as long a
 run whose N episodes take the most steps (``per_run_episodes_work``). A run that never
 learns takes the whole time limit in every episode, so that loop computes nearly as
 many steps as the episode-synchronous one.
-
-Unlike the rest of apfjax.analysis this module imports jax, through apfjax.core.compaction,
-whose schedule it replays.
 """
 from __future__ import annotations
 
@@ -28,6 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from apfjax import io_utils
+from apfjax.core import schedule
 
 __all__ = ["DEFAULT_FRACTIONS", "compaction_work", "parse_schedule", "per_run_episodes_work", "run_work", "main"]
 
@@ -40,18 +38,16 @@ def compaction_work(lengths, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS
     ``taken`` (run-steps taken / computed without compaction) and ``schedules``: per
     fraction list, its ``sub_batches`` and ``computed`` (run-steps computed / computed
     without compaction)."""
-    from apfjax.core import compaction  # jax comes with it: only load it when asked
-
     lengths = np.asarray(lengths).astype(np.int64)
     if lengths.ndim != 2 or lengths.size == 0:
         raise ValueError(f"lengths must be (runs, episodes), got shape {lengths.shape}")
-    full = compaction.rows_stepped(lengths, ()).sum()
+    full = schedule.rows_stepped(lengths, ()).sum()
     out = {"runs": lengths.shape[0], "episodes": lengths.shape[1],
            "taken": float(lengths.sum() / full), "schedules": []}
     for fractions in fraction_lists:
         fractions = tuple(fractions)
-        sizes = compaction.sizes(lengths.shape[0], fractions)
-        rows = compaction.rows_stepped(lengths, sizes).sum()
+        sizes = schedule.sizes(lengths.shape[0], fractions)
+        rows = schedule.rows_stepped(lengths, sizes).sum()
         out["schedules"].append({"fractions": list(fractions), "sub_batches": list(sizes),
                                  "computed": float(rows / full)})
     return out

@@ -1,8 +1,7 @@
-"""A reference of every config field, generated from the dataclasses in ``config.py``:
-dotted key, type, default, allowed values and a one-line meaning (``apfjax config --list``).
-
-A field's meaning is its ``doc`` metadata where it has one, else the line in
-``MEANINGS`` below.
+"""A reference of every config field, generated from the sections' dataclasses
+(``config/schema.py``, the env's options, each registered agent's ``CONFIG``): dotted
+key, type, default, allowed values and its meaning, the field's ``doc``
+(``apfjax config --list``).
 """
 
 from __future__ import annotations
@@ -12,39 +11,11 @@ import dataclasses
 from apfjax import config
 from apfjax.fields import bounds_text, type_name
 
-MEANINGS = {
-    "agent.algorithm": "off-policy learner",
-    "agent.actor_hidden": "actor MLP hidden widths",
-    "agent.critic_hidden": "critic MLP hidden widths",
-    "agent.actor_lr": "actor Adam learning rate",
-    "agent.critic_lr": "critic Adam learning rate",
-    "agent.gamma": "discount factor",
-    "agent.tau": "Polyak rate of the target networks",
-    "agent.batch_size": "replay minibatch size",
-    "agent.buffer_size": "replay buffer capacity, transitions",
-    "agent.exploration": "exploration rule while training",
-    "apf.potential_state": "input of the potential: tip position, or tip and goal",
-    "apf.hidden": "potential MLP hidden widths",
-    "apf.lr": "potential Adam learning rate",
-    "apf.gamma_f": "discount of the shaping term F = gamma_f * phi(s') - phi(s)",
-    "apf.queue_capacity": "trajectories kept for potential updates",
-    "apf.good_fraction": "top fraction of the queue (by return) counted as good trajectories",
-    "apf.good_batch": "good trajectories per potential update",
-    "apf.bad_batch": "bad trajectories per potential update",
-    "apf.min_trajectories": "trajectories in the queue before potential updates start",
-    "apf.shaping": "collection: shape rewards when stored; update: re-shape each sampled batch",
-    "train.seeds": "seeds per agent",
-    "train.episodes": "episodes per run",
-    "report.smooth_window": "moving-average window of the learning curves, episodes",
-    "report.last_window": "final episodes averaged per seed for the comparison",
-    "report.bootstrap_samples": "bootstrap resamples for confidence intervals",
-    "report.ci": "confidence level of the intervals",
-    "report.seed": "seed of the bootstrap",
-}
 
-
-def _allowed(f) -> str:
+def _allowed(f, key: str) -> str:
     meta = f.metadata
+    if key == "agent.algorithm":
+        return ", ".join(config.registry())
     if meta.get("choices"):
         return ", ".join(str(c) for c in meta["choices"])
     if type_name(f) == "bool":
@@ -77,9 +48,9 @@ def fields() -> list[dict]:
                 "key": key,
                 "type": type_name(f).replace(" | ", " or "),  # a table cell holds no "|"
                 "default": _default_text(f.default),
-                "allowed": _allowed(f),
+                "allowed": _allowed(f, key),
                 "vmap": bool(f.metadata.get("vmap")),
-                "meaning": (f.metadata.get("doc") or MEANINGS.get(key, "")).strip(),
+                "meaning": f.metadata.get("doc", "").strip(),
             })
     return rows
 

@@ -176,26 +176,27 @@ class APF(NamedTuple):
     end_episode: Callable
 
 
-def make(cfg, horizon: int) -> APF:
-    """The APF of ``cfg`` (a Config) for episodes of at most ``horizon`` steps."""
-    p_cfg = cfg.apf
-    net = Potential(tuple(p_cfg.hidden))
-    dim, cell = cfg.apf_state_dim, p_cfg.cell
+def make(options, state_dim: int, horizon: int) -> APF:
+    """The APF of ``options`` (the config's ``apf:`` section: its static fields; the
+    numbers that may differ per run come in ``hp.apf``) over potential states of
+    ``state_dim`` entries, for episodes of at most ``horizon`` steps."""
+    net = Potential(tuple(options.hidden))
+    dim, cell = state_dim, options.cell
 
     def init_(rng, hp):
-        state = init(rng, net, dim, hp.apf.lr, p_cfg.adam)
-        return state, tq.init(p_cfg.queue_capacity, horizon + 1, dim, tq.needs_heap(p_cfg.split))
+        state = init(rng, net, dim, hp.apf.lr, options.adam)
+        return state, tq.init(options.queue_capacity, horizon + 1, dim, tq.needs_heap(options.split))
 
     def z_of(obs):
         return potential_state(obs, dim, cell)
 
     def shape(state: APFState, hp, on, z, z_next):
-        gate = on & warmed_up(state.updates, hp.apf.warmup_updates, p_cfg.warmup_rule)
+        gate = on & warmed_up(state.updates, hp.apf.warmup_updates, options.warmup_rule)
         f = shaping(net, state.params, z, z_next, hp.apf.gamma_f, cell)
         return jnp.where(gate, f, 0.0)
 
     def shape_batch(state: APFState, hp, on, batch):
-        if p_cfg.shaping != "update":
+        if options.shaping != "update":
             return batch
         f = shape(state, hp, on, z_of(batch.obs), z_of(batch.next_obs))
         return batch._replace(reward=batch.env_reward + f)
@@ -204,8 +205,8 @@ def make(cfg, horizon: int) -> APF:
         memory = tq.insert(memory, env_return, traj, steps + 1)
         state, loss, _ = update(
             state, net, memory, rng, enabled=on, good_fraction=hp.apf.good_fraction,
-            n_good=p_cfg.good_batch, n_bad=p_cfg.bad_batch, min_trajectories=p_cfg.min_trajectories, cell=cell,
-            split=p_cfg.split, adam=p_cfg.adam,
+            n_good=options.good_batch, n_bad=options.bad_batch, min_trajectories=options.min_trajectories, cell=cell,
+            split=options.split, adam=options.adam,
         )
         return state, memory, loss
 

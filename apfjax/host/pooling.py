@@ -69,7 +69,7 @@ def check_parts(run_dirs: Sequence[str]) -> tuple[list[config.Config], list[dict
         cfgs.append(cfg)
         parts.append(metrics)
     for d, cfg in zip(run_dirs[1:], cfgs[1:]):
-        diff = [f"{k}: {config._show(a)} -> {config._show(b)}" for k, a, b in config.differences(cfgs[0], cfg)
+        diff = [f"{k}: {config.show(a)} -> {config.show(b)}" for k, a, b in config.differences(cfgs[0], cfg)
                 if k not in SEED_FIELDS]
         if diff:
             raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)

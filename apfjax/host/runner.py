@@ -35,7 +35,7 @@ from apfjax import io_utils  # noqa: E402
 from apfjax.host import checkpoint, live, provenance, rundir, rundir_write  # noqa: E402
 from apfjax.host.progress import Bar, SigintGuard, chunk_text, say as _say  # noqa: E402
 from apfjax.host.rundir_write import finish_without_training  # noqa: E402,F401 (part of this module's API)
-from apfjax.core import compaction  # noqa: E402
+from apfjax.core import schedule  # noqa: E402
 from apfjax import config  # noqa: E402
 from apfjax.training import parallel  # noqa: E402
 from apfjax.errors import Interrupted, TrainingDiverged  # noqa: E402,F401 (TrainingDiverged: this module's API)
@@ -321,8 +321,8 @@ def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, f
     later_steps = int(per_episode[min(start + chunk, done):done].sum())
     lengths = metrics["length"][:, start:done].astype(np.int64)
     shard = n_padded // parallel.n_devices(mesh)
-    sub_sizes = compaction.sizes(shard, cfg0.train.compaction)
-    computed = sum(int(compaction.rows_stepped(lengths[d:d + shard], sub_sizes).sum())
+    sub_sizes = schedule.sizes(shard, cfg0.train.compaction)
+    computed = sum(int(schedule.rows_stepped(lengths[d:d + shard], sub_sizes).sum())
                    for d in range(0, n_padded, shard))
     return {
         "episodes": [start, done],

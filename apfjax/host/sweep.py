@@ -129,7 +129,7 @@ def _config_mapping(source, path: str) -> dict:
     (relative to the sweep file ``path``) read with its ``extends``."""
     if isinstance(source, dict):
         return source
-    return config._read_yaml(os.path.join(os.path.dirname(os.path.abspath(path)), source))
+    return config.read_mapping(os.path.join(os.path.dirname(os.path.abspath(path)), source))
 
 
 def _base(raw: dict, path: str, base: str | None = None) -> dict | None:
@@ -138,7 +138,7 @@ def _base(raw: dict, path: str, base: str | None = None) -> dict | None:
     if base is not None:
         from apfjax.config import presets
 
-        return config._read_yaml(presets.find_config(base))
+        return config.read_mapping(presets.find_config(base))
     return _config_mapping(raw["base"], path) if "base" in raw else None
 
 
@@ -379,7 +379,7 @@ def _check_against_stored(out_dir: str, points: list[Point], resume: bool) -> No
         if resume:
             problems = config.resume_conflicts(old.cfg, new.cfg)
         else:
-            problems = [f"{k}: {config._show(a)} -> {config._show(b)}" for k, a, b in config.differences(old.cfg, new.cfg)]
+            problems = [f"{k}: {config.show(a)} -> {config.show(b)}" for k, a, b in config.differences(old.cfg, new.cfg)]
         if problems:
             allowed = f"{config.RESUME_ALLOWED}, with --resume" if resume else "none without --resume"
             raise UserError(f"{out_dir}: point {i} ({new.name}) differs from the sweep there in "

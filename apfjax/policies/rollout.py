@@ -251,12 +251,13 @@ def _evaluator(cfg: config.Config):
     as one batch of worlds (on the CPU, blocks of runs of at most CPU_WORLDS_PER_BLOCK
     worlds, in a ``lax.map``); each run's agent acts on its G observations."""
     from apfjax import agents
+    from apfjax.training.train import agent_spec
 
     key = _evaluator_key(cfg)
     if key in _EVALUATORS:
         return _EVALUATORS[key]
     env = _env(cfg)
-    agent = agents.make(cfg, env.observation_size, env.action_size)
+    agent = agents.make(agent_spec(cfg), env.observation_size, env.action_size)
     unused = jax.random.PRNGKey(0)  # a greedy action draws nothing
 
     def outcome(next_state, action):

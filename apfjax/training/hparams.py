@@ -21,25 +21,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax.config import SECTIONS, Config
+from apfjax.config import Config
 from apfjax.fields import type_name
 
 
-def vmapped(section: str) -> tuple:
-    """The vmappable fields of a config section (a key of ``SECTIONS``), in declaration order."""
-    return tuple(f for f in dataclasses.fields(SECTIONS[section]) if f.metadata.get("vmap"))
+def vmapped(section) -> tuple:
+    """The vmappable fields of a config section (its dataclass or an instance), in
+    declaration order."""
+    return tuple(f for f in dataclasses.fields(section) if f.metadata.get("vmap"))
 
 
 def sections(cfg: Config) -> tuple:
-    """(pytree name, config section) of the sections whose numbers the compiled
-    program reads, in pytree order: ("agent", "agent"), ("own", <algorithm>), ("apf", "apf")."""
+    """(pytree name, config section's name) of the sections whose numbers the compiled
+    program reads, in pytree order: ("agent", "agent"), ("own", <algorithm>), ("apf",
+    "apf"). A pytree name is also the ``Config`` attribute that holds the section."""
     parts = (("agent", "agent"), ("own", cfg.agent.algorithm), ("apf", "apf"))
-    return tuple((name, section) for name, section in parts if vmapped(section))
+    return tuple((name, section) for name, section in parts if vmapped(getattr(cfg, name)))
 
 
 @functools.lru_cache(maxsize=None)
-def _section_type(section: str):
-    return collections.namedtuple(f"{section}_hp", [f.name for f in vmapped(section)])
+def _section_type(section: str, cls: type):
+    return collections.namedtuple(f"{section}_hp", [f.name for f in vmapped(cls)])
 
 
 @functools.lru_cache(maxsize=None)
@@ -56,11 +58,12 @@ def stack(configs: Sequence[Config]):
     parts = sections(configs[0])
     out = {}
     for name, section in parts:
+        cls = type(getattr(configs[0], name))
         cols = {}
-        for f in vmapped(section):
+        for f in vmapped(cls):
             dtype = jnp.int32 if type_name(f) == "int" else jnp.float32
-            cols[f.name] = jnp.asarray(np.asarray([getattr(getattr(c, section), f.name) for c in configs]), dtype)
-        out[name] = _section_type(section)(**cols)
+            cols[f.name] = jnp.asarray(np.asarray([getattr(getattr(c, name), f.name) for c in configs]), dtype)
+        out[name] = _section_type(section, cls)(**cols)
     return _type(tuple(name for name, _ in parts))(**out)
 
 

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 
 import envs
 from apfjax import agents, metric_names
-from apfjax.core import apf, compaction, replay
+from apfjax.core import apf, compaction, replay, schedule
 from apfjax.config import Config
 from apfjax.core.pytrees import select
 
@@ -118,13 +118,19 @@ def make_env(cfg: Config) -> Env:
     return envs.make(cfg.env)
 
 
+def agent_spec(cfg: Config) -> agents.AgentSpec:
+    """What the agent of ``cfg`` is built from: the shared ``agent:`` section, its own
+    section and ``train.adam_layout``."""
+    return agents.AgentSpec(cfg.agent, cfg.own, cfg.train.adam_layout)
+
+
 def make_train(cfg: Config) -> Train:
     """Build the pure init / run_chunk functions for the static part of ``cfg``."""
     env = make_env(cfg)
-    agent = agents.make(cfg, env.observation_size, env.action_size)
+    agent = agents.make(agent_spec(cfg), env.observation_size, env.action_size)
     a_cfg = cfg.agent
     horizon = env.episode_limit
-    shaper = apf.make(cfg, horizon)
+    shaper = apf.make(cfg.apf, cfg.apf_state_dim, horizon)
     dim = shaper.state_dim
 
     # ------------------------------------------------------------------ init
@@ -211,7 +217,7 @@ def make_train(cfg: Config) -> Train:
         # APF's memory is not used by a step: keep it out of the loop (and its gathers).
         memory = runs.apf_memory
         carry = carry._replace(runs=runs._replace(apf_memory=None))
-        c = compaction.step_until_done(carry, step_all, live, compaction.sizes(n, cfg.train.compaction))
+        c = compaction.step_until_done(carry, step_all, live, schedule.sizes(n, cfg.train.compaction))
         c = c._replace(runs=c.runs._replace(apf_memory=memory))
         chex.assert_shape(c.traj, (n, horizon + 1, dim))
 
