@@ -118,10 +118,11 @@ def _cpu_warning(configs, what: str = "this protocol", quick: str = f"python run
              f"check: {quick}); continuing")
 
 
-def _devices_note(out: str, n_devices: int) -> None:
+def _devices_note(found, n_devices: int) -> None:
+    """One line when the run in ``found`` (a ``rundir.RunDir``) used other devices so far."""
     from apfjax.host import rundir
 
-    before = rundir.previous_devices(out)
+    before = rundir.devices_used(found)
     if before is not None and before != n_devices:
         _say(f"note: this run used {before} device(s) so far and continues on {n_devices}; on a GPU that can "
              "change its numbers (on the CPU they stay bitwise equal)")
@@ -136,20 +137,19 @@ def cmd_train(args, argv) -> int:
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
         raise UserError("--resume needs --out DIR (the run directory to continue)")
-    if args.resume and args.config is None:
-        rundir.check_writable(args.out)
-        if not os.path.isdir(args.out):
-            raise UserError(f"--resume: {args.out} does not exist; allowed: a run directory with checkpoints")
-        if not os.path.exists(os.path.join(args.out, "config.yaml")):
-            raise UserError(f"--resume: {args.out} holds no run (no config.yaml); allowed: a run directory "
-                            "with checkpoints")
-        cfg = rundir.read_run_config(args.out).replace(**overrides)
-    else:
+    cfg = None
+    if args.config is not None or not args.resume:
         from apfjax.config import presets
 
         cfg = config.load(presets.find_config(args.config) if args.config else presets.default_config(), overrides)
-    out = args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}")
-    rundir.check_resume(cfg, out) if args.resume else rundir.check_new(out)  # before JAX starts
+    # the directory's checks, once, before JAX starts
+    if args.resume:
+        found = rundir.found_run(args.out)
+        cfg = found.config.replace(**overrides) if cfg is None else cfg  # without --config: the run's own
+        rundir.check_resume(cfg, found)
+    else:
+        found = rundir.check_new(args.out or os.path.join("runs", f"{cfg.preset}-{_stamp()}"))
+    out = found.out
     if args.tensorboard:
         from apfjax.host import tensorboard
 
@@ -157,9 +157,9 @@ def cmd_train(args, argv) -> int:
     n_devices = _check_devices(args.devices)
     from apfjax.host import runner
 
-    plan = runner.prepare(cfg, out, args.resume, tensorboard=args.tensorboard)
+    plan = runner.prepare(cfg, found, tensorboard=args.tensorboard)
     if args.resume:
-        _devices_note(out, n_devices)
+        _devices_note(found, n_devices)
     if plan.finished:
         runner.finish_without_training(plan, argv)
         _say(f"{out}: all {plan.start} episodes are done; nothing to train")
@@ -179,7 +179,7 @@ def cmd_train(args, argv) -> int:
             return 130
         _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
     if not args.no_report:
-        _report_one(out, cfg)
+        _report_one(out)
     _summary(out)
     return 0
 
@@ -198,33 +198,30 @@ def _cmd(argv) -> str:
 
 def _summary(out: str) -> None:
     """The run's total time over all its segments, and where its files are."""
-    import json
+    from apfjax import run_files
 
+    info = run_files.read_run_info(out)
     try:
-        with open(os.path.join(out, "run_info.json")) as fh:
-            info = json.load(fh)
         total = (f"{info['episodes_done']} episodes in {info['wall_s']:.1f} s over {info['segments_count']} "
                  f"segment(s), compile included ({info['compile_s']:.1f} s)")
-    except (OSError, ValueError, KeyError):
+    except (KeyError, TypeError, ValueError):
         total = "no run info"
-    names = [n for n in ("report.md", "stats.json", "metrics.npz", "metrics.csv", "greedy.csv", "run_info.json",
-                         "command.txt")
-             if os.path.exists(os.path.join(out, n))]
+    names = [n for n in (run_files.REPORT, run_files.STATS, run_files.METRICS, run_files.METRICS_CSV,
+                         run_files.GREEDY_CSV, run_files.RUN_INFO, run_files.COMMAND) if run_files.has(out, n)]
     print(f"done: {total}; results in {out}/ ({', '.join(names)})")
 
 
-def _report_one(out: str, cfg=None) -> dict:
-    from apfjax.host import pooling
-
-    pooling.read_metrics(out)
+def _report_one(out: str) -> dict:
+    from apfjax import run_files
     from apfjax.analysis.report import write_report
 
+    metrics = run_files.read_metrics(out)  # once: a missing or damaged file is refused in one line
     try:
-        stats = write_report(out)
+        stats = write_report(out, metrics=metrics)
     except ValueError as err:  # the data can't be analysed (shapes, NaN): say so in one line
         raise UserError(f"report {out}: {str(err).splitlines()[0]}") from None
     _print_stats(stats)
-    print(f"report written to {os.path.join(out, 'report.md')}")
+    print(f"report written to {run_files.path(out, run_files.REPORT)}")
     return stats
 
 
@@ -328,7 +325,9 @@ def _sweep_summary(out: str, rows: list, notes: list) -> None:
     for note in notes:
         print(f"incomplete: {note}")
     points = len({r["point"] for r in rows})
-    print(f"done: {points} point(s) with results; comparison in {os.path.join(out, 'comparison.md')}")
+    from apfjax.host import comparison
+
+    print(f"done: {points} point(s) with results; comparison in {os.path.join(out, comparison.MARKDOWN)}")
 
 
 # ---------------------------------------------------------------------------- render, export, config

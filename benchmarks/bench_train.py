@@ -57,7 +57,6 @@ import os
 import sys
 import tempfile
 import time
-import zipfile
 from collections import defaultdict
 from typing import Callable, NamedTuple
 
@@ -68,7 +67,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import agents, io_utils
+from apfjax import agents, io_utils, run_files
+from apfjax.errors import UserError
 from apfjax.core import replay, schedule
 from apfjax.training import experiment, hparams, parallel
 from apfjax.training.train import agent_spec, make_train
@@ -291,12 +291,10 @@ def profile_call(call, loop_steps: int) -> dict:
 def replay_lengths(replay_dir: str) -> np.ndarray:
     """(runs, episodes) episode lengths of a finished run directory; ``ConfigError`` in
     one line if its metrics.npz is missing or unreadable."""
-    if not os.path.exists(os.path.join(replay_dir, "metrics.npz")):
-        raise config.ConfigError(f"--replay {replay_dir}: no metrics.npz there")
     try:
-        lengths = io_utils.load_metrics(replay_dir)["length"].astype(np.int64)
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
-        raise config.ConfigError(f"--replay {replay_dir}: its metrics.npz can't be read ({err})") from None
+        lengths = run_files.read_metrics(replay_dir, needed=("length",))["length"].astype(np.int64)
+    except UserError as err:
+        raise config.ConfigError(f"--replay {replay_dir}: {err}") from None
     return lengths.reshape(-1, lengths.shape[-1])
 
 

@@ -8,7 +8,7 @@ import pytest
 import yaml
 from scipy import stats as sps
 
-from apfjax import config as config_lib, io_utils, metric_names
+from apfjax import config as config_lib, metric_names, run_files
 from apfjax.analysis import plots, stats
 from apfjax.analysis.markdown import summary_lines
 from apfjax.analysis.report import (agent_pairs, compute_stats, main, render_markdown,
@@ -486,7 +486,7 @@ def test_metrics_npz_holds_the_named_arrays(tmp_path):
     shape = (2, 3, 4)
     metrics = {k: np.ones(shape) for k in metric_names.NAMES}
     metrics["critic_loss"] = np.zeros(shape)  # the trainer's extras are not saved
-    io_utils.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False, seed_ids=[7, 8, 9])
+    run_files.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False, seed_ids=[7, 8, 9])
     with np.load(tmp_path / "metrics.npz") as npz:
         assert npz.files == [metric_names.AGENTS, metric_names.SEED_IDS, *metric_names.NAMES]
         assert len(metric_names.NAMES) == 7
@@ -737,7 +737,7 @@ def test_compaction_work_hand_count(tmp_path, capsys):
     length = np.array([[[3, 1], [1, 1], [2, 4]]])  # (agents=1, seeds=3, episodes=2)
     metrics = {k: np.zeros(length.shape) for k in metric_names.NAMES}
     metrics["length"] = length
-    io_utils.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False,
+    run_files.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False,
                            seed_ids=range(metrics["env_return"].shape[1]))
     w = work.run_work(tmp_path, [(0.5,), (0.5, 0.25)])
     assert (w["runs"], w["episodes"]) == (3, 2)

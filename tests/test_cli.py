@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import io_utils
+from apfjax import run_files
 
 import tfevents
 
@@ -37,7 +37,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "run.py")
 SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
 TINY = ["--set", "train.seeds=1", "--set", "train.chunk_episodes=2", "--set", "agent.actor_lr=1E-3"]
-KEYS = io_utils.METRIC_NAMES
+KEYS = run_files.METRIC_NAMES
 
 
 def cli(*args, env=None, timeout=900) -> subprocess.CompletedProcess:
@@ -136,7 +136,7 @@ def assert_refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
 
 
 def metrics(run_dir) -> dict:
-    return io_utils.load_metrics(str(run_dir))
+    return run_files.read_metrics(str(run_dir))
 
 
 def same(a: dict, b: dict) -> None:
@@ -368,6 +368,32 @@ def test_resume_of_a_finished_run_changes_only_report_fields_and_notes_devices(b
     assert yaml.safe_load((out / "config.yaml").read_text())["report"]["last_window"] == 3
 
 
+def test_a_resume_checks_its_directory_once(base, root, monkeypatch, capsys):
+    """``train --resume`` reads config.yaml and run_info.json once for its checks (the
+    command line and the runner share them); the closing summary reads the run info
+    the command leaves."""
+    from apfjax import cli as cli_module
+
+    out = root / "checked_once"
+    shutil.copytree(base[0], out)
+    reads = {"config": 0, "run_info": 0}
+    real_config, real_info = run_files.read_config_mapping, run_files.read_run_info
+
+    def config_mapping(run_dir, *args, **kwargs):
+        reads["config"] += os.path.samefile(run_dir, out)
+        return real_config(run_dir, *args, **kwargs)
+
+    def run_info(run_dir):
+        reads["run_info"] += os.path.samefile(run_dir, out)
+        return real_info(run_dir)
+
+    monkeypatch.setattr(run_files, "read_config_mapping", config_mapping)
+    monkeypatch.setattr(run_files, "read_run_info", run_info)
+    assert cli_module.main(["--out", str(out), "--resume", "--no-report"]) == 0
+    assert "nothing to train" in capsys.readouterr().err
+    assert reads == {"config": 1, "run_info": 2}
+
+
 # ------------------------------------------------------------------------ NaN
 @pytest.fixture(scope="module")
 def diverged(root):
@@ -447,9 +473,23 @@ def _refusal_cases(root, base_dir):
     split.write_text(f"base: {SMOKE}\npoints:\n  - {{name: split, train.seeds: 4, parts: 2}}\n  - {{name: whole}}\n")
     split_empty = root / "sweep_split_empty.yaml"  # 4 seeds in 3 parts: 2, 2 and none
     split_empty.write_text(f"base: {SMOKE}\npoints: [{{name: split, train.seeds: 4, parts: 3}}]\n")
+    damaged_info = root / "damaged_info"  # a run whose run_info.json was cut short
+    shutil.copytree(base_dir, damaged_info, ignore=shutil.ignore_patterns("checkpoints"))
+    (damaged_info / "checkpoints" / "6").mkdir(parents=True)
+    (damaged_info / "run_info.json").write_text('{"episodes_done": 6, "segm')
+    damaged_config = root / "damaged_config"
+    shutil.copytree(base_dir, damaged_config, ignore=shutil.ignore_patterns("checkpoints"))
+    (damaged_config / "config.yaml").write_text("train: [1, 2\n")
     new = root / "never_written"
     cfg = ["--config", SMOKE, *TINY, "--set", "train.episodes=6"]
     return {
+        "resume_with_a_damaged_run_info": (["--out", damaged_info, "--resume"],
+                                           [f"{damaged_info / 'run_info.json'} can't be read"], [damaged_info]),
+        "new_run_over_a_damaged_run_info": ([*cfg, "--out", damaged_info], ["run_info.json can't be read"],
+                                            [damaged_info]),
+        "report_with_a_damaged_run_info": (["report", damaged_info], ["run_info.json can't be read"], [damaged_info]),
+        "resume_with_a_damaged_config": (["--out", damaged_config, "--resume"],
+                                         [f"{damaged_config / 'config.yaml'}: malformed YAML"], [damaged_config]),
         "tensorboard_of_another_run": ([*cfg, "--out", new, "--tensorboard", root / "tb_base"],
                                        ["--tensorboard", "already holds event files of ddpg, apf_ddpg"],
                                        [new, root / "tb_base"]),
@@ -521,7 +561,8 @@ def refusals(root, base):
 
 
 @pytest.mark.parametrize("name", [
-    "tensorboard_of_another_run", "tensorboard_is_a_file", "out_exists_without_resume", "resume_with_another_config", "resume_with_fewer_episodes",
+    "resume_with_a_damaged_run_info", "new_run_over_a_damaged_run_info", "report_with_a_damaged_run_info",
+    "resume_with_a_damaged_config", "tensorboard_of_another_run", "tensorboard_is_a_file", "out_exists_without_resume", "resume_with_another_config", "resume_with_fewer_episodes",
     "resume_with_the_original_file", "resume_without_a_run", "resume_without_checkpoints",
     "resume_a_missing_directory", "resume_without_out", "devices_0", "devices_too_many", "malformed_yaml", "config_is_a_directory",
     "config_missing", "bad_value", "unknown_key", "set_without_equals", "unknown_flag", "out_is_a_file",

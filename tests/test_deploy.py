@@ -476,7 +476,7 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     again) keeps one Clips section listing the clips on disk."""
     import shutil
 
-    from apfjax import cli, io_utils
+    from apfjax import cli, run_files
     from apfjax.analysis import clips
     from apfjax.analysis.report import write_report
 
@@ -491,7 +491,7 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     record = render.report_clips(str(work), 32, 24)
     clips.add_to_report(str(work), record)
     paths = [work / c["file"] for c in record["clips"]]
-    returns = io_utils.load_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
+    returns = run_files.read_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
     assert len(paths) == 4 and all(os.path.getsize(p) > 0 for p in paths)
     md = (work / "report.md").read_text()
     for a, agent in enumerate(["ddpg", "apf_ddpg"]):

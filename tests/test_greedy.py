@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import agents, config, io_utils
+from apfjax import agents, config, io_utils, run_files
 from apfjax.training import hparams
 from apfjax.training.train import agent_spec
 from apfjax.policies import actors as policy, rollout
@@ -45,9 +45,9 @@ def extended(smoke_cfg, tmp_path_factory):
     metrics after 20)."""
     out = str(tmp_path_factory.mktemp("greedy_extended"))
     runner.train(smoke_cfg.replace(**{"train.episodes": 10}), out, progress=False)
-    ten = io_utils.load_metrics(out)
+    ten = run_files.read_metrics(out)
     runner.train(smoke_cfg, out, progress=False, resume=True)
-    return out, ten, io_utils.load_metrics(out)
+    return out, ten, run_files.read_metrics(out)
 
 
 def _gym_env(cfg) -> BaxterReachEnv:
@@ -122,10 +122,10 @@ def test_pooled_parts_concatenate_their_seeds(smoke_cfg, extended, tmp_path):
     a, b = extended[0], str(tmp_path / "seeds2-3")
     shutil.copytree(a, b)  # the same numbers, labelled as seed ids 2-3
     io_utils.write_text(os.path.join(b, "config.yaml"), config.dump(smoke_cfg.replace(**{"train.seed": 2})))
-    relabelled = dict(io_utils.load_metrics(b), seed_ids=np.asarray([2, 3], np.int32))
+    relabelled = dict(run_files.read_metrics(b), seed_ids=np.asarray([2, 3], np.int32))
     np.savez(os.path.join(b, "metrics.npz"), **relabelled)
     st = pooling.pool([a, b], str(tmp_path / "pooled"))
-    got = io_utils.load_metrics(str(tmp_path / "pooled"))
+    got = run_files.read_metrics(str(tmp_path / "pooled"))
     for k in GREEDY:
         np.testing.assert_array_equal(got[k], np.concatenate([extended[2][k]] * 2, axis=1), err_msg=k)
     assert st["greedy"]["seeds"] == 4 and st["greedy"]["goals"] == 1
@@ -141,7 +141,7 @@ def test_pooled_parts_keep_every_parts_notes(smoke_cfg, extended, tmp_path):
     shutil.copytree(extended[0], b)
     io_utils.write_text(os.path.join(b, "config.yaml"), config.dump(smoke_cfg.replace(**{"train.seed": 2})))
     np.savez(os.path.join(b, "metrics.npz"),
-             **dict(io_utils.load_metrics(b), seed_ids=np.asarray([2, 3], np.int32)))
+             **dict(run_files.read_metrics(b), seed_ids=np.asarray([2, 3], np.int32)))
     for d, notes in ((a, ["older collision model"]), (b, ["older collision model", "another caveat"])):
         with open(os.path.join(d, "run_info.json")) as fh:
             info = json.load(fh)
@@ -296,7 +296,7 @@ def test_report_section_and_load_checks(extended, tmp_path):
     assert greedy_stats_module.greedy_lines({"agents": ["ddpg"]}) == []
 
     # load_run: greedy arrays are (agents, seeds, goals), both or neither
-    metrics = dict(io_utils.load_metrics(out))
+    metrics = dict(run_files.read_metrics(out))
     for i, (bad, needle) in enumerate((({"greedy_final_distance": None}, "but not 'greedy_final_distance'"),
                                        ({"greedy_success": np.zeros((2, 3, 1), bool)},
                                         "greedy_success has shape (2, 3, 1)"))):

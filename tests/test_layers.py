@@ -21,6 +21,7 @@ LAYERS = [
     ("apfjax.core",),
     ("apfjax.agents",),
     ("apfjax.config",),
+    ("apfjax.run_files",),
     ("apfjax.training",),
     ("apfjax.policies",),
     ("apfjax.analysis",),

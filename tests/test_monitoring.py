@@ -20,7 +20,7 @@ import shutil
 import numpy as np
 import pytest
 
-from apfjax import config, io_utils
+from apfjax import config, io_utils, run_files
 from apfjax.analysis import evaluation, stats
 from apfjax.host import evaluate as host_evaluate, runner
 from apfjax.policies import actors as policy, export
@@ -102,11 +102,9 @@ def _run_episodes(result: dict, agent: str, seed: int) -> dict:
 
 # ------------------------------------------------------------------ checkpoints kept, TensorBoard
 def test_keep_checkpoints_keeps_that_many_and_may_change_on_resume(run):
-    from apfjax.host import rundir
-
     out, _, _ = run
-    assert rundir.checkpoint_steps(str(out)) == [2, 4, 6]  # the default, 2, would have deleted 2
-    cfg = rundir.read_run_config(str(out))
+    assert run_files.checkpoint_steps(str(out)) == [2, 4, 6]  # the default, 2, would have deleted 2
+    cfg = run_files.read_config(str(out))
     assert config.resume_conflicts(cfg, cfg.replace(**{"train.keep_checkpoints": 1})) == []
     assert config.resume_conflicts(cfg, cfg.replace(**{"train.keep_checkpoints": 1, "train.seeds": 3})) == [
         "train.seeds: 2 -> 3"]
@@ -117,19 +115,19 @@ def test_keep_checkpoints_keeps_that_many_and_may_change_on_resume(run):
 
 def test_tensorboard_holds_each_seed_and_the_mean_over_seeds_of_every_episode(run):
     out, tb, _ = run
-    m = io_utils.load_metrics(str(out))
+    m = run_files.read_metrics(str(out))
     losses = _raw_checkpoint(out, 6, "episode_metrics")  # (runs, episodes), runs agent-major
     for a, agent in enumerate(m["agents"]):
         seeds = [tfevents.scalars(tb / agent / f"seed_{s}") for s in range(2)]
         for s, got in enumerate(seeds):
-            for k in io_utils.METRIC_NAMES:
+            for k in run_files.METRIC_NAMES:
                 assert got[k] == {e: float(np.float32(m[k][a, s, e])) for e in range(6)}, (agent, s, k)
             for k in ("critic_loss", "apf_loss"):
                 assert got[k] == {e: float(np.float32(losses[k][a * 2 + s, e])) for e in range(6)}, (agent, s, k)
         mean = tfevents.scalars(tb / agent / "mean")
         assert sorted(mean) == sorted(seeds[0])
         assert {"success", "shaped_return", "apf_updates", "critic_loss", "apf_loss"} <= set(mean)
-        for k in io_utils.METRIC_NAMES:
+        for k in run_files.METRIC_NAMES:
             want = m[k][a].astype(np.float64).mean(axis=0)
             assert mean[k] == {e: float(np.float32(want[e])) for e in range(6)}, (agent, k)
         for k in ("critic_loss", "apf_loss"):
@@ -145,7 +143,7 @@ def test_live_logs_name_seeds_by_their_ids(tmp_path):
 
     cfg = config.load(SMOKE, {"train.seed": 5})
     rng = np.random.default_rng(0)
-    metrics = {k: rng.integers(0, 3, (2, 2, 4)).astype(np.float32) for k in io_utils.METRIC_NAMES}
+    metrics = {k: rng.integers(0, 3, (2, 2, 4)).astype(np.float32) for k in run_files.METRIC_NAMES}
     metrics["finite"] = np.ones((2, 2, 4), bool)
     out, tb = tmp_path / "run", tmp_path / "tb"
     out.mkdir()
@@ -196,7 +194,7 @@ def test_evaluate_equals_a_gym_loop_with_the_exported_numpy_policy(run, evaluate
 def test_evaluate_towards_the_fixed_goal_repeats_the_greedy_evaluation(run, evaluated):
     out, _, _ = run
     final, _ = evaluated
-    m = io_utils.load_metrics(str(out))
+    m = run_files.read_metrics(str(out))
     for a, agent in enumerate(m["agents"]):
         for s in range(2):
             got = _run_episodes(final, agent, s)
@@ -329,7 +327,7 @@ def test_evaluate_render_and_export_from_the_command_line(run, evaluated, tmp_pa
     with open(out / "evaluate.json") as fh:
         saved = json.load(fh)
     assert saved["episodes_per_run"] == 1 and saved["requested_episodes"] == 3 and len(saved["runs"]) == 4
-    m = io_utils.load_metrics(str(out))
+    m = run_files.read_metrics(str(out))
     for r in saved["runs"]:
         a = list(m["agents"]).index(r["agent"])
         assert r["per_episode"]["final_distance"] == pytest.approx(m["greedy_final_distance"][a, r["seed"]],

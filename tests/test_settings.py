@@ -165,10 +165,14 @@ def test_an_agent_registered_after_a_config_was_loaded_is_one_of_the_choices():
     assert allowed == "['ddpg, td3, sac, slow_td3']"
 
 
-def test_importing_the_config_loads_no_jax():
-    code = "import sys; from apfjax import config; print(sorted(m for m in ('jax', 'flax', 'optax') if m in sys.modules))"
+@pytest.mark.parametrize("module", ["apfjax.config", "apfjax.run_files", "apfjax.host.rundir"])
+def test_the_config_the_run_files_and_the_directory_checks_load_no_jax(module):
+    """In a fresh interpreter, importing the config, the run directory's files or the
+    checks made before a command writes leaves JAX (and flax, optax, orbax) unloaded."""
+    code = (f"import sys, {module}; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'flax', 'optax', 'orbax')))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stderr[-2000:]
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", (proc.stdout[-2000:], proc.stderr[-2000:])
 
 
 def test_config_yaml_holds_the_chosen_agents_section_and_older_files_load():

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import config, io_utils
+from apfjax import config, io_utils, run_files
 from apfjax.core.networks import Actor
 from apfjax.policies import actors as policy
 
@@ -33,12 +33,12 @@ def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
                        "report.last_window": last_window})
     rng = np.random.default_rng(0)
     shape = (2, 3, 5)
-    arrays = {k: rng.normal(size=shape) for k in io_utils.METRIC_NAMES}
+    arrays = {k: rng.normal(size=shape) for k in run_files.METRIC_NAMES}
     arrays["env_return"][0, 2, -last_window:] += 50.0  # ddpg: seed 2 best over the last window only
     arrays["env_return"][1, 1, :2] += 500.0  # apf_ddpg: seed 1 best early, ...
     arrays["env_return"][1, 0, -last_window:] += 50.0  # ... seed 0 over the last window
     os.makedirs(path)
-    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
+    run_files.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
     io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
     actor = jax.vmap(lambda k: Actor((4,), 3).init(k, jnp.zeros((6,))))(jax.random.split(jax.random.PRNGKey(0), 6))
     policy.write(str(path), cfg, list(cfg.agents), 3, actor, (4,), 5, 6, 3)

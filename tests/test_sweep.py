@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import io_utils
-from apfjax.host import sweep
+from apfjax import config, run_files
+from apfjax.errors import UserError
+from apfjax.host import sweep, sweep_file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -32,29 +33,29 @@ def test_every_shipped_sweep_file_expands():
     files = sorted(os.listdir(os.path.join(ROOT, "configs", "sweeps")))
     assert len(files) >= 8
     for name in files:
-        points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", name))
+        points = sweep_file.load_sweep(os.path.join(ROOT, "configs", "sweeps", name))
         assert len(points) >= 2 and len({p.name for p in points}) == len(points), name
         assert len({p.cfg for p in points}) == len(points), name  # the points really differ
 
 
 def test_two_point_sweep_is_vectorised_and_reproducible(tmp_path):
     path = _write_sweep(tmp_path)
-    points = sweep.load_sweep(path)
+    points = sweep_file.load_sweep(path)
     assert [p.cfg.apf.gamma_f for p in points] == [1.0, 0.5]
-    assert sweep.groups(points) == [[0, 1]]  # only a vmappable field differs: one call
+    assert sweep_file.groups(points) == [[0, 1]]  # only a vmappable field differs: one call
 
     rows, _ = sweep.run_sweep(path, str(tmp_path / "a"), progress=False)
     again, _ = sweep.run_sweep(path, str(tmp_path / "b"), progress=False)
     for name in ("gamma_f=1.0", "gamma_f=0.5"):
-        first = io_utils.load_metrics(str(tmp_path / "a" / name))
-        second = io_utils.load_metrics(str(tmp_path / "b" / name))
+        first = run_files.read_metrics(str(tmp_path / "a" / name))
+        second = run_files.read_metrics(str(tmp_path / "b" / name))
         for k in ("env_return", "shaped_return", "apf_updates"):
             np.testing.assert_array_equal(first[k], second[k])
         with open(tmp_path / "a" / name / "config.yaml") as fh:
             assert yaml.safe_load(fh)["apf"]["gamma_f"] == float(name.split("=")[1])
         assert (tmp_path / "a" / name / "stats.json").exists()
-    one = io_utils.load_metrics(str(tmp_path / "a" / "gamma_f=1.0"))
-    half = io_utils.load_metrics(str(tmp_path / "a" / "gamma_f=0.5"))
+    one = run_files.read_metrics(str(tmp_path / "a" / "gamma_f=1.0"))
+    half = run_files.read_metrics(str(tmp_path / "a" / "gamma_f=0.5"))
     # common random numbers: DDPG ignores γ_F, so its runs are identical across points;
     # APF-DDPG's shaping (and so its shaped returns) differs once Φ is trained
     np.testing.assert_array_equal(one["env_return"][0], half["env_return"][0])
@@ -83,33 +84,31 @@ def test_the_copy_a_sweep_directory_keeps_expands_to_the_same_points(tmp_path):
     for name in sorted(os.listdir(os.path.join(ROOT, "configs", "sweeps"))):
         path = os.path.join(ROOT, "configs", "sweeps", name)
         over = {"train.seeds": 1, "train.episodes": 4, "train.chunk_episodes": 2}
-        over = {k: v for k, v in over.items() if k not in sweep._varied(sweep.read_sweep(path))}
+        over = {k: v for k, v in over.items() if k not in sweep_file._varied(sweep_file.read_sweep(path))}
         copy = tmp_path / "elsewhere" / name
         copy.parent.mkdir(exist_ok=True)
-        copy.write_text(yaml.safe_dump(sweep.self_contained(path, over), sort_keys=False))
-        want = [(p.name, p.cfg, p.parts) for p in sweep.load_sweep(path, over)]
-        assert [(p.name, p.cfg, p.parts) for p in sweep.load_sweep(str(copy))] == want, name
+        copy.write_text(yaml.safe_dump(sweep_file.self_contained(path, over), sort_keys=False))
+        want = [(p.name, p.cfg, p.parts) for p in sweep_file.load_sweep(path, over)]
+        assert [(p.name, p.cfg, p.parts) for p in sweep_file.load_sweep(str(copy))] == want, name
         assert all(cfg.train.episodes == 4 and cfg.train.seeds == over.get("train.seeds", cfg.train.seeds)
                    for _, cfg, _ in want)
 
 
 def test_set_applies_to_every_point_but_not_to_a_varied_key(tmp_path):
     path = _write_sweep(tmp_path)
-    points = sweep.load_sweep(path, {"agent.actor_lr": 1e-3, "train.seed": 3})
+    points = sweep_file.load_sweep(path, {"agent.actor_lr": 1e-3, "train.seed": 3})
     assert [(p.cfg.agent.actor_lr, p.cfg.train.seed) for p in points] == [(1e-3, 3), (1e-3, 3)]
-    with pytest.raises(sweep.config.ConfigError, match=r"--set apf\.gamma_f: the sweep .* varies this key"):
-        sweep.load_sweep(path, {"apf.gamma_f": 0.9})
-    assert sweep.parse_points("1,0", 2) == [0, 1] and sweep.parse_points(None, 2) is None
+    with pytest.raises(config.ConfigError, match=r"--set apf\.gamma_f: the sweep .* varies this key"):
+        sweep_file.load_sweep(path, {"apf.gamma_f": 0.9})
+    assert sweep_file.parse_points("1,0", 2) == [0, 1] and sweep_file.parse_points(None, 2) is None
     for bad in ("2", "a", "", "-1", "1,0,1"):
-        with pytest.raises(sweep.UserError, match="--points"):
-            sweep.parse_points(bad, 2)
+        with pytest.raises(UserError, match="--points"):
+            sweep_file.parse_points(bad, 2)
 
 
 def test_one_rule_decides_which_points_share_a_call(tmp_path):
     """config.batch_key: points share a call when they differ only in vmappable fields,
     the report, the preset or an unused algorithm's section; an algorithm per call."""
-    from apfjax import config
-
     path = tmp_path / "mixed.yaml"
     path.write_text(yaml.safe_dump({
         "base": os.path.join(ROOT, "configs", "smoke.yaml"),
@@ -125,8 +124,8 @@ def test_one_rule_decides_which_points_share_a_call(tmp_path):
             {"name": "ddpg_nets", "agent.actor_hidden": [8]},
         ],
     }))
-    points = sweep.load_sweep(str(path))
-    assert sweep.groups(points) == [[0, 1, 2], [3, 4], [5], [6], [7], [8]]
+    points = sweep_file.load_sweep(str(path))
+    assert sweep_file.groups(points) == [[0, 1, 2], [3, 4], [5], [6], [7], [8]]
     assert config.program_key(points[0].cfg) == config.program_key(points[7].cfg)  # the same program...
     assert config.batch_key(points[0].cfg) != config.batch_key(points[7].cfg)  # ...but other runs
     assert [p.cfg.agents for p in points[3:8]] == [("td3", "apf_td3")] * 2 + [("sac", "apf_sac")] * 2 + [("apf_ddpg",)]
@@ -155,39 +154,39 @@ def test_parts_hold_consecutive_seed_ids_and_points_may_name_their_config(tmp_pa
     """Part K of S seeds in N parts: seed ids seed + K·ceil(S/N) onwards, the last the
     rest; a point's own config file replaces base; a vmappable difference between two
     config files still shares a call."""
-    points = sweep.load_sweep(_parts_sweep(tmp_path))
+    points = sweep_file.load_sweep(_parts_sweep(tmp_path))
     assert [(p.name, p.parts) for p in points] == [("split", 2), ("own", 1), ("other", 1), ("plain", 1)]
-    ids = [(c.train.seed, c.train.seeds) for c in (sweep.part_config(points[0], k) for k in range(2))]
+    ids = [(c.train.seed, c.train.seeds) for c in (sweep_file.part_config(points[0], k) for k in range(2))]
     assert ids == [(5, 2), (7, 1)]  # seed ids 5, 6 and 7
     for seeds, parts, sizes in ((100, 3, [34, 34, 32]), (70, 2, [35, 35]), (7, 7, [1] * 7), (5, 1, [5])):
-        got = [sweep.part_range(seeds, parts, k) for k in range(parts)]
+        got = [sweep_file.part_range(seeds, parts, k) for k in range(parts)]
         assert [n for _, n in got] == sizes and [f for f, _ in got] == list(np.cumsum([0] + sizes[:-1]))
     assert points[1].cfg.agent.actor_lr == 0.001 and points[0].cfg.agent.actor_lr == 0.01
     assert points[2].cfg.agent.batch_size == 8 and points[1].cfg.train.episodes == 4  # `set` reaches them
-    assert sweep.groups(points) == [[0], [1, 3], [2]]  # own.yaml and base differ in a learning rate only
+    assert sweep_file.groups(points) == [[0], [1, 3], [2]]  # own.yaml and base differ in a learning rate only
     units = sweep.units(points, [0, 1], None, "D")
     assert [(u.point, u.part, u.dir, u.cfg.train.seed) for u in units] == [
         (0, 0, os.path.join("D", "split_part0"), 5), (0, 1, os.path.join("D", "split_part1"), 7),
         (1, None, os.path.join("D", "own"), 5)]
     # the parts of one point train in turn, never in one call
     assert [[(u.point, u.part) for u in b] for b in sweep._batches(units)] == [[(0, 0)], [(0, 1)], [(1, None)]]
-    assert sweep.parse_points("own,split", [p.name for p in points]) == [0, 1]
+    assert sweep_file.parse_points("own,split", [p.name for p in points]) == [0, 1]
 
     (tmp_path / "empty_part").mkdir()
-    with pytest.raises(sweep.config.ConfigError, match=r"point 0 \(split\): parts: 3 leaves the last part"):
-        sweep.load_sweep(_parts_sweep(tmp_path / "empty_part", seeds=4, parts=3))  # 2, 2 and none
+    with pytest.raises(config.ConfigError, match=r"point 0 \(split\): parts: 3 leaves the last part"):
+        sweep_file.load_sweep(_parts_sweep(tmp_path / "empty_part", seeds=4, parts=3))  # 2, 2 and none
     no_base = tmp_path / "no_base.yaml"
     no_base.write_text(yaml.safe_dump({"points": [{"name": "own", "config": "own.yaml"}]}))
-    assert sweep.load_sweep(str(no_base))[0].cfg == points[1].cfg.replace(**{"train.seed": 0, "train.episodes": 20,
+    assert sweep_file.load_sweep(str(no_base))[0].cfg == points[1].cfg.replace(**{"train.seed": 0, "train.episodes": 20,
                                                                               "train.chunk_episodes": 10})
     no_base.write_text(yaml.safe_dump({"points": [{"name": "own", "config": "own.yaml"}, {"name": "b"}]}))
-    with pytest.raises(sweep.config.ConfigError, match="unless every point names its own 'config:'"):
-        sweep.load_sweep(str(no_base))
+    with pytest.raises(config.ConfigError, match="unless every point names its own 'config:'"):
+        sweep_file.load_sweep(str(no_base))
     clash = tmp_path / "clash.yaml"
     clash.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"),
                                      "points": [{"name": "a", "parts": 2}, {"name": "a_part1"}]}))
-    with pytest.raises(sweep.config.ConfigError, match="would both write the directory 'a_part1'"):
-        sweep.load_sweep(str(clash))
+    with pytest.raises(config.ConfigError, match="would both write the directory 'a_part1'"):
+        sweep_file.load_sweep(str(clash))
 
 
 def test_part_refusals_write_nothing(tmp_path):
@@ -201,23 +200,23 @@ def test_part_refusals_write_nothing(tmp_path):
         "'nope' is not a point of the sweep": dict(points="nope"),
     }
     for message, kwargs in cases.items():
-        with pytest.raises(sweep.UserError, match=message):
+        with pytest.raises(UserError, match=message):
             sweep.run_sweep(path, str(out), progress=False, **kwargs)
         assert not out.exists()
     # a later split of a point that a sweep directory holds
     out.mkdir()
-    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep.self_contained(path)))
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep_file.self_contained(path)))
     other = tmp_path / "parts3.yaml"
     other.write_text(open(path).read().replace("parts: 2", "parts: 3"))
     before = sorted(os.listdir(out))
-    with pytest.raises(sweep.UserError, match=r"point 0 \(split\) has parts: 2 there and 3 here"):
+    with pytest.raises(UserError, match=r"point 0 \(split\) has parts: 2 there and 3 here"):
         sweep.run_sweep(str(other), str(out), progress=False, points="split", part=0)
     assert sorted(os.listdir(out)) == before
 
 
 def test_the_study_file_states_its_plan_and_order():
     path = os.path.join(ROOT, "configs", "sweeps", "study.yaml")
-    points = sweep.load_sweep(path)
+    points = sweep_file.load_sweep(path)
     names = [p.name for p in points]
     assert names[:5] == ["authors_kinematic", "paper_authors_lr", "paper", "td3", "sac"]
     assert names[-1] == "authors_dynamic" and all(n.startswith("factor_") for n in names[5:-1])
@@ -228,9 +227,9 @@ def test_the_study_file_states_its_plan_and_order():
     # each one-factor point is paper_authors_lr with some of authors_kinematic's values
     base, authors = points[1].cfg, points[0].cfg
     for p in points[5:-1]:
-        changed = [(k, b) for k, a, b in sweep.config.differences(base, p.cfg) if k != "train.seeds"]
+        changed = [(k, b) for k, a, b in config.differences(base, p.cfg) if k != "train.seeds"]
         assert changed and all(getattr(getattr(authors, k.split(".")[0]), k.split(".")[1]) == v for k, v in changed), p.name
-    plan = " ".join(sweep.read_sweep(path)["description"].split())
+    plan = " ".join(sweep_file.read_sweep(path)["description"].split())
     for needle in ("below 50%", "Fisher's exact test, two-sided", "Boschloo", "log-rank", "right-censored",
                    "Significance level 0.05", "30% without APF, 10% with it", "power 0.93 at 100",
                    "0.81 at 70", "Only the primary test of authors_kinematic is confirmatory"):
@@ -240,18 +239,17 @@ def test_the_study_file_states_its_plan_and_order():
 # ------------------------------------------------------------------------ the comparison, without training
 def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA H100 80GB HBM3") -> None:
     """A finished run directory of ``cfg`` with random metrics, as the runner leaves it."""
-    from apfjax import config
     from apfjax.host import provenance
 
     rng = np.random.default_rng(seed)
     shape = (len(cfg.agents), cfg.train.seeds, cfg.train.episodes)
-    arrays = {k: rng.normal(size=shape).cumsum(-1) for k in io_utils.METRIC_NAMES}  # curves that wander
+    arrays = {k: rng.normal(size=shape).cumsum(-1) for k in run_files.METRIC_NAMES}  # curves that wander
     arrays.update(success=rng.random(shape) < 0.5, collision=rng.random(shape) < 0.1,
                   length=rng.integers(1, 30, shape), apf_updates=np.zeros(shape, int))
     os.makedirs(run_dir)
-    io_utils.write_metrics(str(run_dir), list(cfg.agents), arrays, cfg.train.episodes,
+    run_files.write_metrics(str(run_dir), list(cfg.agents), arrays, cfg.train.episodes,
                            seed_ids=range(cfg.train.seed, cfg.train.seed + cfg.train.seeds))
-    io_utils.write_text(os.path.join(run_dir, "config.yaml"), config.dump(cfg))
+    run_files.write_config(str(run_dir), cfg)
     segment = {"episodes": [0, cfg.train.episodes], "wall_s": wall_s, "device_kind": device}
     provenance.write_run_info(str(run_dir), [segment], len(cfg.agents) * cfg.train.seeds, cfg.train.episodes)
 
@@ -259,7 +257,7 @@ def _fake_run(run_dir, cfg, seed: int, wall_s: float, device: str = "gpu:NVIDIA 
 def test_the_endpoint_table_reads_the_reports_endpoints_or_says_n_a(tmp_path):
     from apfjax.host import comparison
 
-    cfg = sweep.config.load(os.path.join(ROOT, "configs", "smoke.yaml"), {"train.seeds": 4, "train.episodes": 6, "train.chunk_episodes": 3})
+    cfg = config.load(os.path.join(ROOT, "configs", "smoke.yaml"), {"train.seeds": 4, "train.episodes": 6, "train.chunk_episodes": 3})
     for k, wall in ((0, 500.0), (1, 700.0)):
         _fake_run(tmp_path / f"p_part{k}", cfg.replace(**{"train.seeds": 2, "train.seed": 2 * k}), k, wall,
                   "gpu:NVIDIA H100 80GB HBM3" if k == 0 else "gpu:NVIDIA H200")
@@ -312,17 +310,17 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,
                                     "set": {"train.episodes": 6, "train.chunk_episodes": 3},
                                     "points": [{"name": "split", "train.seeds": 3, "parts": 2}, {"name": "idle"}]}))
-    points = sweep.load_sweep(str(path))
+    points = sweep_file.load_sweep(str(path))
     out = tmp_path / "out"
     out.mkdir()
-    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep.self_contained(str(path))))
-    _fake_run(out / "split_part0", sweep.part_config(points[0], 0), 0, 10.0)
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep_file.self_contained(str(path))))
+    _fake_run(out / "split_part0", sweep_file.part_config(points[0], 0), 0, 10.0)
     rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
     assert rows == [] and notes == ["split: part 1 of 2 missing; part 0 alone is not reported as the point",
                                     "idle: not run"]
     assert not (out / "split").exists()
 
-    _fake_run(out / "split_part1", sweep.part_config(points[0], 1), 1, 20.0)
+    _fake_run(out / "split_part1", sweep_file.part_config(points[0], 1), 1, 20.0)
     rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
     assert notes == ["idle: not run"] and [(r["point"], r["seeds"], r["wall_s"]) for r in rows] == [
         ("split", 3, 30.0)] * 2
@@ -336,10 +334,10 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     assert rows[0]["paper_t"] == st["ttest"]["t"] is not None
     by_hand = tmp_path / "by_hand"
     pooling.pool([str(out / "split_part0"), str(out / "split_part1")], str(by_hand))
-    for k, v in io_utils.load_metrics(str(by_hand)).items():
-        np.testing.assert_array_equal(io_utils.load_metrics(str(out / "split"))[k], v, err_msg=k)
+    for k, v in run_files.read_metrics(str(by_hand)).items():
+        np.testing.assert_array_equal(run_files.read_metrics(str(out / "split"))[k], v, err_msg=k)
     assert (out / "split" / "stats.json").read_text() == (by_hand / "stats.json").read_text()
-    assert sweep.rundir.read_run_config(str(out / "split")) == points[0].cfg
+    assert run_files.read_config(str(out / "split")) == points[0].cfg
 
     kept = (out / "split" / "metrics.npz").stat().st_mtime_ns
     sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
@@ -347,10 +345,10 @@ def test_report_on_a_sweep_directory_pools_finished_parts_and_again_when_one_cha
     import shutil
 
     shutil.rmtree(out / "split_part1")
-    _fake_run(out / "split_part1", sweep.part_config(points[0], 1), 7, 20.0)  # the part trained again
+    _fake_run(out / "split_part1", sweep_file.part_config(points[0], 1), 7, 20.0)  # the part trained again
     sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
-    pooled = io_utils.load_metrics(str(out / "split"))
-    np.testing.assert_array_equal(pooled["env_return"][:, 2:], io_utils.load_metrics(str(out / "split_part1"))["env_return"])
+    pooled = run_files.read_metrics(str(out / "split"))
+    np.testing.assert_array_equal(pooled["env_return"][:, 2:], run_files.read_metrics(str(out / "split_part1"))["env_return"])
     assert not [n for n in os.listdir(out) if n.startswith(".")]  # no staging directory left behind
     assert (out / "command.txt").read_text().count("command: ") == 4
 
@@ -364,19 +362,19 @@ def test_config_replaces_the_sweep_files_base_only(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(f"base: {os.path.join(ROOT, 'configs', 'paper.yaml')}\nseed: 3\nset: {{train.seeds: 1}}\n"
                     "points:\n  - {name: tau, agent.tau: 0.01}\n  - {name: own, config: own.yaml}\n")
-    tau, own = sweep.load_sweep(str(path), base="smoke.yaml")
+    tau, own = sweep_file.load_sweep(str(path), base="smoke.yaml")
     overrides = {"train.seed": 3, "train.seeds": 1}
-    assert tau.cfg == sweep.config.load(smoke, {**overrides, "agent.tau": 0.01})
-    assert own.cfg == sweep.config.load(str(tmp_path / "own.yaml"), overrides)
-    assert sweep.load_sweep(str(path))[0].cfg.train.episodes == 2000  # without it: the file's base
+    assert tau.cfg == config.load(smoke, {**overrides, "agent.tau": 0.01})
+    assert own.cfg == config.load(str(tmp_path / "own.yaml"), overrides)
+    assert sweep_file.load_sweep(str(path))[0].cfg.train.episodes == 2000  # without it: the file's base
     copy = tmp_path / "copy.yaml"
-    copy.write_text(yaml.safe_dump(sweep.self_contained(str(path), base="smoke.yaml")))
-    assert [p.cfg for p in sweep.load_sweep(str(copy))] == [tau.cfg, own.cfg]
+    copy.write_text(yaml.safe_dump(sweep_file.self_contained(str(path), base="smoke.yaml")))
+    assert [p.cfg for p in sweep_file.load_sweep(str(copy))] == [tau.cfg, own.cfg]
     no_base = tmp_path / "no_base.yaml"  # a base is needed only for points without their own config
     no_base.write_text("points:\n  - {name: a, agent.tau: 0.01}\n")
-    with pytest.raises(sweep.config.ConfigError, match="needs 'base:'"):
-        sweep.load_sweep(str(no_base))
-    assert sweep.load_sweep(str(no_base), base=smoke)[0].cfg.preset == "smoke"
+    with pytest.raises(config.ConfigError, match="needs 'base:'"):
+        sweep_file.load_sweep(str(no_base))
+    assert sweep_file.load_sweep(str(no_base), base=smoke)[0].cfg.preset == "smoke"
 
 
 def test_a_full_size_sweep_warns_on_the_cpu_and_an_interruption_names_what_holds_checkpoints(tmp_path, monkeypatch,
@@ -413,3 +411,45 @@ def test_a_full_size_sweep_warns_on_the_cpu_and_an_interruption_names_what_holds
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "interrupted; 1 run directory holds checkpoints (gamma_f=1.0). Resume with: " in err, err
     assert err.endswith(f"--points 0 --out {out} --resume")
+
+
+def test_a_sweep_report_reads_each_metrics_file_once(tmp_path, monkeypatch, capsys):
+    """``report`` on a sweep directory (a point of 2 parts, pooled, and a plain point)
+    loads each metrics.npz once, also when the pooling is current; ``report RUN_DIR``
+    once; pooling two directories reads each part once and the pooled file not at all."""
+    from apfjax import cli
+
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,
+                                    "set": {"train.episodes": 6, "train.chunk_episodes": 3},
+                                    "points": [{"name": "split", "train.seeds": 3, "parts": 2}, {"name": "plain"}]}))
+    points = sweep_file.load_sweep(str(path))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep_file.self_contained(str(path))))
+    for k in range(2):
+        _fake_run(out / f"split_part{k}", sweep_file.part_config(points[0], k), k, 10.0)
+    _fake_run(out / "plain", points[1].cfg, 2, 10.0)
+    loads: dict = {}
+    real_load = np.load
+
+    def counting(file, *args, **kwargs):
+        if str(file).endswith("metrics.npz"):
+            where = os.path.relpath(os.path.dirname(os.path.abspath(file)), tmp_path)
+            loads[where] = loads.get(where, 0) + 1
+        return real_load(file, *args, **kwargs)
+
+    monkeypatch.setattr(np, "load", counting)
+    each_once = {"out/split_part0": 1, "out/split_part1": 1, "out/split": 1, "out/plain": 1}
+    for _ in range(2):  # pooling, then with the pooling current
+        loads.clear()
+        rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+        assert notes == [] and len(rows) == 4
+        assert loads == each_once
+    loads.clear()
+    assert cli.main(["report", str(out / "plain")]) == 0
+    assert loads == {"out/plain": 1}
+    loads.clear()
+    assert cli.main(["report", str(out / "split_part0"), str(out / "split_part1"), "--out", str(tmp_path / "p")]) == 0
+    assert loads == {"out/split_part0": 1, "out/split_part1": 1}
+    capsys.readouterr()

@@ -20,7 +20,7 @@ from scipy import stats
 from apfjax.core import apf, networks, optim, replay
 from apfjax import config
 from apfjax.config import reference as config_reference
-from apfjax.host import sweep
+from apfjax.host import sweep_file
 from apfjax.core import trajectory_queue as tq
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -372,7 +372,7 @@ def test_presets_state_the_switches():
     assert kf.replace(**{"env.step_mode": "dynamic", "env.goal": "box", "preset": "authors_code"}) == authors
     with pytest.raises(config.ConfigError, match="apf.split"):
         paper.replace(**{"apf.split": "ties"})
-    split_sweep = [p.cfg.apf.split for p in sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "split.yaml"))]
+    split_sweep = [p.cfg.apf.split for p in sweep_file.load_sweep(os.path.join(ROOT, "configs", "sweeps", "split.yaml"))]
     assert split_sweep == list(tq.SPLITS)
 
 
@@ -396,8 +396,8 @@ def test_min_trajectories_takes_a_number_or_auto_with_one_line_errors():
     row = next(line for line in config_reference.as_text().splitlines() if line.startswith("| apf.min_trajectories |"))
     assert "| 64 | >= 1 or auto |" in row
     # the queue sweep's points share a call per capacity with auto
-    points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "queue.yaml"))
-    assert {p.cfg.apf.min_trajectories for p in points} == {"auto"} and sweep.groups(points) == [[0, 1], [2, 3]]
+    points = sweep_file.load_sweep(os.path.join(ROOT, "configs", "sweeps", "queue.yaml"))
+    assert {p.cfg.apf.min_trajectories for p in points} == {"auto"} and sweep_file.groups(points) == [[0, 1], [2, 3]]
 
 
 def test_auto_start_is_computed_per_run_inside_one_jitted_call():
@@ -423,7 +423,7 @@ def test_collision_check_reaches_the_env_and_its_sweep_steps_dynamically():
     """env.collision_check: every_substep in the paper's preset, final_pose in the
     authors' presets, passed on to the env; its sweep varies it under dynamic stepping,
     where it matters."""
-    from apfjax.host import sweep
+    from apfjax.host import sweep_file
     from apfjax.training import train
 
     load = lambda name: config.load(os.path.join(ROOT, "configs", name))  # noqa: E731
@@ -433,7 +433,7 @@ def test_collision_check_reaches_the_env_and_its_sweep_steps_dynamically():
     for check in ("every_substep", "final_pose"):
         cfg = config.Config().replace(**{"env.step_mode": "dynamic", "env.collision_check": check})
         assert train.make_env(cfg).collision_check == check
-    points = sweep.load_sweep(os.path.join(ROOT, "configs", "sweeps", "collision_check.yaml"))
+    points = sweep_file.load_sweep(os.path.join(ROOT, "configs", "sweeps", "collision_check.yaml"))
     assert [(p.cfg.env.step_mode, p.cfg.env.collision_check) for p in points] == [
         ("dynamic", "every_substep"), ("dynamic", "final_pose")]
     assert points[0].cfg.replace(**{"env.collision_check": "final_pose"}) == points[1].cfg  # one factor

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apfjax import agents, config, io_utils
+from apfjax import agents, config, run_files
 from apfjax.host import provenance, runner
 from apfjax.errors import UserError
 from apfjax.training.train import train as pure_train
@@ -50,7 +50,7 @@ def _same(a: dict, b: dict, keys=KEYS):
 
 def test_smoke_run_files_and_shapes(smoke_cfg, smoke_run):
     out, _ = smoke_run
-    saved = io_utils.load_metrics(out)
+    saved = run_files.read_metrics(out)
     assert saved["agents"].tolist() == ["ddpg", "apf_ddpg"]
     for k in KEYS:
         assert saved[k].shape == (2, 2, 20), k
@@ -154,12 +154,12 @@ def test_resume_gives_the_uninterrupted_numbers(smoke_cfg, smoke_run, tmp_path):
     part = runner.train(smoke_cfg, out, progress=False, stop_after_chunks=1)
     assert part["env_return"].shape[-1] == 10
     # unfinished: no greedy evaluation yet (that of the final policies comes at the end)
-    assert "greedy_success" not in io_utils.load_metrics(out) and "greedy_success" not in part
+    assert "greedy_success" not in run_files.read_metrics(out) and "greedy_success" not in part
     with pytest.raises(UserError, match="pass --resume"):
         runner.train(smoke_cfg, out, progress=False)
     resumed = runner.train(smoke_cfg, out, progress=False, resume=True)
     _same(full, resumed)
-    _same(full, io_utils.load_metrics(out), KEYS + io_utils.GREEDY_NAMES)
+    _same(full, run_files.read_metrics(out), KEYS + run_files.GREEDY_NAMES)
     with pytest.raises(UserError, match=r"differs from .* in agent\.actor_lr: 0\.01 -> 0\.5"):
         runner.train(smoke_cfg.replace(**{"agent.actor_lr": 0.5}), out, progress=False, resume=True)
 
@@ -178,7 +178,7 @@ def test_resume_after_kill_9(smoke_run, tmp_path):
     proc.wait()
     done = subprocess.run([*cmd, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    _same(full, io_utils.load_metrics(out))
+    _same(full, run_files.read_metrics(out))
     with open(os.path.join(out, "command.txt")) as f:
         assert f"source digest: {provenance.source_digest()}" in f.read()
 
@@ -230,7 +230,7 @@ def test_a_nan_mid_chunk_keeps_the_episodes_before_it_and_refuses_a_resume(smoke
     assert str(stop.value).startswith(f"NaN/inf in training: agent ddpg, seed 6, episode 13; {out} keeps "
                                       "config.yaml, command.txt and the metrics of episodes 0..12")
     assert "\n" not in str(stop.value) and stop.value.out == out
-    saved = io_utils.load_metrics(out)
+    saved = run_files.read_metrics(out)
     for k in KEYS:
         chunks = np.concatenate([np.asarray(getattr(c, k)) for c in seen]).T  # (runs, episodes)
         np.testing.assert_array_equal(saved[k].reshape(4, -1), chunks[:, :13].astype(saved[k].dtype), err_msg=k)
@@ -263,7 +263,7 @@ def agent_run(request, smoke_cfg, tmp_path_factory):
 def test_each_agent_trains_on_the_smoke_task_with_and_without_apf(agent_run):
     cfg, out, m = agent_run
     algorithm = cfg.agent.algorithm
-    saved = io_utils.load_metrics(out)
+    saved = run_files.read_metrics(out)
     assert saved["agents"].tolist() == [algorithm, f"apf_{algorithm}"]
     for k in KEYS:
         assert saved[k].shape == (2, 1, 6), k
@@ -425,7 +425,7 @@ def test_sharded_runs_equal_single_device(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with np.load(tmp_path / "sharded.npz") as data:
-        keys = KEYS + io_utils.GREEDY_NAMES  # the greedy evaluation too: each device evaluates its own runs
+        keys = KEYS + run_files.GREEDY_NAMES  # the greedy evaluation too: each device evaluates its own runs
         got = {n: {k: data[f"{n}_{k}"] for k in keys} for n in ("lone", "pairs", "full", "resumed", "padded")}
     assert got["lone"]["env_return"].shape == (2, 2, 20)
     for name, reference in (("full", "lone"), ("resumed", "lone"), ("padded", "pairs")):

@@ -11,29 +11,26 @@ disk, so the section stays as long as its clips do.
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Mapping
 
-FILE = "clips.json"
+from apfjax import run_files
+
 HEADING = "## Clips"
 
 
 def write(run_dir: str, record: Mapping) -> None:
-    from apfjax.io_utils import write_json
-
-    write_json(os.path.join(run_dir, FILE), dict(record))
+    run_files.write_clips(run_dir, dict(record))
 
 
 def read(run_dir: str) -> dict | None:
     """``clips.json`` with only the clips whose files exist in ``run_dir``; None when
-    there is no readable record or none of its clips is on disk."""
-    try:
-        with open(os.path.join(run_dir, FILE)) as fh:
-            record = json.load(fh)
-        clips = [c for c in record["clips"] if os.path.isfile(os.path.join(run_dir, c["file"]))]
-    except (OSError, ValueError, KeyError, TypeError):
+    there is no record or none of its clips is on disk."""
+    record = run_files.read_clips(run_dir)
+    if record is None:
         return None
+    clips = [c for c in record["clips"] if isinstance(c, Mapping) and isinstance(c.get("file"), str)
+             and os.path.isfile(os.path.join(run_dir, c["file"]))]
     return {**record, "clips": clips} if clips else None
 
 
@@ -50,14 +47,11 @@ def section(record: Mapping) -> list[str]:
 
 def add_to_report(run_dir: str, record: Mapping) -> None:
     """Record new clips (``record``, as ``policies.render.report_clips`` returns it) and
-    put their section into ``run_dir/report.md`` if it exists."""
-    from apfjax.io_utils import write_text
-
+    put their section into ``run_dir``'s report.md if it exists."""
     write(run_dir, record)
-    md = os.path.join(run_dir, "report.md")
-    if os.path.exists(md):
-        with open(md) as fh:
-            write_text(md, with_section(fh.read(), read(run_dir)))
+    text = run_files.read_report(run_dir)
+    if text is not None:
+        run_files.write_report(run_dir, with_section(text, read(run_dir)))
 
 
 def with_section(text: str, record: Mapping | None) -> str:

@@ -16,17 +16,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
-from apfjax import config as config_lib, metric_names, seeds
-from apfjax.io_utils import write_text
+from apfjax import config as config_lib, metric_names, run_files, seeds
 
 from . import clips, endpoints, greedy, plots, stats
 from .markdown import PAPER, render_markdown, summary_lines
@@ -48,25 +45,24 @@ APF_PREFIX = plots.APF_PREFIX
 
 # --------------------------------------------------------------------------- input
 
-def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
-    """Read OUT/metrics.npz and OUT/config.yaml.
+def load_run(run_dir, metrics: Mapping | None = None) -> tuple[list[str], dict[str, np.ndarray], dict]:
+    """Read OUT/metrics.npz and OUT/config.yaml (``apfjax.run_files``).
 
     Returns (agents, metrics, config): agents as a list of str; metrics maps each
     metrics.npz array present in the file to an array of shape (agents, seeds,
     episodes), or (agents, seeds, goals) for the greedy evaluation's, and ``seed_ids``
     to the (seeds,) seed ids (``apfjax.seeds.of_metrics``: the file's, else the
     config's); config is the YAML mapping as a plain dict ({} when the file is missing
-    or empty).
+    or empty). ``metrics``: the run's metrics.npz arrays as a caller holds them already
+    (read from the file, or pooled in memory), so the file is not read again.
     """
-    run_dir = Path(run_dir)
-    with np.load(run_dir / "metrics.npz", allow_pickle=False) as npz:
-        for key in (metric_names.AGENTS, "env_return"):
-            if key not in npz.files:
-                raise ValueError(f"metrics.npz has no {key!r} array")
-        agents = [str(a) for a in np.atleast_1d(npz[metric_names.AGENTS])]
-        metrics = {k: np.asarray(npz[k]) for k in (*metric_names.NAMES, *metric_names.GREEDY)
-                   if k in npz.files}
-        stored_ids = {k: np.asarray(npz[k]) for k in (metric_names.SEED_IDS,) if k in npz.files}
+    npz = run_files.read_metrics(str(run_dir)) if metrics is None else metrics
+    for key in (metric_names.AGENTS, "env_return"):
+        if key not in npz:
+            raise ValueError(f"metrics.npz has no {key!r} array")
+    agents = [str(a) for a in np.atleast_1d(npz[metric_names.AGENTS])]
+    metrics = {k: np.asarray(npz[k]) for k in (*metric_names.NAMES, *metric_names.GREEDY) if k in npz}
+    stored_ids = {k: np.asarray(npz[k]) for k in (metric_names.SEED_IDS,) if k in npz}
     if not agents:
         raise ValueError("metrics.npz lists no agents")
     if len(set(agents)) != len(agents):
@@ -82,12 +78,7 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
             raise ValueError(f"metrics.npz:{key} has shape {arr.shape}, expected {shape}")
         stats.check_finite(f"metrics.npz:{key}", arr)
 
-    cfg_path = run_dir / "config.yaml"
-    config = {}
-    if cfg_path.exists():
-        config = yaml.safe_load(cfg_path.read_text()) or {}
-        if not isinstance(config, dict):
-            raise ValueError(f"{cfg_path} must hold a YAML mapping")
+    config = run_files.read_config_mapping(str(run_dir), required=False)
     ids = seeds.of_metrics(stored_ids, seeds.of_raw_config(config), shape[1])
     if len(ids) != shape[1]:
         raise ValueError(f"metrics.npz:seed_ids has {len(ids)} ids for {shape[1]} seeds")
@@ -98,19 +89,9 @@ def load_run(run_dir) -> tuple[list[str], dict[str, np.ndarray], dict]:
 def load_notes(run_dir) -> list[str]:
     """The ``notes`` list of OUT/run_info.json ([] when the file or the key is absent).
 
-    Raises ValueError unless it is a list of strings.
+    Raises ``UserError`` (a ValueError) unless it is a list of strings.
     """
-    path = Path(run_dir) / "run_info.json"
-    if not path.exists():
-        return []
-    try:
-        info = json.loads(path.read_text())
-    except ValueError as err:
-        raise ValueError(f"{path} is not valid JSON: {err}") from None
-    notes = info.get("notes", []) if isinstance(info, dict) else []
-    if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
-        raise ValueError(f"{path}: 'notes' must be a list of strings")
-    return list(notes)
+    return list(run_files.read_run_info(str(run_dir)).get("notes", []))
 
 
 def report_settings(config: Mapping) -> dict:
@@ -390,17 +371,14 @@ def _json_safe(obj):
 
 # --------------------------------------------------------------------------- driver
 
-def _write_text(path: Path, text: str) -> None:
-    write_text(path, text)
-
-
-def write_report(out_dir, report_dir=None) -> dict:
+def write_report(out_dir, report_dir=None, metrics: Mapping | None = None) -> dict:
     """Analyse the run in `out_dir` and write figures, stats.json and report.md.
 
     Outputs go to `report_dir` (default: `out_dir`), each written atomically.
-    Returns the dict saved as stats.json.
+    ``metrics``: the run's metrics.npz arrays when the caller holds them (see
+    ``load_run``). Returns the dict saved as stats.json.
     """
-    agents, metrics, config = load_run(out_dir)
+    agents, metrics, config = load_run(out_dir, metrics)
     settings = report_settings(config)
     st = compute_stats(agents, metrics, settings, load_notes(out_dir))
     dest = Path(report_dir) if report_dir is not None else Path(out_dir)
@@ -417,10 +395,10 @@ def write_report(out_dir, report_dir=None) -> dict:
     if st["time_to_success"]["available"]:
         figs += plots.fig_time_to_success(st["time_to_success"], agents, dest)
 
-    _write_text(dest / "stats.json", json.dumps(st, indent=2, allow_nan=False) + "\n")
+    run_files.write_stats(str(dest), st)
     pngs = [p.name for p in figs if p.suffix == ".png"]
     kept = clips.read(str(out_dir)) if dest.resolve() == Path(out_dir).resolve() else None  # report --clips
-    _write_text(dest / "report.md", render_markdown(st, config, pngs, kept))
+    run_files.write_report(str(dest), render_markdown(st, config, pngs, kept))
     return st
 
 
@@ -438,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for line in summary_lines(st):
         print(line)
-    print(f"wrote {Path(args.report_dir or args.run_dir) / 'report.md'}")
+    print(f"wrote {run_files.path(args.report_dir or args.run_dir, run_files.REPORT)}")
     return 0
 
 

@@ -24,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from apfjax import io_utils
+from apfjax import config, run_files
 from apfjax.core import schedule
 
 __all__ = ["DEFAULT_FRACTIONS", "compaction_work", "parse_schedule", "per_run_episodes_work", "run_work", "main"]
@@ -73,7 +73,7 @@ def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS, chunk
     agents and seeds taken as one batch (as the trainer runs them), plus
     ``per_run_episodes``: per_run_episodes_work() with the run's ``train.chunk_episodes``
     (or ``chunk_episodes``, or all episodes in one chunk when the run has no config)."""
-    lengths = io_utils.load_metrics(str(run_dir))["length"]
+    lengths = run_files.read_metrics(str(run_dir), needed=("length",))["length"]
     lengths = lengths.reshape(-1, lengths.shape[-1])
     out = compaction_work(lengths, fraction_lists)
     if chunk_episodes is None:
@@ -84,13 +84,9 @@ def run_work(run_dir, fraction_lists: Sequence[tuple] = DEFAULT_FRACTIONS, chunk
 
 
 def _chunk_episodes(run_dir) -> int | None:
-    import os
-
-    from apfjax import config
-
-    if not os.path.exists(os.path.join(str(run_dir), "config.yaml")):
-        return None
-    return config.read_run_config(str(run_dir)).train.chunk_episodes
+    """The run's ``train.chunk_episodes`` (None: the directory has no config)."""
+    raw = run_files.read_config_mapping(str(run_dir), required=False)
+    return config.checked_section("train", raw.get("train")).chunk_episodes if raw else None
 
 
 def parse_schedule(text: str) -> tuple:
@@ -99,8 +95,6 @@ def parse_schedule(text: str) -> tuple:
         values = tuple(int(f) if f.strip().isdigit() else float(f) for f in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of fractions or run counts") from None
-    from apfjax import config  # lazily, as _chunk_episodes: this module stays free of JAX at import
-
     if not config.compaction_schedule_ok(values):
         raise argparse.ArgumentTypeError(f"{text!r}: fractions in (0, 1) and run counts >= 1, each kind "
                                          "strictly decreasing")

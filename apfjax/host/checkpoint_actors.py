@@ -11,10 +11,10 @@ whether the actors come from the end of training or from a checkpoint.
 from __future__ import annotations
 
 import contextlib
-import os
 import tempfile
 from typing import Callable, Iterator
 
+from apfjax import run_files
 from apfjax.host import rundir
 
 
@@ -36,12 +36,13 @@ def actor_loader(run_dir: str, step: int | None) -> Iterator[Callable]:
 
 
 def write_actors(run_dir: str, step: int, out_dir: str) -> None:
-    """Write the greedy actors of checkpoint ``step`` of ``run_dir`` as
-    ``out_dir/actors.npz``, as the runner writes the final ones."""
-    from apfjax.host import checkpoint, rundir_write, runner
+    """Write the greedy actors of checkpoint ``step`` of ``run_dir`` into ``out_dir``'s
+    actors file, as the runner writes the final ones."""
+    from apfjax.host import checkpoint, rundir_write
+    from apfjax.training import programs
     from apfjax.training.experiment import make_layout
 
-    cfg = rundir.read_run_config(run_dir)
+    cfg = run_files.read_config(run_dir)
     n_runs = len(cfg.agents) * cfg.train.seeds
-    state = checkpoint.restore_state(os.path.join(run_dir, "checkpoints"), step, runner._state_like(cfg, n_runs))
-    rundir_write.write_actors(make_layout([cfg]), [out_dir], runner._program(cfg), state, step)
+    state = checkpoint.restore_state(run_files.checkpoint_dir(run_dir), step, programs.state_like(cfg, n_runs))
+    rundir_write.write_actors(make_layout([cfg]), [out_dir], programs.program(cfg), state, step)

@@ -15,15 +15,16 @@ Every number comes from a point's ``stats.json`` (the report) and ``run_info.jso
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Callable, NamedTuple
 
 import numpy as np
 
-from apfjax import io_utils
+from apfjax import io_utils, run_files
+from apfjax.metric_names import NAMES as METRIC_NAMES
 
 NA = "n/a"  # a statistic the point's report does not hold
+MARKDOWN, CSV, JSON, FIGURE = "comparison.md", "comparison.csv", "comparison.json", "fig_sweep.png"
 
 
 class PointResult(NamedTuple):
@@ -35,6 +36,7 @@ class PointResult(NamedTuple):
     timed_dirs: list  # the run directories whose run_info.json time it (the parts, or run_dir)
     last_window: int  # report.last_window
     stats: dict | None  # its stats.json (None: no report)
+    metrics: dict | None = None  # run_dir's metrics.npz as read already (None: read it)
 
 
 # ------------------------------------------------------------------------ reading the report
@@ -124,10 +126,8 @@ def run_time(run_dirs) -> tuple[float | None, list[str]]:
     devices that ran them, each named once)."""
     total, devices = 0.0, []
     for d in run_dirs:
-        try:
-            with open(os.path.join(d, "run_info.json")) as fh:
-                info = json.load(fh)
-        except (OSError, ValueError):
+        info = run_files.read_run_info(d)
+        if not info:
             total = None
             continue
         if total is not None:
@@ -144,7 +144,7 @@ def agent_rows(result: PointResult) -> list[dict]:
     point's own settings."""
     from apfjax.analysis.stats import last_window_mean
 
-    metrics = io_utils.load_metrics(result.run_dir)
+    metrics = run_files.read_metrics(result.run_dir, METRIC_NAMES) if result.metrics is None else result.metrics
     wall, devices = run_time(result.timed_dirs)
     out = []
     for a, agent in enumerate(metrics["agents"]):
@@ -290,7 +290,7 @@ def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict
     for r in rows:
         keys += [k for k in r if k not in keys]
     csv_lines = [",".join(keys)] + [",".join("" if r.get(k) is None else str(r.get(k)) for k in keys) for r in rows]
-    io_utils.write_text(os.path.join(out_dir, "comparison.csv"), "\n".join(csv_lines) + "\n")
+    io_utils.write_text(os.path.join(out_dir, CSV), "\n".join(csv_lines) + "\n")
 
     def fmt(v):
         return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
@@ -306,9 +306,9 @@ def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict
                   f"{100 * r['success_last']:.0f}% | {fmt(r.get('failures'))} |")
     if notes:
         md += ["", "## Points without a complete result", ""] + [f"- {n}" for n in notes]
-    md += ["", "![last-window return per point](fig_sweep.png)", ""]
-    io_utils.write_text(os.path.join(out_dir, "comparison.md"), "\n".join(md))
-    io_utils.write_json(os.path.join(out_dir, "comparison.json"), rows, default=str)
+    md += ["", f"![last-window return per point]({FIGURE})", ""]
+    io_utils.write_text(os.path.join(out_dir, MARKDOWN), "\n".join(md))
+    io_utils.write_json(os.path.join(out_dir, JSON), rows, default=str)
     _plot(out_dir, rows)
 
 
@@ -331,5 +331,5 @@ def _plot(out_dir: str, rows: list[dict]) -> None:
     if agents:
         ax.legend()
     ax.grid(alpha=0.3)
-    with io_utils.atomic_path(os.path.join(out_dir, "fig_sweep.png")) as tmp:
+    with io_utils.atomic_path(os.path.join(out_dir, FIGURE)) as tmp:
         fig.savefig(tmp, dpi=120, format="png")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 from typing import Callable
 
-from apfjax import config, io_utils, seeds as seed_ids
+from apfjax import config, run_files, seeds as seed_ids
 from apfjax.errors import UserError
 from apfjax.host import rundir
 
@@ -31,15 +31,15 @@ def check(run_dir: str, agent: str | None, seed: int | None, episodes: int | Non
     ids). Raises ``UserError`` naming the flag and what is allowed."""
     if episodes is not None and episodes < 1:
         raise UserError(f"--episodes {episodes}: allowed values are integers >= 1")
-    if not os.path.exists(os.path.join(run_dir, "config.yaml")):
-        raise UserError(f"evaluate {run_dir}: no config.yaml there; allowed: a run directory")
-    cfg = rundir.read_run_config(run_dir)
+    if not run_files.has(run_dir, run_files.CONFIG):
+        raise UserError(f"evaluate {run_dir}: no {run_files.CONFIG} there; allowed: a run directory")
+    cfg = run_files.read_config(run_dir)
     if checkpoint is not None:
         rundir.check_checkpoint(run_dir, checkpoint)
-    elif not os.path.exists(os.path.join(run_dir, "actors.npz")):
-        steps = rundir.checkpoint_steps(run_dir)
+    elif not run_files.has(run_dir, run_files.ACTORS):
+        steps = run_files.checkpoint_steps(run_dir)
         hint = f", or --checkpoint with one of {steps}" if steps else ""
-        raise UserError(f"evaluate {run_dir}: no actors.npz (written at the end of training); allowed: a "
+        raise UserError(f"evaluate {run_dir}: no {run_files.ACTORS} (written at the end of training); allowed: a "
                         f"finished run{hint}")
     if goals is not None and goals != cfg.env.goal:
         try:
@@ -94,12 +94,11 @@ def evaluate(run_dir: str, agent: str | None = None, seed: int | None = None, ep
     }
     settings = {"ci": cfg.report.ci, "bootstrap_samples": cfg.report.bootstrap_samples, "seed": cfg.report.seed}
     result = evaluation(agents, seeds, shaped, settings, context)
-    name = "evaluate.json" if checkpoint is None else f"evaluate_checkpoint{checkpoint}.json"
-    path = os.path.join(run_dir, name)
+    path = run_files.evaluation_path(run_dir, checkpoint)
     say(f"evaluate {run_dir}: {context['policies']} policies ({done} episodes trained), {n} greedy episode(s) "
         f"per run towards {'the fixed goal' if cfg.env.goal == 'fixed' else 'box goals'}")
     for line in table_lines(result):
         say(line)
-    io_utils.write_json(path, result)
+    run_files.write_evaluation(run_dir, checkpoint, result)
     say(f"wrote {path}")
     return result, path

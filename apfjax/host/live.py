@@ -11,7 +11,7 @@ run was interrupted and resumed or not.
 
 from __future__ import annotations
 
-from apfjax import io_utils, seeds
+from apfjax import run_files, seeds
 from apfjax.config import Config
 
 # EpisodeMetrics fields that TensorBoard shows; ``finite`` is true in every saved episode.
@@ -30,8 +30,8 @@ class ChunkLog:
     def chunk(self, metrics: dict, start: int, stop: int) -> None:
         """Episodes [start, stop) have just been saved; ``metrics``: the directory's
         arrays (agents, seeds, >= stop) of every EpisodeMetrics field."""
-        io_utils.append_metrics_csv(self.out, self.cfg.agents, metrics, self.written or 0, stop,
-                                    seed_ids=seeds.of_config(self.cfg))
+        run_files.append_metrics_csv(self.out, self.cfg.agents, metrics, self.written or 0, stop,
+                                     seed_ids=seeds.of_config(self.cfg))
         self.written = stop
         if self.tensorboard is None:
             return

@@ -1,18 +1,18 @@
 """Where a run's numbers came from: the code (source digest, git commit), the command
-lines that wrote the directory (``command.txt``), the device, and the run's timings
-over all its segments (``run_info.json``).
+lines that wrote the directory (``command.txt``'s text), the device, and the run's
+timings over all its segments (``run_info.json``'s). The files themselves are
+``apfjax.run_files``'.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import subprocess
 import sys
 import time
 
-from apfjax.io_utils import write_json, write_text
+from apfjax import run_files
 from apfjax.source import ROOT, source_digest  # noqa: F401 (source_digest: part of this module's API)
 
 COMPILE_EVENTS = "/jax/core/compile/"  # jax.monitoring events: tracing, lowering, XLA compile
@@ -102,13 +102,8 @@ def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, star
 
 
 def record_command(out_dir: str, argv, rerun: str = RERUN_RUN, started: float | None = None) -> None:
-    """Write ``out_dir/command.txt``, appending a block if it exists (a resume, a report)."""
-    path = os.path.join(out_dir, "command.txt")
-    previous = None
-    if os.path.exists(path):
-        with open(path) as fh:
-            previous = fh.read()
-    write_text(path, command_text(argv, rerun, previous, started))
+    """Write ``out_dir``'s command.txt, appending a block if it exists (a resume, a report)."""
+    run_files.write_command(out_dir, command_text(argv, rerun, run_files.read_command(out_dir), started))
 
 
 class CompileClock:
@@ -170,26 +165,15 @@ def run_info(segments: list[dict], runs: int, episodes_done: int) -> dict:
     return info
 
 
-def read_notes(out_dir: str) -> list:
-    """The ``notes`` of ``out_dir/run_info.json`` (caveats about the run that every
-    report shows), or [] when the file or the key is absent or unreadable."""
-    try:
-        with open(os.path.join(out_dir, "run_info.json")) as fh:
-            notes = json.load(fh).get("notes", [])
-    except (OSError, ValueError, AttributeError):
-        return []
-    return notes if isinstance(notes, list) else []
-
-
 def write_run_info(out_dir: str, segments: list[dict], runs: int, episodes_done: int,
                    diverged: dict | None = None) -> None:
-    """Write ``run_info.json``; the ``notes`` already there are kept. ``diverged``
-    (agent, seed id, episode): where training stopped on NaN/inf, which makes the
-    directory one that can't be resumed (``rundir.check_resume``)."""
+    """Write ``out_dir``'s run_info.json; the ``notes`` already there are kept.
+    ``diverged`` (agent, seed id, episode): where training stopped on NaN/inf, which
+    makes the directory one that can't be resumed (``rundir.found_run``)."""
     info = run_info(segments, runs, episodes_done)
-    notes = read_notes(out_dir)
+    notes = run_files.read_run_info(out_dir).get("notes")
     if notes:
         info["notes"] = notes
     if diverged is not None:
         info["diverged"] = dict(diverged)
-    write_json(os.path.join(out_dir, "run_info.json"), info)
+    run_files.write_run_info(out_dir, info)

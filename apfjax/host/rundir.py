@@ -1,28 +1,29 @@
-"""What a run directory holds, and the checks made before writing to it (no JAX).
+"""The checks a command makes of a run directory before it writes there (no JAX).
 
-A run directory: ``config.yaml``, ``command.txt``, ``checkpoints/<episodes done>/`` (the newest two),
-``metrics.npz`` (+ ``metrics.csv``, ``greedy.csv``), ``run_info.json`` and the report.
-The checks here read only files and folder names, so a refused command stops in well
-under a second, before JAX starts.
+Each command checks its directory once: ``check_new`` for a new run, ``found_run`` and
+``check_resume`` for a resume (``check`` does either), and hands the ``RunDir`` they
+return on, so that nothing is read twice. The checks read only files and folder names
+(``apfjax.run_files``), so a refused command stops before JAX starts.
 """
 
 from __future__ import annotations
 
-import json
 import os
+from typing import NamedTuple
 
-from apfjax import config
-from apfjax.config import read_run_config  # noqa: F401 (part of this module's API)
+from apfjax import config, run_files
 from apfjax.errors import UserError
 
 
-def checkpoint_steps(run_dir: str) -> list[int]:
-    """Episodes done at each complete checkpoint, oldest first (orbax names a finished
-    step folder by its number; one being written carries a temporary suffix)."""
-    folder = os.path.join(run_dir, "checkpoints")
-    if not os.path.isdir(folder):
-        return []
-    return sorted(int(n) for n in os.listdir(folder) if n.isdigit() and os.path.isdir(os.path.join(folder, n)))
+class RunDir(NamedTuple):
+    """A run directory as a command found it, before writing to it: its config
+    (None: a new run), its complete checkpoints (episodes done, oldest first) and its
+    run_info.json ({} for a new run)."""
+
+    out: str
+    config: config.Config | None = None
+    steps: list = []
+    info: dict = {}
 
 
 def check_writable(path: str) -> None:
@@ -46,23 +47,12 @@ def check_creatable(path: str, allowed: str, folder: str | None = None) -> None:
 
 def describe(out: str) -> str:
     """'DIR holds a run (...)' or 'DIR is not empty', for refusals."""
-    steps = checkpoint_steps(out)
-    has_cfg = os.path.exists(os.path.join(out, "config.yaml"))
+    steps = run_files.checkpoint_steps(out)
+    has_cfg = run_files.has(out, run_files.CONFIG)
     if not (has_cfg or steps):
         return f"{out} is not empty"
     ck = f"checkpoints up to episode {steps[-1]}" if steps else "no checkpoint"
-    return f"{out} holds a run ({'config.yaml, ' if has_cfg else ''}{ck})"
-
-
-def diverged(out: str) -> dict | None:
-    """run_info.json's ``diverged`` record (agent, seed, episode) of a run that stopped
-    on NaN/inf, or None."""
-    try:
-        with open(os.path.join(out, "run_info.json")) as fh:
-            record = json.load(fh).get("diverged")
-    except (OSError, ValueError, AttributeError):
-        return None
-    return record if isinstance(record, dict) else None
+    return f"{out} holds a run ({run_files.CONFIG + ', ' if has_cfg else ''}{ck})"
 
 
 def _diverged_text(out: str, record: dict) -> str:
@@ -71,60 +61,66 @@ def _diverged_text(out: str, record: dict) -> str:
             "again")
 
 
-def check_new(out: str) -> None:
+def check_new(out: str) -> RunDir:
     """A new run goes into a missing or empty directory."""
     check_writable(out)
     if os.path.isdir(out) and os.listdir(out):
-        record = diverged(out)
+        record = run_files.read_run_info(out).get("diverged")
         if record is not None:
             raise UserError(f"{_diverged_text(out, record)}; choose another --out for a new run")
         raise UserError(f"{describe(out)}; pass --resume to continue it, or choose another --out")
+    return RunDir(out)
 
 
-def check_resume(cfg: config.Config, out: str) -> tuple[config.Config, list[int]]:
-    """A resume needs the directory's run, the same config (but for
-    ``config.RESUME_ALLOWED``) and a checkpoint. Returns (its config, checkpoint steps)."""
+def found_run(out: str) -> RunDir:
+    """The run that ``--resume`` continues in ``out``: a directory with config.yaml that
+    did not stop on NaN/inf. Reads its config.yaml and run_info.json, once."""
     check_writable(out)
     if not os.path.isdir(out):
         raise UserError(f"--resume: {out} does not exist; allowed: a run directory with checkpoints")
-    if not os.path.exists(os.path.join(out, "config.yaml")):
-        raise UserError(f"--resume: {out} holds no run (no config.yaml); allowed: a run directory with checkpoints")
-    record = diverged(out)
-    if record is not None:
-        raise UserError(f"--resume: {_diverged_text(out, record)}; allowed: a run that did not diverge (start a new "
-                        "one with another config in another --out)")
-    old = read_run_config(out)
-    conflicts = config.resume_conflicts(old, cfg)
+    if not run_files.has(out, run_files.CONFIG):
+        raise UserError(f"--resume: {out} holds no run (no {run_files.CONFIG}); allowed: a run directory with "
+                        "checkpoints")
+    info = run_files.read_run_info(out)
+    if info.get("diverged") is not None:
+        raise UserError(f"--resume: {_diverged_text(out, info['diverged'])}; allowed: a run that did not diverge "
+                        "(start a new one with another config in another --out)")
+    return RunDir(out, run_files.read_config(out), run_files.checkpoint_steps(out), info)
+
+
+def check_resume(cfg: config.Config, found: RunDir) -> None:
+    """A resume of ``found`` (``found_run``) with ``cfg`` needs the same config (but for
+    ``config.RESUME_ALLOWED``) and a checkpoint."""
+    conflicts = config.resume_conflicts(found.config, cfg)
     if conflicts:
-        raise UserError(f"--resume: the requested config differs from {out}/config.yaml in "
+        raise UserError(f"--resume: the requested config differs from {run_files.path(found.out, run_files.CONFIG)} in "
                         + "; ".join(conflicts) + f" (allowed to differ: {config.RESUME_ALLOWED})")
-    steps = checkpoint_steps(out)
-    if not steps:
-        raise UserError(f"--resume: {out} has no checkpoint to resume from; delete it or choose another --out "
+    if not found.steps:
+        raise UserError(f"--resume: {found.out} has no checkpoint to resume from; delete it or choose another --out "
                         "to start again")
-    return old, steps
 
 
-def segments(out: str) -> list:
-    """The run-info segments recorded in ``out/run_info.json`` ([] if none)."""
-    try:
-        with open(os.path.join(out, "run_info.json")) as fh:
-            return list(json.load(fh).get("segments", []))
-    except (OSError, ValueError, AttributeError):
-        return []
+def check(cfg: config.Config, out: str, resume: bool) -> RunDir:
+    """``out`` checked for a new run of ``cfg`` (missing or empty) or for resuming it."""
+    if not resume:
+        return check_new(out)
+    found = found_run(out)
+    check_resume(cfg, found)
+    return found
 
 
-def previous_devices(out: str) -> int | None:
-    """How many devices the run in ``out`` used in its latest segment (None if unknown)."""
-    segs = segments(out)
-    return (len(segs[-1].get("devices", [])) or None) if segs else None
+def devices_used(found: RunDir) -> int | None:
+    """How many devices the run used in its latest segment (None if unknown)."""
+    segments = found.info.get("segments") or []
+    return (len(segments[-1].get("devices", [])) or None) if segments else None
 
 
 def check_checkpoint(run_dir: str, step: int) -> None:
     """``--checkpoint step`` needs that complete checkpoint in ``run_dir`` (and its config.yaml)."""
-    if not os.path.exists(os.path.join(run_dir, "config.yaml")):
-        raise UserError(f"--checkpoint {step}: {run_dir} holds no run (no config.yaml); allowed: a run directory")
-    steps = checkpoint_steps(run_dir)
+    if not run_files.has(run_dir, run_files.CONFIG):
+        raise UserError(f"--checkpoint {step}: {run_dir} holds no run (no {run_files.CONFIG}); allowed: a run "
+                        "directory")
+    steps = run_files.checkpoint_steps(run_dir)
     if not steps:
         raise UserError(f"--checkpoint {step}: {run_dir} has no checkpoints; allowed: a run directory that "
                         "holds checkpoints")

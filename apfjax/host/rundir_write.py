@@ -1,6 +1,7 @@
 """The writes into run directories during and after training (``rundir`` holds the
-checks made before them): a command's first write, each chunk's checkpoint, metrics
-and run info, and at the end metrics.csv and the final greedy actors.
+checks made before them, ``apfjax.run_files`` the files): a command's first write,
+each chunk's checkpoint, metrics and run info, and at the end metrics.csv and the final
+greedy actors.
 
 A *point* is one directory's config among those trained as one batch; its runs are
 rows [p × per_point, (p + 1) × per_point) of the batch (``experiment.Layout``).
@@ -15,8 +16,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from apfjax import config, io_utils, seeds
+from apfjax import run_files, seeds
 from apfjax.host import checkpoint, provenance
+from apfjax.metric_names import NAMES as METRIC_NAMES
 
 
 def first_write(plan, argv, started: float) -> Any:
@@ -25,14 +27,14 @@ def first_write(plan, argv, started: float) -> Any:
     epoch), and the checkpoints newer than the restored one (unreadable) out of the way.
     Returns the directory's checkpoint manager."""
     _command_files(plan, argv, started)
-    return checkpoint.manager(os.path.join(plan.out, "checkpoints"), keep=plan.cfg.train.keep_checkpoints)
+    return checkpoint.manager(run_files.checkpoint_dir(plan.out), keep=plan.cfg.train.keep_checkpoints)
 
 
 def _command_files(plan, argv, started: float) -> None:
     os.makedirs(plan.out, exist_ok=True)
-    io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+    run_files.write_config(plan.out, plan.cfg)
     provenance.record_command(plan.out, argv, started=started)
-    ckpt_dir = os.path.join(plan.out, "checkpoints")
+    ckpt_dir = run_files.checkpoint_dir(plan.out)
     for step in plan.stale:
         shutil.rmtree(os.path.join(ckpt_dir, str(step)), ignore_errors=True)
 
@@ -47,8 +49,8 @@ def save_diverged(plan, mngr, argv, started: float, i: int, layout, metrics: dic
     if mngr is None:
         _command_files(plan, argv, started)
     keep = record["episode"]
-    arrays = {k: v[..., :keep] for k, v in point_arrays(layout, metrics)[i].items() if k in io_utils.METRIC_NAMES}
-    io_utils.write_metrics(plan.out, layout.agents, arrays, keep, seed_ids=seeds.of_config(plan.cfg))
+    arrays = {k: v[..., :keep] for k, v in point_arrays(layout, metrics)[i].items() if k in METRIC_NAMES}
+    run_files.write_metrics(plan.out, layout.agents, arrays, keep, seed_ids=seeds.of_config(plan.cfg))
     provenance.write_run_info(plan.out, segments, plan.n_runs, keep, diverged=record)
 
 
@@ -62,16 +64,16 @@ def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, 
     progress = {"episodes_done": done, "n_runs": per_point, "segments": segments}
     checkpoint.save(mngr, done, jax.tree.map(lambda x: x[sl], host), {k: v[sl, :done] for k, v in metrics.items()},
                     progress)
-    arrays = {k: point[k] for k in io_utils.METRIC_NAMES}
-    io_utils.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy,
-                           seed_ids=seeds.of_config(plan.cfg))
+    arrays = {k: point[k] for k in METRIC_NAMES}
+    run_files.write_metrics(plan.out, layout.agents, arrays, done, csv_too=False, greedy=greedy,
+                            seed_ids=seeds.of_config(plan.cfg))
     provenance.write_run_info(plan.out, segments, per_point, done)
 
 
 def finish_without_training(plan, argv) -> None:
     """A resume with nothing to train: keep the run's files, take new report settings."""
     if plan.old_config != plan.cfg:
-        io_utils.write_text(os.path.join(plan.out, "config.yaml"), config.dump(plan.cfg))
+        run_files.write_config(plan.out, plan.cfg)
     provenance.record_command(plan.out, argv)
 
 
@@ -90,8 +92,8 @@ def write_points(layout, out_dirs, metrics: dict, done: int, greedy: list | None
     """Each point's metrics.npz and metrics.csv (and greedy.csv: ``greedy``, per point
     its greedy evaluation's arrays, or None)."""
     for p, (out, arrays) in enumerate(zip(out_dirs, point_arrays(layout, metrics))):
-        io_utils.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p],
-                               seed_ids=seeds.of_config(layout.points[p]))
+        run_files.write_metrics(out, layout.agents, arrays, done, greedy=None if greedy is None else greedy[p],
+                                seed_ids=seeds.of_config(layout.points[p]))
 
 
 def write_actors(layout, out_dirs, program, state, done: int) -> None:

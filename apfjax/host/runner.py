@@ -2,8 +2,9 @@
 
 A run directory holds one config's runs (agents × seeds): ``config.yaml``,
 ``command.txt``, ``checkpoints/``, ``metrics.npz``, ``metrics.csv`` and
-``run_info.json``. ``prepare`` checks a directory for a new run or a resume and
-reads its newest readable checkpoint, writing nothing; ``run_plans`` then trains one
+``run_info.json`` (``apfjax.run_files``). ``prepare`` takes a directory checked for a
+new run or a resume (``rundir.check``) and reads its newest readable checkpoint,
+writing nothing; ``run_plans`` then trains one
 or more prepared directories whose configs differ only in vmappable fields as a
 single batch of runs (points × agents × seeds). After every chunk it checks for NaN
 (a point that has one keeps the metrics of the episodes before it and stops the batch:
@@ -19,7 +20,6 @@ puts the results into ``metrics.npz`` (and ``greedy.csv``).
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 import time
 from typing import Any, Callable, NamedTuple, Sequence
@@ -31,38 +31,15 @@ settings.apply_before_jax()  # before JAX starts a backend (the CLI imports this
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from apfjax import io_utils  # noqa: E402
+from apfjax import config, run_files  # noqa: E402
 from apfjax.host import checkpoint, live, provenance, rundir, rundir_write  # noqa: E402
 from apfjax.host.progress import Bar, SigintGuard, chunk_text, say as _say  # noqa: E402
 from apfjax.host.rundir_write import finish_without_training  # noqa: E402,F401 (part of this module's API)
 from apfjax.core import schedule  # noqa: E402
-from apfjax import config  # noqa: E402
-from apfjax.training import parallel  # noqa: E402
+from apfjax.training import parallel, programs  # noqa: E402
 from apfjax.errors import Interrupted, TrainingDiverged  # noqa: E402,F401 (TrainingDiverged: this module's API)
 from apfjax.training.experiment import Layout, make_layout, run_inputs  # noqa: E402
-from apfjax.training.train import EpisodeMetrics, Train, make_train  # noqa: E402
-
-
-_PROGRAMS: dict = {}
-_COMPILED: dict = {}
-
-
-def _program(cfg: config.Config) -> Train:
-    """``make_train(cfg)`` (its env and agent too), built once per static part of ``cfg``."""
-    key = config.program_key(cfg)
-    if key not in _PROGRAMS:
-        _PROGRAMS[key] = make_train(cfg)
-    return _PROGRAMS[key]
-
-
-def _programs(cfg: config.Config, n_episodes: int, mesh):
-    """Jitted (init, chunk) for the static part of ``cfg``, reused across calls so
-    repeated runs of one config (tests, sweeps, resumes) compile once."""
-    key = (config.program_key(cfg), n_episodes, None if mesh is None else tuple(d.id for d in mesh.devices.flat))
-    if key not in _COMPILED:
-        train = _program(cfg)
-        _COMPILED[key] = (parallel.jit_init(train.init), parallel.jit_chunk(train.run_chunk, n_episodes, mesh))
-    return _COMPILED[key]
+from apfjax.training.train import EpisodeMetrics  # noqa: E402
 
 
 # ------------------------------------------------------------------------ checks
@@ -95,36 +72,30 @@ class Plan:
         return len(self.cfg.agents) * self.cfg.train.seeds
 
 
-def prepare(cfg: config.Config, out: str, resume: bool, say: Callable[[str], None] = _say,
+def prepare(cfg: config.Config, found: rundir.RunDir, say: Callable[[str], None] = _say,
             tensorboard: str | None = None) -> Plan:
-    """Check ``out`` for a new run (``resume=False``: missing or empty) or for resuming
-    (the same config but for report fields and a larger ``train.episodes``; at least
-    one checkpoint), and read the newest readable checkpoint. Writes nothing; raises
-    ``UserError`` naming what is wrong."""
-    if not resume:
-        rundir.check_new(out)
+    """The plan for ``found`` (checked by ``rundir.check``, or ``check_new`` /
+    ``check_resume``: a new run, or a resume with ``cfg``): for a resume, the newest
+    readable checkpoint, read here. Writes nothing; raises ``UserError`` when no
+    checkpoint can be read."""
+    out = found.out
+    if found.config is None:
         return Plan(cfg, out, tensorboard=tensorboard)
-    old, steps = rundir.check_resume(cfg, out)
-    ckpt_dir = os.path.join(out, "checkpoints")
-    plan = Plan(cfg, out, old_config=old, segments=rundir.segments(out), tensorboard=tensorboard)
+    steps = found.steps
+    plan = Plan(cfg, out, old_config=found.config, segments=list(found.info.get("segments", [])),
+                tensorboard=tensorboard)
     if steps[-1] >= cfg.train.episodes:  # finished: nothing to read or train
         plan.start = steps[-1]
         return plan
     n = plan.n_runs
-    state_like = _state_like(cfg, n)
+    state_like = programs.state_like(cfg, n)
     metrics_like = lambda step: {k: jax.ShapeDtypeStruct((n, step), np.float32) for k in EpisodeMetrics._fields}
-    step, state, metrics, progress = checkpoint.restore_newest(ckpt_dir, state_like, metrics_like, say)
+    step, state, metrics, progress = checkpoint.restore_newest(run_files.checkpoint_dir(out), state_like,
+                                                               metrics_like, say)
     plan.start, plan.state, plan.metrics = step, state, metrics
     plan.segments = list(progress.get("segments", []))
     plan.stale = [s for s in steps if s > step]
     return plan
-
-
-def _state_like(cfg: config.Config, n_runs: int):
-    """ShapeDtypeStructs of the train state of ``n_runs`` runs of ``cfg`` (traces init only)."""
-    layout = make_layout([cfg.replace(**{"train.seeds": n_runs // len(cfg.agents)})])
-    init_fn, _ = _programs(cfg, cfg.train.chunk_episodes, None)
-    return jax.eval_shape(init_fn, *run_inputs(layout))
 
 
 # ------------------------------------------------------------------------ training
@@ -206,7 +177,7 @@ def _train_loop(loop: Loop):
     start, total, chunk = plans[0].start, cfg0.train.episodes, cfg0.train.chunk_episodes
     per_point, n_runs, n_padded = plans[0].n_runs, layout.n_runs, metrics["length"].shape[0]
     t_start, clock0 = time.time(), provenance.CompileClock.seconds()
-    init_fn, _ = _programs(cfg0, chunk, mesh)
+    init_fn, _ = programs.jitted(cfg0, chunk, mesh)
     inputs = run_inputs(layout)
     rows = []
     if any(p.state is None for p in plans):
@@ -229,7 +200,7 @@ def _train_loop(loop: Loop):
 
     def dispatch(state, done):
         n = min(chunk, total - done)
-        return _programs(cfg0, n, mesh)[1](state), n
+        return programs.jitted(cfg0, n, mesh)[1](state), n
 
     bar = Bar(total, done, loop.progress)
     greedy = None
@@ -280,7 +251,7 @@ def _train_loop(loop: Loop):
             log.close()
     out_dirs = [p.out for p in plans]
     rundir_write.write_points(layout, out_dirs, metrics, done, greedy)  # with metrics.csv
-    rundir_write.write_actors(layout, out_dirs, _program(cfg0), state, done)
+    rundir_write.write_actors(layout, out_dirs, programs.program(cfg0), state, done)
     return [{**rundir_write.point_result(layout, metrics, p, done), **(greedy[p] if greedy else {})}
             for p in range(len(plans))]
 
@@ -351,16 +322,18 @@ def _greedy_points(layout: Layout, cfg: config.Config, state, mesh) -> list[dict
 
 def train_points(points: Sequence[config.Config], out_dirs: Sequence[str], *, resume: bool = False,
                  argv=None, tensorboard: Sequence[str | None] | None = None, **kwargs) -> list[dict]:
-    """Check every directory (``prepare``), then train them as one batch (``run_plans``);
-    ``tensorboard``: per directory, where its event files go (None: none)."""
+    """Check every directory (``rundir.check``) and read its checkpoint (``prepare``),
+    then train them as one batch (``run_plans``); ``tensorboard``: per directory, where
+    its event files go (None: none)."""
     if len(out_dirs) != len(points):
         raise ValueError("one output directory per point")
     tensorboard = list(tensorboard) if tensorboard is not None else [None] * len(points)
-    plans = [prepare(cfg, out, resume, tensorboard=tb) for cfg, out, tb in zip(points, out_dirs, tensorboard)]
+    found = [rundir.check(cfg, out, resume) for cfg, out in zip(points, out_dirs)]
+    plans = [prepare(cfg, f, tensorboard=tb) for cfg, f, tb in zip(points, found, tensorboard)]
     if all(p.finished for p in plans):
         for p in plans:
             finish_without_training(p, sys.argv if argv is None else argv)
-        return [io_utils.load_metrics(p.out) for p in plans]
+        return [run_files.read_metrics(p.out) for p in plans]
     return run_plans(plans, argv=argv, **kwargs)
 
 

@@ -35,7 +35,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-FILE = "actors.npz"
+from apfjax import run_files
+
+FILE = run_files.ACTORS
 FORMAT = 3
 READS = (1, 2, 3)  # the formats ``load`` reads
 BY_POSITION = (1, 2)  # formats whose keys name a seed by its position, not its id
@@ -108,7 +110,7 @@ def write(out_dir: str, cfg, agents, seeds: int, actor_params, hidden, episodes_
         "episodes_done": int(episodes_done),
         "env": dataclasses.asdict(cfg.env),
     }
-    path = os.path.join(out_dir, FILE)
+    path = run_files.actors_path(out_dir)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, meta=np.asarray(json.dumps(meta)), **arrays)
     return path
@@ -144,7 +146,7 @@ class PolicyFileError(ValueError):
 def read_meta(run_dir: str) -> dict:
     """The actors file's meta, with ``seed_ids`` filled in for a file of format 1 or 2
     (see the module doc)."""
-    path = os.path.join(run_dir, FILE)
+    path = run_files.actors_path(run_dir)
     if not os.path.exists(path):
         raise PolicyFileError(f"{path} not found: train into this directory first (the runner writes {FILE} "
                               "at the end of training)")
@@ -190,16 +192,10 @@ def prune(src: str, dest: str, keep: dict) -> dict:
 
 
 def _first_seed_id(run_dir: str) -> int:
-    """``train.seed`` of the run's config.yaml (0 without a readable one)."""
-    import yaml
-
+    """``train.seed`` of the run's config.yaml (0 without one)."""
     from apfjax.seeds import of_raw_config
 
-    try:
-        with open(os.path.join(run_dir, "config.yaml")) as fh:
-            ids = of_raw_config(yaml.safe_load(fh))
-    except (OSError, ValueError, yaml.YAMLError):
-        return 0
+    ids = of_raw_config(run_files.read_config_mapping(run_dir, required=False))
     return ids[0] if ids else 0
 
 
@@ -227,7 +223,7 @@ def load(run_dir: str, agent: str | None = None, seed: int | None = None) -> Run
         kept = " (the seeds this file keeps)" if ids != meta["seed_ids"] else ""
         raise PolicyFileError(f"{err}{kept}") from None
     prefix = f"{agent}/{_key(meta, seed)}/"
-    with np.load(os.path.join(run_dir, FILE), allow_pickle=False) as npz:
+    with np.load(run_files.actors_path(run_dir), allow_pickle=False) as npz:
         flat = {k[len(prefix):]: np.asarray(npz[k]) for k in npz.files if k.startswith(prefix)}
     if not flat:
         raise PolicyFileError(f"{FILE} in {run_dir} holds no actor of {agent!r} seed {seed}")

@@ -191,12 +191,12 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
     report's figures. Returns their record for ``analysis.clips`` (which writes
     clips.json and the report's Clips section): the window, the policies' training
     episodes and per clip agent, which, seed id, score, greedy return, length, file."""
-    from apfjax import io_utils, seeds
+    from apfjax import run_files, seeds
     from apfjax.policies import actors as policy, rollout
 
     cfg = rollout.run_config(run_dir)
     meta = policy.read_meta(run_dir)
-    metrics = io_utils.load_metrics(run_dir)
+    metrics = run_files.read_metrics(run_dir)
     returns = metrics["env_return"]  # (agents, seeds, episodes)
     ids = seeds.of_metrics(metrics, seeds.of_config(cfg), returns.shape[1])
     window = min(last_window or cfg.report.last_window, returns.shape[-1])

@@ -18,14 +18,13 @@ sequence (``goal_keys``).
 
 from __future__ import annotations
 
-import os
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import config
+from apfjax import config, run_files
 from apfjax.policies import actors as policy
 from apfjax.core.networks import Actor
 
@@ -35,8 +34,7 @@ BOX_GOALS = 100  # goals of the greedy evaluation when env.goal is "box"
 
 def run_config(run_dir: str) -> config.Config:
     """The config a run directory was trained with (its ``config.yaml``)."""
-    path = os.path.join(run_dir, "config.yaml")
-    return config.load(path)
+    return run_files.read_config(run_dir)
 
 
 def episode(env, act: Callable[[jax.Array], jax.Array], key: jax.Array, record: Callable[[Any, jax.Array], Any]):

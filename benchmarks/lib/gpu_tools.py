@@ -140,16 +140,12 @@ def cmd_trim(args) -> int:
 # ------------------------------------------------------------------------ run directories
 def run_state(run_dir: str) -> str:
     """"done" (every configured episode), "unfinished" or "missing" (no metrics)."""
-    import numpy as np
-    import yaml
+    from apfjax import run_files
 
-    path = os.path.join(run_dir, "metrics.npz")
-    if not os.path.exists(path):
+    if not run_files.has(run_dir, run_files.METRICS):
         return "missing"
-    with open(os.path.join(run_dir, "config.yaml")) as fh:
-        episodes = yaml.safe_load(fh)["train"]["episodes"]
-    with np.load(path) as npz:
-        return "done" if npz["env_return"].shape[-1] >= episodes else "unfinished"
+    episodes = run_files.read_config_mapping(run_dir)["train"]["episodes"]
+    return "done" if run_files.read_metrics(run_dir)["env_return"].shape[-1] >= episodes else "unfinished"
 
 
 def cmd_state(args) -> int:
@@ -163,77 +159,51 @@ def seed_picks(run_dir: str, which=("best",), metrics: dict | None = None) -> di
     ``metrics``: its metrics.npz arrays, when the caller has read them already."""
     import numpy as np
 
-    from apfjax import io_utils, seeds
+    from apfjax import run_files, seeds
 
-    metrics = io_utils.load_metrics(run_dir) if metrics is None else metrics
-    ids = seeds.of_metrics(metrics, _config_ids(run_dir), metrics["env_return"].shape[1])
-    last = metrics["env_return"][..., -_window(run_dir):].mean(-1)  # (agents, seeds)
+    metrics = run_files.read_metrics(run_dir) if metrics is None else metrics
+    raw = run_files.read_config_mapping(run_dir, required=False)
+    ids = seeds.of_metrics(metrics, seeds.of_raw_config(raw), metrics["env_return"].shape[1])
+    window = int((raw.get("report") or {}).get("last_window", 100))  # the run's report.last_window
+    last = metrics["env_return"][..., -window:].mean(-1)  # (agents, seeds)
     pick = {"first": lambda row: 0, "best": lambda row: int(np.argmax(row)), "worst": lambda row: int(np.argmin(row))}
     return {str(a): sorted({ids[pick[w](last[i])] for w in which}) for i, a in enumerate(metrics["agents"])}
 
 
 def pack(run_dir: str, best_actors: bool) -> list[str]:
     """Shrink ``run_dir`` in place as the module docstring says; returns what it did."""
-    import numpy as np
-
-    from apfjax import io_utils
+    from apfjax import run_files
     from apfjax.policies import actors as policy
 
     done, best = [], {}
-    path = os.path.join(run_dir, "metrics.npz")
-    if os.path.exists(path):
-        with np.load(path) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-        with io_utils.atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        done.append(f"metrics.npz compressed ({os.path.getsize(path) / MIB:.2f} MiB)")
+    if run_files.has(run_dir, run_files.METRICS):
+        arrays = run_files.read_metrics(run_dir)
+        run_files.write_metrics_file(run_dir, arrays, compressed=True)
+        size = os.path.getsize(run_files.path(run_dir, run_files.METRICS)) / MIB
+        done.append(f"{run_files.METRICS} compressed ({size:.2f} MiB)")
         best = seed_picks(run_dir, ("best",), arrays)
-    csv = os.path.join(run_dir, "metrics.csv")
-    if os.path.exists(csv):
-        os.remove(csv)
-        done.append("metrics.csv removed")
-    actors = os.path.join(run_dir, "actors.npz")
+    if run_files.has(run_dir, run_files.METRICS_CSV):
+        os.remove(run_files.path(run_dir, run_files.METRICS_CSV))
+        done.append(f"{run_files.METRICS_CSV} removed")
+    actors = run_files.actors_path(run_dir)
     if os.path.exists(actors) and not best_actors:
         os.remove(actors)
-        done.append("actors.npz removed")
+        done.append(f"{run_files.ACTORS} removed")
     elif os.path.exists(actors) and best:
         policy.prune(actors, actors, best)
-        done.append(f"actors.npz: the best seed of each agent (seed ids {best})")
+        done.append(f"{run_files.ACTORS}: the best seed of each agent (seed ids {best})")
     return done
 
 
 def cmd_actors(args) -> int:
     """The first, best and worst seed of each agent of RUN_DIR/actors.npz into DEST."""
+    from apfjax import run_files
     from apfjax.policies import actors as policy
 
     keep = seed_picks(args.run_dir, ("first", "best", "worst"))
-    policy.prune(os.path.join(args.run_dir, "actors.npz"), args.dest, keep)
+    policy.prune(run_files.actors_path(args.run_dir), args.dest, keep)
     print(f"{args.dest}: seed ids {keep}")
     return 0
-
-
-def _config_ids(run_dir: str) -> list[int] | None:
-    """The seed ids run_dir's config.yaml gives (for a metrics.npz without them)."""
-    import yaml
-
-    from apfjax import seeds
-
-    try:
-        with open(os.path.join(run_dir, "config.yaml")) as fh:
-            return seeds.of_raw_config(yaml.safe_load(fh))
-    except (OSError, yaml.YAMLError):
-        return None
-
-
-def _window(run_dir: str) -> int:
-    """The run's report.last_window (100 unless its config.yaml says otherwise)."""
-    import yaml
-
-    try:
-        with open(os.path.join(run_dir, "config.yaml")) as fh:
-            return int(((yaml.safe_load(fh) or {}).get("report") or {}).get("last_window", 100))
-    except OSError:
-        return 100
 
 
 def cmd_pack(args) -> int:
