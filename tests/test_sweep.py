@@ -413,6 +413,39 @@ def test_a_full_size_sweep_warns_on_the_cpu_and_an_interruption_names_what_holds
     assert err.endswith(f"--points 0 --out {out} --resume")
 
 
+def test_every_shipped_sweeps_comparison_reads_back_with_its_header(tmp_path):
+    """comparison.csv of every shipped sweep, each point a finished run directory at
+    smoke size (1 seed, 2 episodes, random arrays): csv.DictReader gets the header's
+    fields in every row, no more and no fewer, and the point names come back whole
+    (a grid point's name holds commas: "cell=0.1,potential_state=tip")."""
+    from apfjax.host import comparison
+
+    folder = os.path.join(ROOT, "configs", "sweeps")
+    with_commas = 0
+    for name in sorted(os.listdir(folder)):
+        points = sweep_file.load_sweep(os.path.join(folder, name))
+        out = tmp_path / name
+        results = []
+        for i, p in enumerate(points):
+            run_dir = sweep_file.point_dir(str(out), p)
+            small = p.cfg.replace(**{"train.seeds": 1, "train.episodes": 2, "train.chunk_episodes": 1})
+            _fake_run(run_dir, small, i, 1.0)
+            results.append(comparison.PointResult(p.name, p.overrides, run_dir, [run_dir], 1, None))
+        rows = [row for r in results for row in comparison.agent_rows(r)]
+        comparison.write_comparison(str(out), rows)
+        with open(out / "comparison.csv", newline="") as fh:
+            reader = csv.DictReader(fh)
+            table = list(reader)
+        header = list(dict.fromkeys(k for row in rows for k in row))
+        assert reader.fieldnames == header, name
+        assert len(table) == len(rows) == sum(len(p.cfg.agents) for p in points), name
+        for row in table:
+            assert None not in row and None not in row.values(), (name, row)  # no extra field, none missing
+        assert [(r["point"], r["agent"]) for r in table] == [(r["point"], r["agent"]) for r in rows], name
+        with_commas += sum("," in p.name for p in points)
+    assert with_commas >= 8  # potential_state.yaml's and queue.yaml's grid points
+
+
 def test_a_sweep_report_reads_each_metrics_file_once(tmp_path, monkeypatch, capsys):
     """``report`` on a sweep directory (a point of 2 parts, pooled, and a plain point)
     loads each metrics.npz once, also when the pooling is current; ``report RUN_DIR``

@@ -15,6 +15,8 @@ Every number comes from a point's ``stats.json`` (the report) and ``run_info.jso
 
 from __future__ import annotations
 
+import csv
+import io
 import os
 from typing import Callable, NamedTuple
 
@@ -289,8 +291,11 @@ def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict
     keys = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    csv_lines = [",".join(keys)] + [",".join("" if r.get(k) is None else str(r.get(k)) for k in keys) for r in rows]
-    io_utils.write_text(os.path.join(out_dir, CSV), "\n".join(csv_lines) + "\n")
+    table = io.StringIO()  # csv.writer quotes what needs it: a grid point's name holds commas
+    writer = csv.writer(table, lineterminator="\n")
+    writer.writerow(keys)
+    writer.writerows(["" if r.get(k) is None else str(r.get(k)) for k in keys] for r in rows)
+    io_utils.write_text(os.path.join(out_dir, CSV), table.getvalue())
 
     def fmt(v):
         return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
