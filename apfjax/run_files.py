@@ -1,4 +1,7 @@
-"""The files of a run directory: their names, and the one reader and one writer of each.
+"""The files of a run directory: their names, and the one reader and one writer of each
+file that several modules share. A format that one module keeps (the actors file, a
+checkpoint's contents, the figures, the clips) is named here and read and written
+there, at the path given here.
 
 A run directory holds
 
@@ -11,7 +14,9 @@ A run directory holds
   run_info.json   timings over the run's segments; ``notes`` (caveats every report repeats) and
                   ``diverged`` (where training stopped on NaN/inf) when it has them
   actors.npz      the final greedy actors (their layout: ``policies/actors.py``)
-  stats.json, report.md, clips.json   the report (``analysis/report.py``) and its clips
+  stats.json, report.md, fig_*.png    the report (``analysis/report.py``; its figures: ``analysis/plots.py``)
+  clips.json, clip_*.mp4              ``report --clips``: the clips and their record
+  render_*.mp4    ``render``'s clips, when no ``--out`` names another file
   evaluate.json   ``evaluate``'s statistics (``evaluate_checkpoint<K>.json`` for checkpoint K)
 
 One error policy for every reader: a file that is missing where it is needed, or that
@@ -320,7 +325,7 @@ def write_clips(run_dir: str, record: dict) -> None:
     write_json(path(run_dir, CLIPS), dict(record))
 
 
-# ----------------------------------------------------------------------------- actors, evaluations
+# ----------------------------------------------------------------------------- actors, evaluations, clips
 def actors_path(run_dir: str) -> str:
     """Where the run's final greedy actors are (``policies/actors.py`` reads and writes them)."""
     return path(run_dir, ACTORS)
@@ -337,3 +342,13 @@ def write_evaluation(run_dir: str, checkpoint: int | None, result: dict) -> str:
     where = evaluation_path(run_dir, checkpoint)
     write_json(where, result)
     return where
+
+
+def render_path(run_dir: str, agent: str, seed_id: int, tag: str = "") -> str:
+    """Where ``render`` writes without ``--out``: render_AGENT_seedID[TAG].mp4."""
+    return path(run_dir, f"render_{agent}_seed{seed_id}{tag}.mp4")
+
+
+def clip_path(run_dir: str, agent: str, which: str) -> str:
+    """A clip of ``report --clips`` (``which``: best or worst), recorded in clips.json."""
+    return path(run_dir, f"clip_{agent}_{which}.mp4")

@@ -176,12 +176,12 @@ def test_the_config_the_run_files_and_the_directory_checks_load_no_jax(module):
 
 
 def test_config_yaml_holds_the_chosen_agents_section_and_older_files_load():
-    """config.yaml names only the agent in use's own section; a file of the earlier
-    form, with every registered agent's section, loads to the same config (so its run
-    resumes and reports), and a bad value in an unused section is still refused."""
+    """config.yaml names only the agent in use's own section; a file with every
+    registered agent's section loads to the same config (so its run resumes and
+    reports), and a bad value in an unused section is still refused."""
     import yaml
 
-    from apfjax import config
+    from apfjax import config, run_files
 
     smoke = os.path.join(ROOT, "configs", "smoke.yaml")
     for algorithm, own in (("ddpg", {}), ("td3", {"target_noise": 0.2, "noise_clip": 0.5, "policy_delay": 3})):
@@ -193,8 +193,8 @@ def test_config_yaml_holds_the_chosen_agents_section_and_older_files_load():
                  "sac": {"init_temperature": 1.0, "temperature_lr": 0.0003, "target_entropy": -1.0,
                          "log_std_min": -20.0, "log_std_max": 2.0}, algorithm: own}
         assert config.from_dict(every) == cfg and config.resume_conflicts(config.from_dict(every), cfg) == []
-    for d in sorted(os.listdir(os.path.join(ROOT, "results"))):  # committed runs, written before either form
+    for d in sorted(os.listdir(os.path.join(ROOT, "results"))):  # committed runs: no agent section at all
         if os.path.exists(os.path.join(ROOT, "results", d, "config.yaml")):
-            assert config.read_run_config(os.path.join(ROOT, "results", d)).own == config.Config().own
+            assert run_files.read_config(os.path.join(ROOT, "results", d)).own == config.Config().own
     with pytest.raises(config.ConfigError, match=r"sac\.log_std_min=3\.0 must be < sac\.log_std_max=2\.0"):
         config.from_dict({**raw, "sac": {"log_std_min": 3.0}})

@@ -9,7 +9,7 @@ from apfjax.config.compare import (  # noqa: F401
     static_part, vmappable_fields,
 )
 from apfjax.config.loader import (  # noqa: F401
-    Loader, dump, load, parse_overrides, read_mapping, read_run_config, read_yaml_file, yaml_load,
+    Loader, dump, load, parse_overrides, read_mapping, read_yaml_file, yaml_load,
 )
 from apfjax.config.schema import (  # noqa: F401
     FIXED, SECTIONS, AgentConfig, APFConfig, Config, ConfigError, EnvConfig, ReportConfig, TrainConfig,

@@ -100,10 +100,3 @@ def dump(cfg: Config) -> str:
     """config.yaml's text for ``cfg``."""
     return yaml.safe_dump(to_dict(cfg), sort_keys=False)
 
-
-def read_run_config(run_dir: str) -> Config:
-    """The config in ``run_dir/config.yaml`` (a pooled directory's ``pooled_from`` aside)."""
-    raw = read_yaml_file(os.path.join(run_dir, "config.yaml"), "run config")
-    if isinstance(raw, dict):
-        raw = {k: v for k, v in raw.items() if k != "pooled_from"}
-    return from_dict(raw)

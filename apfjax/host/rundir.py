@@ -8,22 +8,23 @@ return on, so that nothing is read twice. The checks read only files and folder 
 
 from __future__ import annotations
 
+import dataclasses
 import os
-from typing import NamedTuple
 
 from apfjax import config, run_files
 from apfjax.errors import UserError
 
 
-class RunDir(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class RunDir:
     """A run directory as a command found it, before writing to it: its config
     (None: a new run), its complete checkpoints (episodes done, oldest first) and its
     run_info.json ({} for a new run)."""
 
     out: str
     config: config.Config | None = None
-    steps: list = []
-    info: dict = {}
+    steps: list = dataclasses.field(default_factory=list)
+    info: dict = dataclasses.field(default_factory=dict)
 
 
 def check_writable(path: str) -> None:

@@ -34,7 +34,6 @@ from apfjax.host.progress import say
 from apfjax.host.sweep_file import (
     Point, dir_name, load_sweep, parse_points, part_config, part_dir, point_dir, self_contained,
 )
-from apfjax.host.comparison import write_comparison  # noqa: F401  (the sweep's table writer, re-exported)
 from apfjax.errors import Interrupted, TrainingDiverged, UserError
 from apfjax.metric_names import NAMES as METRIC_NAMES
 
@@ -359,7 +358,7 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
         results.append(comparison.PointResult(p.name, p.overrides, run_dir, timed, p.cfg.report.last_window,
                                               stats if report else None, metrics))
     rows = [row for r in results for row in comparison.agent_rows(r)]
-    write_comparison(out_dir, rows, notes, comparison.criteria(results))
+    comparison.write_comparison(out_dir, rows, notes, comparison.criteria(results))
     return rows, notes
 
 

@@ -165,7 +165,9 @@ def write_clip(frames_: list[np.ndarray], path: str, fps: int = FPS) -> str:
 
 def default_path(run_dir: str, agent: str, seed_id: int, tag: str = "") -> str:
     """Where ``render`` writes without ``--out``: RUN_DIR/render_AGENT_seedID[TAG].mp4."""
-    return os.path.join(run_dir, f"render_{agent}_seed{seed_id}{tag}.mp4")
+    from apfjax import run_files
+
+    return run_files.render_path(run_dir, agent, seed_id, tag)
 
 
 def render_run(run_dir: str, agent: str | None = None, seed: int | None = None, episodes: int = 1,
@@ -210,7 +212,7 @@ def report_clips(run_dir: str, width: int = 320, height: int = 240, last_window:
     clips = []
     for (agent, which, seed, s), eps in zip(picks, episodes):
         clip = frames(cfg, eps, width, height, title=f"{agent} s{seed}  ")
-        path = write_clip(clip, os.path.join(run_dir, f"clip_{agent}_{which}.mp4"))
+        path = write_clip(clip, run_files.clip_path(run_dir, agent, which))
         clips.append({"agent": agent, "which": which, "seed": int(seed), "score": float(s),
                       "return": float(eps["env_return"][0]), "length": int(eps["length"][0]),
                       "file": os.path.basename(path)})
