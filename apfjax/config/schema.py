@@ -22,10 +22,10 @@ program's structure, so runs that differ in them need separate compiles.
 from __future__ import annotations
 
 import dataclasses
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
-import typing
 
 from apfjax.errors import UserError
 from apfjax.fields import field_problem, number_type, setting
@@ -193,9 +193,9 @@ class _Sections(Mapping):
     at every use, so that an agent registered later is there."""
 
     def _names(self) -> dict:
-        return {"env": EnvConfig, "agent": AgentConfig,
-                **{name: module.CONFIG for name, module in registry().items()},
-                **{k: v for k, v in FIXED.items() if k not in ("env", "agent")}}
+        own = {name: module.CONFIG for name, module in registry().items()}
+        return {"env": EnvConfig, "agent": AgentConfig, **own, "apf": APFConfig, "train": TrainConfig,
+                "report": ReportConfig}
 
     def __getitem__(self, name: str) -> type:
         return FIXED[name] if name in FIXED else self._names()[name]
@@ -258,6 +258,7 @@ class Config:
 
     @property
     def apf_state_dim(self) -> int:
+        """Entries of APF's potential states (``APFConfig.state_dim``)."""
         return self.apf.state_dim
 
     @property
