@@ -8,7 +8,7 @@ import pytest
 import yaml
 from scipy import stats as sps
 
-from apfjax import config as config_lib, io_utils, metric_names
+from apfjax import config as config_lib, metric_names, run_files
 from apfjax.analysis import plots, stats
 from apfjax.analysis.markdown import summary_lines
 from apfjax.analysis.report import (agent_pairs, compute_stats, main, render_markdown,
@@ -524,7 +524,7 @@ def test_metrics_npz_holds_the_named_arrays(tmp_path):
     shape = (2, 3, 4)
     metrics = {k: np.ones(shape) for k in metric_names.NAMES}
     metrics["critic_loss"] = np.zeros(shape)  # the trainer's extras are not saved
-    io_utils.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False, seed_ids=[7, 8, 9])
+    run_files.write_metrics(str(tmp_path), ["ddpg", "apf_ddpg"], metrics, 4, csv_too=False, seed_ids=[7, 8, 9])
     with np.load(tmp_path / "metrics.npz") as npz:
         assert npz.files == [metric_names.AGENTS, metric_names.SEED_IDS, *metric_names.NAMES]
         assert len(metric_names.NAMES) == 7
@@ -731,6 +731,22 @@ def test_stats_and_report_name_seeds_by_id(tmp_path):
     assert st["primary"]["failed"]["ddpg"] == 2 and len(st["final"]["ddpg"]["last_window_mean"]) == 3
 
 
+def test_report_configuration_shows_the_agents_own_section(tmp_path):
+    """report.md's configuration names the agent's own section and its values (a
+    file holding every agent's section shows the one in use)."""
+    _synthetic_run(tmp_path)
+    cfg = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    cfg.update(agent={"algorithm": "td3", "tau": 0.01}, ddpg={}, td3={"target_noise": 0.3, "policy_delay": 3},
+               sac={"log_std_min": -5.0})
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    write_report(tmp_path)
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    assert "- `td3`: `target_noise=0.3`, `policy_delay=3`" in lines
+    assert not [line for line in lines if line.startswith(("- `sac`", "- `ddpg`"))]
+    assert lines.index("- `td3`: `target_noise=0.3`, `policy_delay=3`") == lines.index(
+        "- `agent`: `algorithm=td3`, `tau=0.01`") + 1
+
+
 def test_report_primary_on_return_and_notes(tmp_path, capsys):
     """report.primary_endpoint = failure_return makes the return failures the primary
     ones; run_info.json's notes head report.md and are copied into stats.json."""
@@ -772,7 +788,7 @@ def test_compaction_work_hand_count(tmp_path, capsys):
     length = np.array([[[3, 1], [1, 1], [2, 4]]])  # (agents=1, seeds=3, episodes=2)
     metrics = {k: np.zeros(length.shape) for k in metric_names.NAMES}
     metrics["length"] = length
-    io_utils.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False,
+    run_files.write_metrics(str(tmp_path), ["ddpg"], metrics, 2, csv_too=False,
                            seed_ids=range(metrics["env_return"].shape[1]))
     w = work.run_work(tmp_path, [(0.5,), (0.5, 0.25)])
     assert (w["runs"], w["episodes"]) == (3, 2)
@@ -831,7 +847,7 @@ def _part(path, first: int, seeds: int) -> None:
     arrays = {k: np.zeros(shape) for k in metric_names.NAMES}
     arrays.update(success=success, env_return=np.where(success, -3.0, -50.0), length=np.full(shape, 5))
     path.mkdir()
-    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 6, csv_too=False, seed_ids=ids)
+    run_files.write_metrics(str(path), list(cfg.agents), arrays, 6, csv_too=False, seed_ids=ids)
     (path / "config.yaml").write_text(config_lib.dump(cfg))
 
 

@@ -533,7 +533,7 @@ def test_config_list_names_every_field_with_its_default():
             cells = [c.strip() for c in row[0].strip("|").split("|")]
             assert cells[1] == str(f.type).replace(" | ", " or ") or cells[1] == getattr(f.type, "__name__", "")
             assert cells[2] == config_reference._default_text(f.default), key
-            assert cells[4], f"{key} has no meaning line: add doc= in config.py or a MEANINGS entry"
+            assert cells[4], f"{key} has no meaning line: add doc= to its setting"
             if f.metadata.get("choices"):
                 assert cells[3] == ", ".join(map(str, f.metadata["choices"])), key
     n_fields = sum(len(dataclasses.fields(c)) for c in config.SECTIONS.values())
@@ -594,7 +594,7 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     again) keeps one Clips section listing the clips on disk."""
     import shutil
 
-    from apfjax import cli, io_utils
+    from apfjax import cli, run_files
     from apfjax.analysis import clips
     from apfjax.analysis.report import write_report
 
@@ -609,7 +609,7 @@ def test_report_clips_best_and_worst_seed_of_each_agent(run_dir, tmp_path, capsy
     record = render.report_clips(str(work), 32, 24)
     clips.add_to_report(str(work), record)
     paths = [work / c["file"] for c in record["clips"]]
-    returns = io_utils.load_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
+    returns = run_files.read_metrics(str(work))["env_return"][..., -5:].mean(-1)  # smoke: last_window 5
     assert len(paths) == 4 and all(os.path.getsize(p) > 0 for p in paths)
     md = (work / "report.md").read_text()
     for a, agent in enumerate(["ddpg", "apf_ddpg"]):

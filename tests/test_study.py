@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from apfjax import config, io_utils
+from apfjax import config, io_utils, run_files
 from apfjax.core.networks import Actor
 from apfjax.policies import actors as policy
 
@@ -36,11 +36,11 @@ _spec.loader.exec_module(gpu_tools)
     (0.026, 0.026, (False, False)),
 ])
 def test_the_study_decides_its_two_hypotheses_by_holm_at_0_05(p1, p2, rejected):
-    from apfjax.host import comparison, sweep
+    from apfjax.host import comparison, sweep_file
 
     path = os.path.join(ROOT, "configs", "sweeps", "study.yaml")
-    points = sweep.load_sweep(path)
-    plan = comparison.confirmatory_plan(sweep.read_sweep(path)["confirmatory"],
+    points = sweep_file.load_sweep(path)
+    plan = comparison.confirmatory_plan(sweep_file.read_sweep(path)["confirmatory"],
                                         {p.name: p.cfg.train.seeds for p in points})
     rows = [{"point": point, "agent": agent, "pair": "ddpg/apf_ddpg", "decided_by": "mcnemar", "mcnemar_p": p,
              "fisher_p": 0.5, "failure_rate_diff": -0.2, "seeds": 100}
@@ -84,12 +84,12 @@ def _run_dir(path, last_window: int = 3) -> tuple[dict, dict]:
                        "report.last_window": last_window})
     rng = np.random.default_rng(0)
     shape = (2, 3, 5)
-    arrays = {k: rng.normal(size=shape) for k in io_utils.METRIC_NAMES}
+    arrays = {k: rng.normal(size=shape) for k in run_files.METRIC_NAMES}
     arrays["env_return"][0, 2, -last_window:] += 50.0  # ddpg: seed 2 best over the last window only
     arrays["env_return"][1, 1, :2] += 500.0  # apf_ddpg: seed 1 best early, ...
     arrays["env_return"][1, 0, -last_window:] += 50.0  # ... seed 0 over the last window
     os.makedirs(path)
-    io_utils.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
+    run_files.write_metrics(str(path), list(cfg.agents), arrays, 5, seed_ids=[4, 5, 6])
     io_utils.write_text(os.path.join(path, "config.yaml"), config.dump(cfg))
     actor = jax.vmap(lambda k: Actor((4,), 3).init(k, jnp.zeros((6,))))(jax.random.split(jax.random.PRNGKey(0), 6))
     policy.write(str(path), cfg, list(cfg.agents), 3, actor, (4,), 5, 6, 3)

@@ -18,14 +18,13 @@ sequence (``goal_keys``).
 
 from __future__ import annotations
 
-import os
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from apfjax import config
+from apfjax import config, run_files
 from apfjax.policies import actors as policy
 from apfjax.core.networks import Actor
 
@@ -35,8 +34,7 @@ BOX_GOALS = 100  # goals of the greedy evaluation when env.goal is "box"
 
 def run_config(run_dir: str) -> config.Config:
     """The config a run directory was trained with (its ``config.yaml``)."""
-    path = os.path.join(run_dir, "config.yaml")
-    return config.load(path)
+    return run_files.read_config(run_dir)
 
 
 def episode(env, act: Callable[[jax.Array], jax.Array], key: jax.Array, record: Callable[[Any, jax.Array], Any]):
@@ -251,12 +249,13 @@ def _evaluator(cfg: config.Config):
     as one batch of worlds (on the CPU, blocks of runs of at most CPU_WORLDS_PER_BLOCK
     worlds, in a ``lax.map``); each run's agent acts on its G observations."""
     from apfjax import agents
+    from apfjax.training.train import agent_spec
 
     key = _evaluator_key(cfg)
     if key in _EVALUATORS:
         return _EVALUATORS[key]
     env = _env(cfg)
-    agent = agents.make(cfg, env.observation_size, env.action_size)
+    agent = agents.make(agent_spec(cfg), env.observation_size, env.action_size)
     unused = jax.random.PRNGKey(0)  # a greedy action draws nothing
 
     def outcome(next_state, action):
