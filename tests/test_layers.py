@@ -148,16 +148,18 @@ def test_the_readme_stays_short():
     assert size <= README_LIMIT_BYTES, f"README.md is {size} bytes; move detail into docs/"
 
 
-def test_the_readme_layout_names_every_module():
-    """Each module of apfjax/ and envs/ appears in the README's layout section, under
-    its own package's line or the lines after it."""
-    text = open(README, encoding="utf-8").read()
-    layout = text[text.index("## Layout"):]
+def test_the_design_notes_layout_names_every_module():
+    """Each module of apfjax/ and envs/ appears in the layout section of docs/design.md
+    (the page the README points to for the layout), under its own package's line or
+    the lines after it."""
+    text = open(os.path.join(ROOT, "docs", "design.md"), encoding="utf-8").read()
+    layout = text[text.index("## Layout"):] + "\n## "
     layout = layout[: layout.index("\n## ", 1)]
     files = sorted({os.path.basename(path) for package in ("apfjax", "envs")
                     for path in _modules(package).values()} - {"__init__.py"})
     missing = [name for name in files if name not in layout]
-    assert not missing, f"modules missing from the README's layout: {missing}"
+    assert not missing, f"modules missing from the layout in docs/design.md: {missing}"
+    assert "docs/design.md" in open(README, encoding="utf-8").read()
 
 
 # ----------------------------------------------------------------------------- no config below the config
