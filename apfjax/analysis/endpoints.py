@@ -198,22 +198,27 @@ def log_rank_pair(a: str, b: str, tts: Mapping) -> dict:
     return out
 
 
-def _exact_entry(rate_a: float, rate_b: float, settings: Mapping, run_seeds: int) -> dict:
-    alpha, power = settings["alpha"], settings["power"]
-    n = stats.seeds_for_power_fisher(rate_a, rate_b, alpha, power, EXACT_POWER_MAX_SEEDS)
+def _power_entry(seeds_for, power_at, rate_a: float, rate_b: float, alpha: float, power: float,
+                 run_seeds: int, **fields) -> dict:
+    """One exact power entry: the seeds ``seeds_for`` finds for ``power`` at ``alpha``
+    (None beyond EXACT_POWER_MAX_SEEDS), ``power_at`` there and at ``run_seeds``, and
+    the test's own ``fields`` first."""
+    n = seeds_for(rate_a, rate_b, alpha, power, EXACT_POWER_MAX_SEEDS)
     entry: dict[str, Any] = {
-        "rate_a": rate_a, "rate_b": rate_b, "test": "fisher_exact_two_sided",
-        "method": "exact_enumeration", "searched_up_to": EXACT_POWER_MAX_SEEDS,
-        "seeds_per_agent": n,
-        "power_at_seeds_per_agent": None if n is None else
-        stats.fisher_exact_power(rate_a, rate_b, n, alpha),
-        "run_seeds": run_seeds,
-        "power_at_run_seeds": stats.fisher_exact_power(rate_a, rate_b, run_seeds, alpha),
+        **fields, "searched_up_to": EXACT_POWER_MAX_SEEDS, "seeds_per_agent": n,
+        "power_at_seeds_per_agent": None if n is None else power_at(rate_a, rate_b, n, alpha),
+        "run_seeds": run_seeds, "power_at_run_seeds": power_at(rate_a, rate_b, run_seeds, alpha),
     }
     if n is None:
         entry["note"] = ("equal failure rates: the effect is zero" if rate_a == rate_b else
                          f"more than {EXACT_POWER_MAX_SEEDS} seeds per agent")
     return entry
+
+
+def _exact_entry(rate_a: float, rate_b: float, settings: Mapping, run_seeds: int) -> dict:
+    return _power_entry(stats.seeds_for_power_fisher, stats.fisher_exact_power, rate_a, rate_b,
+                        settings["alpha"], settings["power"], run_seeds, rate_a=rate_a, rate_b=rate_b,
+                        test="fisher_exact_two_sided", method="exact_enumeration")
 
 
 def mcnemar_power_entry(rate_a: float, rate_b: float, alpha: float, power: float, run_seeds: int) -> dict:
@@ -221,20 +226,10 @@ def mcnemar_power_entry(rate_a: float, rate_b: float, alpha: float, power: float
     that reach ``power`` at level ``alpha`` and the power at ``run_seeds`` pairs, by
     exact enumeration under independent arms (a lower bound, see
     stats.mcnemar_exact_power)."""
-    n = stats.seeds_for_power_mcnemar(rate_a, rate_b, alpha, power, EXACT_POWER_MAX_SEEDS)
-    entry: dict[str, Any] = {
-        "test": "mcnemar_exact_two_sided", "alpha": alpha,
-        "method": "exact_enumeration_under_independence",
-        "bound": "lower: common keys correlate the arms positively, which can only raise it",
-        "searched_up_to": EXACT_POWER_MAX_SEEDS, "seeds_per_agent": n,
-        "power_at_seeds_per_agent": None if n is None else stats.mcnemar_exact_power(rate_a, rate_b, n, alpha),
-        "run_seeds": run_seeds,
-        "power_at_run_seeds": stats.mcnemar_exact_power(rate_a, rate_b, run_seeds, alpha),
-    }
-    if n is None:
-        entry["note"] = ("equal failure rates: the effect is zero" if rate_a == rate_b else
-                         f"more than {EXACT_POWER_MAX_SEEDS} seeds per agent")
-    return entry
+    return _power_entry(stats.seeds_for_power_mcnemar, stats.mcnemar_exact_power, rate_a, rate_b, alpha, power,
+                        run_seeds, test="mcnemar_exact_two_sided", alpha=alpha,
+                        method="exact_enumeration_under_independence",
+                        bound="lower: common keys correlate the arms positively, which can only raise it")
 
 
 def fisher_power_entries(a: str, b: str, primary: Mapping, settings: Mapping,
