@@ -459,7 +459,8 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @command("evaluate", "greedy episodes of a run's policies: mean return, success rate (Wilson CI), final distance "
-                     "(bootstrap CI), as a table and RUN_DIR/evaluate.json", _evaluate_arguments)
+                     "(bootstrap CI), as a table and a JSON file in RUN_DIR named by what differs from the defaults "
+                     "(evaluate.json: nothing)", _evaluate_arguments)
 def cmd_evaluate(args, argv) -> int:
     from apfjax.host import evaluate
 
@@ -469,7 +470,7 @@ def cmd_evaluate(args, argv) -> int:
         evaluate.evaluate(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)
     except PolicyFileError as err:
         raise UserError(str(err)) from None
-    _record(args.run_dir, argv)  # evaluate.json went into the run directory
+    _record(args.run_dir, argv)  # the evaluation's file went into the run directory
     return 0
 
 

@@ -17,7 +17,8 @@ A run directory holds
   stats.json, report.md, fig_*.png    the report (``analysis/report.py``; its figures: ``analysis/plots.py``)
   clips.json, clip_*.mp4              ``report --clips``: the clips and their record
   render_*.mp4    ``render``'s clips, when no ``--out`` names another file
-  evaluate.json   ``evaluate``'s statistics (``evaluate_checkpoint<K>.json`` for checkpoint K)
+  evaluate*.json  ``evaluate``'s statistics, one file per choice of policies, runs, goals and
+                  episodes (``evaluation_path``), so that no evaluation replaces another
 
 One error policy for every reader: a file that is missing where it is needed, or that
 can't be read as what it should hold, raises ``UserError`` in one line naming it (the
@@ -53,7 +54,7 @@ ACTORS = "actors.npz"
 STATS = "stats.json"
 REPORT = "report.md"
 CLIPS = "clips.json"
-EVALUATION = "evaluate.json"
+EVALUATION = "evaluate.json"  # the default evaluation's; others: evaluation_path
 
 
 def path(run_dir: str, name: str) -> str:
@@ -331,15 +332,26 @@ def actors_path(run_dir: str) -> str:
     return path(run_dir, ACTORS)
 
 
-def evaluation_path(run_dir: str, checkpoint: int | None = None) -> str:
-    """Where ``evaluate`` writes: evaluate.json, or evaluate_checkpoint<K>.json for checkpoint K."""
-    name = EVALUATION if checkpoint is None else f"evaluate_checkpoint{checkpoint}.json"
-    return path(run_dir, name)
+def evaluation_path(run_dir: str, checkpoint: int | None = None, *, agent: str | None = None,
+                    seed: int | None = None, goals: str | None = None, episodes: int | None = None) -> str:
+    """Where ``evaluate`` writes: ``evaluate.json`` for the final policies of every run,
+    towards the run's own goals, with the default number of episodes; each choice that
+    differs from those (given here, None otherwise) adds to the name, in this order:
+    ``_checkpoint<K>``, ``_<agent>``, ``_seed<ID>``, ``_box-goals`` or ``_fixed-goal``,
+    ``_<N>-episodes``. E.g. evaluate_checkpoint4_apf_ddpg_seed1_box-goals_200-episodes.json."""
+    parts = [f"checkpoint{checkpoint}" if checkpoint is not None else None,
+             agent,
+             f"seed{seed}" if seed is not None else None,
+             {"box": "box-goals", "fixed": "fixed-goal", None: None}[goals],
+             f"{episodes}-episodes" if episodes is not None else None]
+    stem, ext = os.path.splitext(EVALUATION)
+    return path(run_dir, "_".join([stem, *(p for p in parts if p is not None)]) + ext)
 
 
-def write_evaluation(run_dir: str, checkpoint: int | None, result: dict) -> str:
-    """``evaluate``'s statistics into ``evaluation_path``; returns that path."""
-    where = evaluation_path(run_dir, checkpoint)
+def write_evaluation(run_dir: str, checkpoint: int | None, result: dict, **choices) -> str:
+    """``evaluate``'s statistics into ``evaluation_path(run_dir, checkpoint, **choices)``;
+    returns that path."""
+    where = evaluation_path(run_dir, checkpoint, **choices)
     write_json(where, result)
     return where
 

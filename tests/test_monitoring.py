@@ -210,25 +210,43 @@ def test_evaluate_towards_the_fixed_goal_repeats_the_greedy_evaluation(run, eval
     assert final["episodes_per_run"] == 1 and final["goals"] == "fixed"
 
 
-def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_path):
-    """A run directory of untrained actors (their own initial weights) that observe
-    the goal: N box goals, goal k from the documented key, the greedy evaluation's
-    first N goals."""
+def _box_run(out) -> config.Config:
+    """A run directory ``out`` of untrained actors (their own initial weights) that
+    observe the goal, trained towards box goals; returns its config."""
     import jax
 
     from apfjax.core.networks import Actor
-    from apfjax.policies import rollout
-    from envs.baxter_reach import BaxterReach
 
     cfg = config.load(SMOKE, {"env.goal": "box", "env.observation": "authors_code"})
-    out = tmp_path / "box"
     out.mkdir()
     io_utils.write_text(str(out / "config.yaml"), config.dump(cfg))
     net = Actor(tuple(cfg.agent.actor_hidden), 3)
     params = jax.vmap(lambda k: net.init(k, np.zeros(9, np.float32)))(jax.random.split(jax.random.PRNGKey(3), 4))
     policy.write(str(out), cfg, cfg.agents, 2, params, cfg.agent.actor_hidden, 0, 9, 3)
+    return cfg
+
+
+def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_path):
+    """A run directory of untrained actors that observe the goal: N box goals, goal k
+    from the documented key, the greedy evaluation's first N goals. Towards the fixed
+    goal first: the box-goal evaluation, in a file of its own, keeps that one's."""
+    import jax
+
+    from apfjax.policies import rollout
+    from envs.baxter_reach import BaxterReach
+
+    out = tmp_path / "box"
+    cfg = _box_run(out)
+    fixed, fixed_path = host_evaluate.evaluate(str(out), goals="fixed", say=lambda line: None)
+    assert fixed_path == str(out / "evaluate_fixed-goal.json") and fixed["goals"] == "fixed"
+    kept = (out / "evaluate_fixed-goal.json").read_bytes()
     result, path = host_evaluate.evaluate(str(out), episodes=5, say=lambda line: None)
-    assert result["goals"] == "box" and result["episodes_per_run"] == 5 and path == str(out / "evaluate.json")
+    assert result["goals"] == "box" and result["episodes_per_run"] == 5
+    assert path == str(out / "evaluate_5-episodes.json") and (out / "evaluate_fixed-goal.json").read_bytes() == kept
+    assert sorted(p.name for p in out.glob("evaluate*.json")) == ["evaluate_5-episodes.json",
+                                                                  "evaluate_fixed-goal.json"]
+    with open(out / "evaluate_fixed-goal.json") as fh:
+        assert json.load(fh)["goals"] == "fixed" and len(fixed["runs"]) == 4
 
     env = BaxterReach(cfg.env)
     goals = np.stack([np.asarray(env.sample_goal(jax.random.fold_in(jax.random.PRNGKey(EVALUATION_GOAL_SEED), k)))
@@ -240,6 +258,29 @@ def test_evaluate_over_box_goals_equals_a_gym_loop_towards_the_same_goals(tmp_pa
             weights = policy.layers(policy.load(str(out), agent, s).params)
             _assert_episodes_equal(_run_episodes(result, agent, s), _gym_episodes(cfg, _numpy_act(weights), goals),
                                    f"{agent} seed {s}")
+
+
+def test_each_choice_of_an_evaluation_names_its_file(tmp_path):
+    """evaluate.json for the defaults (every run's final policy, the run's own goals,
+    their default episodes: 1 towards a fixed goal, 100 box goals); each choice that
+    differs adds to the name, so no two evaluations share a file."""
+    own = config.load(SMOKE, {"env.goal": "box", "env.observation": "authors_code"})
+    fixed = own.replace(**{"env.goal": "fixed"})
+    d = str(tmp_path)
+    name = lambda cfg, agents, seeds, n, checkpoint=None: os.path.basename(run_files.evaluation_path(
+        d, checkpoint, **host_evaluate.choices(own, cfg, agents, seeds, n, 100 if cfg.env.goal == "box" else 1)))
+    both, seeds = ["ddpg", "apf_ddpg"], [0, 1]
+    assert name(own, both, seeds, 100) == "evaluate.json"
+    assert name(fixed, both, seeds, 1) == "evaluate_fixed-goal.json"
+    assert name(own, both, seeds, 200) == "evaluate_200-episodes.json"
+    assert name(own, both, [1], 100) == "evaluate_seed1.json"
+    assert name(own, ["apf_ddpg"], seeds, 100, checkpoint=4) == "evaluate_checkpoint4_apf_ddpg.json"
+    assert name(fixed, ["ddpg"], [0], 1, checkpoint=2) == "evaluate_checkpoint2_ddpg_seed0_fixed-goal.json"
+    paper = config.load(SMOKE)  # a fixed goal of its own: --goals box on it is refused; fixed is the default
+    assert host_evaluate.choices(paper, paper, both, seeds, 1, 1) == dict(agent=None, seed=None, goals=None,
+                                                                          episodes=None)
+    assert os.path.basename(run_files.evaluation_path(d, None, goals="box", episodes=200)) == \
+        "evaluate_box-goals_200-episodes.json"
 
 
 def test_evaluation_statistics_by_hand():
@@ -340,7 +381,7 @@ def test_evaluate_render_and_export_from_the_command_line(run, evaluated, tmp_pa
         assert r["per_episode"]["final_distance"] == pytest.approx(m["greedy_final_distance"][a, r["seed"]],
                                                                    abs=1e-6)
 
-    with open(unfinished / "evaluate_checkpoint4.json") as fh:
+    with open(unfinished / "evaluate_checkpoint4_apf_ddpg_seed1.json") as fh:
         picked = json.load(fh)
     assert [(r["agent"], r["seed"]) for r in picked["runs"]] == [("apf_ddpg", 1)]
     assert picked["episodes_done"] == 4 and not (unfinished / "evaluate.json").exists()

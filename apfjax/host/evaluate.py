@@ -1,5 +1,8 @@
 """``evaluate``: greedy episodes of a run's policies, their statistics as a table and
-``RUN/evaluate.json`` (``RUN/evaluate_checkpoint<K>.json`` for checkpoint K).
+a JSON file in the run directory named by what was chosen: ``evaluate.json`` for the
+final policies of every run towards the run's own goals, the default episodes, and
+e.g. ``evaluate_checkpoint4_apf_ddpg_seed1_box-goals_200-episodes.json`` otherwise
+(``run_files.evaluation_path``), so that an evaluation never replaces another.
 
 The policies are the runs' final actors (``actors.npz``) or, with ``checkpoint``,
 those of that checkpoint. Each runs ``episodes`` greedy episodes in the run's env
@@ -26,14 +29,14 @@ def _say(message: str) -> None:
 
 
 def check(run_dir: str, agent: str | None, seed: int | None, episodes: int | None, goals: str | None,
-          checkpoint: int | None) -> tuple[config.Config, list[str], list[int]]:
-    """The checks that need no JAX: returns (the config to evaluate in, agents, seed
-    ids). Raises ``UserError`` naming the flag and what is allowed."""
+          checkpoint: int | None) -> tuple[config.Config, config.Config, list[str], list[int]]:
+    """The checks that need no JAX: returns (the run's config, the config to evaluate
+    in, agents, seed ids). Raises ``UserError`` naming the flag and what is allowed."""
     if episodes is not None and episodes < 1:
         raise UserError(f"--episodes {episodes}: allowed values are integers >= 1")
     if not run_files.has(run_dir, run_files.CONFIG):
         raise UserError(f"evaluate {run_dir}: no {run_files.CONFIG} there; allowed: a run directory")
-    cfg = run_files.read_config(run_dir)
+    own = cfg = run_files.read_config(run_dir)
     if checkpoint is not None:
         rundir.check_checkpoint(run_dir, checkpoint)
     elif not run_files.has(run_dir, run_files.ACTORS):
@@ -53,7 +56,7 @@ def check(run_dir: str, agent: str | None, seed: int | None, episodes: int | Non
     agents = list(cfg.agents) if agent is None else [agent]
     if seed is not None:
         seed_ids.index(seed_ids.of_config(cfg), seed)  # refuses an id the run does not have
-    return cfg, agents, seed_ids.of_config(cfg) if seed is None else [seed]
+    return own, cfg, agents, seed_ids.of_config(cfg) if seed is None else [seed]
 
 
 def evaluate(run_dir: str, agent: str | None = None, seed: int | None = None, episodes: int | None = None,
@@ -61,7 +64,7 @@ def evaluate(run_dir: str, agent: str | None = None, seed: int | None = None, ep
              say: Callable[[str], None] = _say) -> tuple[dict, str]:
     """Evaluate the picked runs of ``run_dir`` (all, or ``agent`` / ``seed``); print the
     table through ``say``; write the JSON. Returns (its contents, its path)."""
-    cfg, agents, seeds = check(run_dir, agent, seed, episodes, goals, checkpoint)
+    own, cfg, agents, seeds = check(run_dir, agent, seed, episodes, goals, checkpoint)
     from apfjax.analysis.evaluation import evaluation, table_lines
     from apfjax.host.checkpoint_actors import actor_loader
     from apfjax.policies import rollout
@@ -94,11 +97,27 @@ def evaluate(run_dir: str, agent: str | None = None, seed: int | None = None, ep
     }
     settings = {"ci": cfg.report.ci, "bootstrap_samples": cfg.report.bootstrap_samples, "seed": cfg.report.seed}
     result = evaluation(agents, seeds, shaped, settings, context)
-    path = run_files.evaluation_path(run_dir, checkpoint)
+    chosen = choices(own, cfg, agents, seeds, n, rollout.evaluation_goal_count(cfg))
+    path = run_files.evaluation_path(run_dir, checkpoint, **chosen)
     say(f"evaluate {run_dir}: {context['policies']} policies ({done} episodes trained), {n} greedy episode(s) "
         f"per run towards {'the fixed goal' if cfg.env.goal == 'fixed' else 'box goals'}")
     for line in table_lines(result):
         say(line)
-    run_files.write_evaluation(run_dir, checkpoint, result)
-    say(f"wrote {path}")
+    again = os.path.exists(path)
+    run_files.write_evaluation(run_dir, checkpoint, result, **chosen)
+    say(f"wrote {path}" + (" (in place of an earlier evaluation with the same choices)" if again else ""))
     return result, path
+
+
+def choices(own: config.Config, cfg: config.Config, agents: list[str], seeds: list[int], episodes: int,
+            default_episodes: int) -> dict:
+    """What an evaluation chose that differs from the default one (every agent and
+    seed of the run ``own``, its own goals, ``default_episodes`` per run), as
+    ``run_files.evaluation_path`` names it: ``cfg``, the config it ran in; ``episodes``
+    per run."""
+    return {
+        "agent": agents[0] if list(agents) != list(own.agents) else None,
+        "seed": seeds[0] if list(seeds) != seed_ids.of_config(own) else None,
+        "goals": cfg.env.goal if cfg.env.goal != own.env.goal else None,
+        "episodes": episodes if episodes != default_episodes else None,
+    }
