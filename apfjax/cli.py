@@ -371,6 +371,27 @@ def _check_new_clip(path: str, force: bool) -> None:
         raise UserError(f"--out {what} already exists; allowed: another file, or --force to overwrite it")
 
 
+def _check_new_default_clip(args, tag: str) -> None:
+    """Without --out, render writes RUN_DIR/render_AGENT_seedID[TAG].mp4 (or .gif) for the
+    agent and seed it picks: refuse, before any work, to replace that file (unless
+    --force). Reads the actors file's meta, or for --checkpoint the run's config."""
+    from apfjax import run_files
+    from apfjax.host.checkpoint_actors import checkpoint_meta
+    from apfjax.policies import actors
+    from apfjax.policies.clip_files import clip_path
+
+    try:
+        meta = actors.read_meta(args.run_dir) if args.checkpoint is None else checkpoint_meta(args.run_dir,
+                                                                                               args.checkpoint)
+        agent, seed = actors.pick(meta, args.agent, args.seed)
+    except actors.PolicyFileError as err:
+        raise UserError(str(err)) from None
+    target = clip_path(run_files.render_path(args.run_dir, agent, seed, tag))
+    if os.path.exists(target) and not args.force:
+        raise UserError(f"{target} already exists (render's file without --out); allowed: --out another file, "
+                        "or --force to overwrite it")
+
+
 def _checkpoint_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", type=int, default=None, metavar="K",
                    help="the policy of checkpoint K (episodes done; see checkpoints/ and train.keep_checkpoints) "
@@ -389,7 +410,8 @@ def _render_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
     p.add_argument("--episodes", type=int, default=1, metavar="N", help="greedy episodes to show (default 1)")
     p.add_argument("--out", metavar="FILE", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedID.mp4)")
-    p.add_argument("--force", action="store_true", help="overwrite the file --out names if it exists")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the output file (--out's, or the default one) if it exists")
 
 
 @command("render", "a video of one run's final greedy policy", _render_arguments)
@@ -398,15 +420,17 @@ def cmd_render(args, argv) -> int:
         raise UserError(f"--episodes {args.episodes}: allowed values are integers >= 1")
     if args.out and os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
         raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
+    tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
     if args.out:
         _check_writable_file(args.out)
         _check_new_clip(args.out, args.force)
+    else:
+        _check_new_default_clip(args, tag)
     from apfjax.policies import render  # first: it picks the OpenGL backend before mujoco loads
     from apfjax.policies.actors import PolicyFileError
 
     try:
         with _loader(args) as load:
-            tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
             path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out, load=load,
                                           tag=tag)
     except (PolicyFileError, render.RenderUnavailable) as err:

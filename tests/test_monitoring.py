@@ -340,8 +340,19 @@ def test_evaluate_render_and_export_from_the_command_line(run, evaluated, tmp_pa
     shutil.copytree(out, unfinished, ignore=shutil.ignore_patterns("actors.npz", "evaluate*.json"))
     empty = tmp_path / "empty"
     empty.mkdir()
+    held = tmp_path / "held"  # a run whose render files without --out are there already
+    shutil.copytree(out, held, ignore=shutil.ignore_patterns("render_*"))
+    from apfjax.policies.clip_files import clip_path
+
+    clips = [clip_path(run_files.render_path(str(held), agent, seed, tag))
+             for agent, seed, tag in (("apf_ddpg", 0, ""), ("ddpg", 1, "_checkpoint2"))]
+    for clip in clips:
+        io_utils.write_text(clip, "an earlier clip")
     exported = tmp_path / "exported"
     refusals = {
+        "render_default_file_exists": (["render", held], [f"{clips[0]} already exists", "--force to overwrite it"]),
+        "render_checkpoint_default_file_exists": (["render", held, "--checkpoint", 2, "--agent", "ddpg", "--seed", 1],
+                                                  [f"{clips[1]} already exists", "--out another file"]),
         "missing_checkpoint": (["evaluate", out, "--checkpoint", 3], ["--checkpoint 3", "allowed: 2, 4, 6"]),
         "box_goals_unobserved": (["evaluate", out, "--goals", "box"],
                                  ["--goals box", "env.observation='paper'", "allowed: --goals fixed"]),
@@ -360,11 +371,11 @@ def test_evaluate_render_and_export_from_the_command_line(run, evaluated, tmp_pa
              ["evaluate", done, "--episodes", 3],
              ["evaluate", mid, "--checkpoint", 4, "--agent", "apf_ddpg", "--seed", 1],
              ["export", done, "--checkpoint", 2, "--agent", "ddpg", "--seed", 1, "--out", exported]]
-    before = [tree(d) for d in (out, unfinished, empty)]
+    before = [tree(d) for d in (out, unfinished, empty, held)]
     procs = cli_steps(tmp_path / "output", *(argv for argv, _ in refusals.values()), *steps)
     for (name, (_, needles)), proc in zip(refusals.items(), procs):
         assert_refused(proc, *needles)
-    assert [tree(d) for d in (out, unfinished, empty)] == before and not (tmp_path / "not_exported").exists()
+    assert [tree(d) for d in (out, unfinished, empty, held)] == before and not (tmp_path / "not_exported").exists()
     procs = [ok(p) for p in procs[len(refusals):]]
     out, unfinished = done, mid
 

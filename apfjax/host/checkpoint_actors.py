@@ -46,3 +46,14 @@ def write_actors(run_dir: str, step: int, out_dir: str) -> None:
     n_runs = len(cfg.agents) * cfg.train.seeds
     state = checkpoint.restore_state(run_files.checkpoint_dir(run_dir), step, programs.state_like(cfg, n_runs))
     rundir_write.write_actors(make_layout([cfg]), [out_dir], programs.program(cfg), state, step)
+
+
+def checkpoint_meta(run_dir: str, step: int) -> dict:
+    """What ``actors.pick`` needs of checkpoint ``step``'s actors (the file that
+    ``actor_loader`` writes): the run's agents and seed ids, read from config.yaml
+    without reading the checkpoint. Raises ``UserError`` for a step not on disk."""
+    from apfjax import seeds
+
+    rundir.check_checkpoint(run_dir, step)
+    cfg = run_files.read_config(run_dir)
+    return {"agents": list(cfg.agents), "seed_ids": seeds.of_config(cfg)}

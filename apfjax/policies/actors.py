@@ -199,19 +199,14 @@ def _first_seed_id(run_dir: str) -> int:
     return ids[0] if ids else 0
 
 
-def load(run_dir: str, agent: str | None = None, seed: int | None = None) -> RunActor:
-    """One run's actor from ``run_dir/actors.npz``: agent ``agent`` (default: the last
-    agent of the run, ``apf_ddpg`` in the paper's experiment), seed id ``seed``
-    (default: the run's first)."""
+def pick(meta: dict, agent: str | None = None, seed: int | None = None) -> tuple[str, int]:
+    """The (agent, seed id) that ``load`` reads from an actors file with ``meta``:
+    ``agent`` (default: the last agent of the run), seed id ``seed`` (default: the
+    first that the file holds of that agent). Raises ``PolicyFileError`` for an agent
+    or a seed id that the file does not hold."""
     from apfjax.errors import UserError
     from apfjax.seeds import index
 
-    meta = read_meta(run_dir)
-    if meta.get("format") not in READS:
-        raise PolicyFileError(f"{FILE} in {run_dir} has format {meta.get('format')!r}; allowed: {list(READS)}")
-    if not meta.get("greedy", True):
-        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run holds no actor: that agent has no greedy "
-                              "actor (Agent.greedy is None), which render and export need")
     agent = meta["agents"][-1] if agent is None else agent
     if agent not in meta["agents"]:
         raise PolicyFileError(f"--agent {agent!r} is not in {FILE}; allowed: {meta['agents']}")
@@ -222,6 +217,20 @@ def load(run_dir: str, agent: str | None = None, seed: int | None = None) -> Run
     except UserError as err:
         kept = " (the seeds this file keeps)" if ids != meta["seed_ids"] else ""
         raise PolicyFileError(f"{err}{kept}") from None
+    return agent, seed
+
+
+def load(run_dir: str, agent: str | None = None, seed: int | None = None) -> RunActor:
+    """One run's actor from ``run_dir/actors.npz``: agent ``agent`` (default: the last
+    agent of the run, ``apf_ddpg`` in the paper's experiment), seed id ``seed``
+    (default: the run's first; see ``pick``)."""
+    meta = read_meta(run_dir)
+    if meta.get("format") not in READS:
+        raise PolicyFileError(f"{FILE} in {run_dir} has format {meta.get('format')!r}; allowed: {list(READS)}")
+    if not meta.get("greedy", True):
+        raise PolicyFileError(f"{FILE} of a {meta['algorithm']!r} run holds no actor: that agent has no greedy "
+                              "actor (Agent.greedy is None), which render and export need")
+    agent, seed = pick(meta, agent, seed)
     prefix = f"{agent}/{_key(meta, seed)}/"
     with np.load(run_files.actors_path(run_dir), allow_pickle=False) as npz:
         flat = {k[len(prefix):]: np.asarray(npz[k]) for k in npz.files if k.startswith(prefix)}
