@@ -162,9 +162,12 @@ def cmd_train(args, argv) -> int:
     plan = runner.prepare(cfg, found, tensorboard=args.tensorboard)
     if args.resume:
         _devices_note(found, n_devices)
-    if plan.finished:
-        runner.finish_without_training(plan, argv)
-        _say(f"{out}: all {plan.start} episodes are done; nothing to train")
+    wrote = True
+    if plan.finished:  # a command that changes nothing writes nothing
+        wrote = runner.finish_without_training(plan, argv, report=not args.no_report)
+        kept = "the same config" + ("" if args.no_report else ", a report there")
+        _say(f"{out}: all {plan.start} episodes are done; nothing to train"
+             + ("" if wrote else f", and nothing written ({kept})"))
     else:
         _cpu_warning([cfg])
         t0 = time.time()
@@ -180,7 +183,7 @@ def cmd_train(args, argv) -> int:
                      f"Resume with: python run.py --out {out} --resume{tb}")
             return 130
         _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
-    if not args.no_report:
+    if wrote and not args.no_report:
         _report_one(out)
     _summary(out)
     return 0

@@ -370,6 +370,27 @@ def test_resume_of_a_finished_run_changes_only_report_fields_and_notes_devices(b
     assert yaml.safe_load((out / "config.yaml").read_text())["report"]["last_window"] == 3
 
 
+def test_a_resume_with_nothing_to_do_writes_nothing(base, root, capsys):
+    """A finished run resumed with its own config (with or without the report) leaves
+    every byte of its directory as it was; without a report yet, the resume writes the
+    report and says so in command.txt, and nothing else."""
+    from apfjax import cli as cli_module
+
+    out = root / "finished_unchanged"
+    shutil.copytree(base[0], out)  # trained with --no-report
+    before = tree(out)
+    assert cli_module.main(["--out", str(out), "--resume"]) == 0
+    after = tree(out)
+    changed = {k for k in before.keys() | after.keys() if before.get(k) != after.get(k)}
+    assert changed == {"command.txt", "report.md", "stats.json"} | {f for f in after if f.startswith("fig_")}, changed
+    assert "nothing to train" in capsys.readouterr().err
+    for argv in (["--out", str(out), "--resume"], ["--out", str(out), "--resume", "--no-report", "--quiet"]):
+        assert cli_module.main(argv) == 0
+        assert tree(out) == after, argv
+        err = capsys.readouterr().err
+        assert "all 6 episodes are done; nothing to train, and nothing written" in err, err
+
+
 def test_a_resume_checks_its_directory_once(base, root, monkeypatch, capsys):
     """``train --resume`` reads config.yaml and run_info.json once for its checks (the
     command line and the runner share them); the closing summary reads the run info
@@ -655,9 +676,9 @@ def test_sweep_points_set_command_txt_and_its_copy_reruns_in_place(base, root):
     assert_refused(refused_other, "another sweep")
     assert_refused(refused_tau, "point 0 (gamma_f=1.0)", "agent.tau: 0.005 -> 0.5")
     assert tree(after) == tree(before)
-    ok(resumed)
-    kept = lambda t: {k: v for k, v in t.items() if "/checkpoints" in k or k.endswith("metrics.npz")}
-    assert kept(tree(out)) == kept(tree(before))
+    ok(resumed)  # a finished sweep resumed with nothing to do: not one byte changes
+    assert "nothing to train, and nothing written" in resumed.stderr
+    assert tree(out) == tree(after)
 
 
 # ------------------------------------------------------------------------ pooling

@@ -70,11 +70,24 @@ def save_point(plan, mngr, i: int, per_point: int, host, metrics: dict, layout, 
     provenance.write_run_info(plan.out, segments, per_point, done)
 
 
-def finish_without_training(plan, argv) -> None:
-    """A resume with nothing to train: keep the run's files, take new report settings."""
+def unchanged(plan, report: bool) -> bool:
+    """Whether a resume of the finished run ``plan`` (a ``runner.Plan``) has nothing to
+    write: the same config, and (when it would write the report, ``report``) a report
+    there already."""
+    return plan.old_config == plan.cfg and not (report and not run_files.has(plan.out, run_files.REPORT))
+
+
+def finish_without_training(plan, argv, report: bool = False) -> bool:
+    """A resume with nothing to train. Writes nothing when the run is ``unchanged``;
+    else config.yaml where the config differs (report.*, train.keep_checkpoints) and
+    this command into command.txt, for the report (``report``) the caller writes next.
+    Returns whether it wrote (and so whether the report is to be written)."""
+    if unchanged(plan, report):
+        return False
     if plan.old_config != plan.cfg:
         run_files.write_config(plan.out, plan.cfg)
     provenance.record_command(plan.out, argv)
+    return True
 
 
 def point_arrays(layout, metrics: dict) -> list[dict]:

@@ -178,6 +178,15 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
 
     if before_training is not None:
         before_training([plans[u.dir].cfg for u in todo if not plans[u.dir].finished])
+    from apfjax.host import rundir_write
+
+    kept = {u.dir for u in todo if plans[u.dir].finished and rundir_write.unchanged(plans[u.dir], report=False)}
+    if resume and len(kept) == len(todo):  # a command that changes nothing writes nothing
+        result = _unchanged_result(all_points, out_dir, _yaml_dump(copy), report)
+        if result is not None:
+            say(f"{out_dir}: every run directory of these points is done; nothing to train, and nothing written "
+                "(the same sweep, its results there)")
+            return result
     # every check has passed: from here on, write
     os.makedirs(out_dir, exist_ok=True)
     io_utils.write_text(os.path.join(out_dir, SWEEP_FILE), _yaml_dump(copy))
@@ -187,8 +196,21 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     except Interrupted as stop:
         stop.checkpointed = [u.dir for u in todo if run_files.checkpoint_steps(u.dir)]
         raise
-    trained = {u.point for u in todo}
+    trained = {u.point for u in todo if u.dir not in kept}  # a finished directory left as it was keeps its report
     return _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
+
+
+def _unchanged_result(points: list[Point], out_dir: str, copy_text: str, report: bool):
+    """What ``run_sweep`` returns, read without writing, when the sweep directory
+    already holds it: the same sweep.yaml (``copy_text``), a comparison, and every
+    point's result current (no pooling due, its statistics there); else None."""
+    stored = os.path.join(out_dir, SWEEP_FILE)
+    with open(stored) as fh:
+        if fh.read() != copy_text:
+            return None
+    if not os.path.exists(os.path.join(out_dir, comparison.MARKDOWN)):
+        return None
+    return _compare(points, out_dir, None, fresh=set(), report=report, write=False)
 
 
 def _train_units(todo: list[Unit], plans: dict, all_points: list[Point], argv, progress: bool,
@@ -329,10 +351,12 @@ def pool_point(out_dir: str, point: Point, metrics: list[dict], argv) -> tuple[d
     return stats, None
 
 
-def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: bool) -> tuple[list[dict], list[str]]:
+def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: bool,
+             write: bool = True) -> tuple[list[dict], list[str]] | None:
     """Pool what can be pooled, then write the comparison over every point with a
     complete result. ``fresh``: points whose report is rewritten (the others' is read).
-    Each metrics.npz is read once."""
+    Each metrics.npz is read once. ``write`` False: the rows and notes alone, read from
+    the directory as it is, or None where a pooling or a report is due."""
     results, notes = [], []
     for i, p in enumerate(points):
         run_dir = point_dir(out_dir, p)
@@ -349,18 +373,26 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
             if not all(s == "done" for s in states):
                 notes.append(_missing_note(p, states))
                 continue
-            stats, metrics = pool_point(out_dir, p, parts, argv)
+            if not write:
+                stats, metrics = None, _current_pooling(run_dir, timed, parts, p.cfg)
+                if metrics is None:
+                    return None
+            else:
+                stats, metrics = pool_point(out_dir, p, parts, argv)
             if stats is not None:
                 say(f"pooled the {p.parts} parts of {p.name} into {run_dir}")
             point_fresh = i in fresh and stats is None
         if report and stats is None:
+            if not write and not run_files.has(run_dir, run_files.STATS):
+                return None
             stats = _stats(run_dir, point_fresh, metrics)
         results.append(comparison.PointResult(p.name, p.overrides, run_dir, timed, p.cfg.report.last_window,
                                               stats if report else None, metrics))
     rows = [row for r in results for row in comparison.agent_rows(r)]
     plan = comparison.confirmatory_plan(read_sweep(os.path.join(out_dir, SWEEP_FILE)).get("confirmatory"),
                                         {p.name: p.cfg.train.seeds for p in points})
-    comparison.write_comparison(out_dir, rows, notes, comparison.criteria(results), plan)
+    if write:
+        comparison.write_comparison(out_dir, rows, notes, comparison.criteria(results), plan)
     return rows, notes
 
 
