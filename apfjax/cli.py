@@ -170,7 +170,6 @@ def cmd_train(args, argv) -> int:
              + ("" if wrote else f", and nothing written ({kept})"))
     else:
         _cpu_warning([cfg])
-        t0 = time.time()
         try:
             runner.run_plans([plan], argv=argv, progress=not args.quiet, n_devices=args.devices)
         except Interrupted as stop:
@@ -182,7 +181,6 @@ def cmd_train(args, argv) -> int:
                 _say(f"interrupted; {out} holds a checkpoint at episode {done}. "
                      f"Resume with: python run.py --out {out} --resume{tb}")
             return 130
-        _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
     if wrote and not args.no_report:
         _report_one(out)
     _summary(out)
@@ -202,14 +200,18 @@ def _cmd(argv) -> str:
 
 
 def _summary(out: str) -> None:
-    """The run's total time over all its segments, and where its files are."""
+    """The run's time over all its segments, split into compile, training and greedy
+    evaluation (run_info.json's ``seconds``), and where its files are."""
     from apfjax import run_files
+    from apfjax.host.provenance import total_seconds
 
     info = run_files.read_run_info(out)
     try:
-        total = (f"{info['episodes_done']} episodes in {info['wall_s']:.1f} s over {info['segments_count']} "
-                 f"segment(s), compile included ({info['compile_s']:.1f} s)")
-    except (KeyError, TypeError, ValueError):
+        t = total_seconds(info)
+        total = (f"{info['episodes_done']} episodes in {sum(t.values()):.1f} s over {info['segments_count']} "
+                 f"segment(s): compile {t['compile']:.1f} s, training {t['train']:.1f} s, greedy evaluation "
+                 f"{t['greedy']:.1f} s")
+    except (AttributeError, KeyError, TypeError, ValueError):
         total = "no run info"
     names = [n for n in (run_files.REPORT, run_files.STATS, run_files.METRICS, run_files.METRICS_CSV,
                          run_files.GREEDY_CSV, run_files.RUN_INFO, run_files.COMMAND) if run_files.has(out, n)]

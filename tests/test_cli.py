@@ -19,6 +19,7 @@ import glob
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -197,8 +198,13 @@ def test_progress_names_compile_eta_and_window_and_the_end_says_time_and_place(b
     assert "ETA 0:00" in err and "ep/s" in err  # then one from the later chunks
     assert "last 2 ep: ddpg R=" in err and "success=" in err  # the window of the figures
     last = proc.stdout.strip().splitlines()[-1]
-    info = run_info(out)
-    assert last.startswith(f"done: 6 episodes in {info['wall_s']:.1f} s") and f"results in {out}/" in last
+    t = run_info(out)["seconds"]
+    # one timing, split: compile, training, greedy evaluation (run_info.json's seconds)
+    assert last.startswith(f"done: 6 episodes in {sum(t.values()):.1f} s over 1 segment(s): compile "
+                           f"{t['compile']:.1f} s, training {t['train']:.1f} s, greedy evaluation "
+                           f"{t['greedy']:.1f} s; results in {out}/"), last
+    timings = [line for line in (proc.stdout + proc.stderr).splitlines() if re.search(r"episodes.* in [0-9.]+ s", line)]
+    assert timings == [last], timings
 
 
 def test_numbers_parse_as_numbers(base, tmp_path):
@@ -232,6 +238,12 @@ def test_run_info_of_one_segment(base):
     assert info["loop_steps"] == int(m["length"].reshape(-1, 6).max(axis=0).sum())
     assert info["run_steps_taken"] == int(m["length"].sum())
     assert 0 < info["compile_s"] <= info["wall_s"] and info["segments"][0]["episodes"] == [0, 6]
+    # the wall time split three ways: compile (the greedy evaluation's too), training, greedy evaluation
+    seconds = info["seconds"]
+    assert sorted(seconds) == ["compile", "greedy", "train"] and min(seconds.values()) > 0
+    assert seconds["compile"] == info["compile_s"] and sum(seconds.values()) == pytest.approx(info["wall_s"])
+    assert info["segments"][0]["seconds"] == seconds
+    assert info["first_chunk_s_incl_compile"] < info["wall_s"]
 
 
 # ------------------------------------------------------------------------ resume
@@ -289,6 +301,10 @@ def test_extending_a_finished_run_equals_the_longer_run_and_run_info_adds_up(bas
     assert segs[:2] == run_info(four)["segments"]
     for k in ("wall_s", "compile_s", "loop_steps", "run_steps_taken"):
         assert info[k] == pytest.approx(sum(s[k] for s in segs)), k
+    for k in ("compile", "train", "greedy"):
+        assert info["seconds"][k] == pytest.approx(sum(s["seconds"][k] for s in segs)), k
+    # a greedy evaluation where a segment reached train.episodes (4, then 6), none before
+    assert segs[0]["seconds"]["greedy"] == 0 and min(s["seconds"]["greedy"] for s in segs[1:]) > 0
     assert info["loop_steps"] == run_info(base[0])["loop_steps"]
     assert yaml.safe_load((out / "config.yaml").read_text())["train"]["episodes"] == 6
     assert (out / "command.txt").read_text().count("command: ") == 3

@@ -124,6 +124,54 @@ def test_run_info_rewrite_keeps_the_notes(tmp_path):
     assert again["notes"] == info["notes"] and again["episodes_done"] == 20 and again["wall_s"] == 2.0
 
 
+def test_a_segments_seconds_split_its_wall_time_by_hand(monkeypatch):
+    """SegmentClock on a scripted clock: wall 100 -> 120 s, JAX compiling 5 -> 9 s, a
+    greedy evaluation from 110 to 113 s of which 1 s compiles: compile 4, greedy 2,
+    train the other 14 s."""
+    from apfjax.host import provenance
+
+    now, compiled = [100.0], [5.0]
+    monkeypatch.setattr(provenance.time, "time", lambda: now[0])
+    monkeypatch.setattr(provenance.CompileClock, "seconds", classmethod(lambda cls: compiled[0]))
+    clock = provenance.SegmentClock()
+    now[0], compiled[0] = 110.0, 8.0
+    with clock.greedy_evaluation():
+        now[0], compiled[0] = 113.0, 9.0
+    now[0] = 120.0
+    assert clock.seconds() == {"compile": 4.0, "train": 14.0, "greedy": 2.0}
+
+
+def test_run_info_sums_the_seconds_of_every_segment_also_of_one_recorded_without_them(tmp_path):
+    """A segment written before ``seconds`` existed (its wall_s the training loop with
+    its compile, compile_s, greedy_evaluation_s) counts as compile, wall - compile and
+    greedy."""
+    from apfjax.host import provenance
+
+    old = {"episodes": [0, 10], "wall_s": 9.0, "compile_s": 6.0, "greedy_evaluation_s": 0.5}
+    new = {"episodes": [10, 20], "seconds": {"compile": 1.0, "train": 2.0, "greedy": 0.25}, "wall_s": 3.25,
+           "compile_s": 1.0}
+    provenance.write_run_info(str(tmp_path), [old, new], 4, 20)
+    info = json.loads((tmp_path / "run_info.json").read_text())
+    assert info["seconds"] == {"compile": 7.0, "train": 5.0, "greedy": 0.75}
+    assert info["wall_s"] == 12.25 and info["compile_s"] == 7.0
+    assert provenance.total_seconds({"segments": [old]}) == {"compile": 6.0, "train": 3.0, "greedy": 0.5}
+    assert provenance.total_seconds({}) is None
+
+
+def test_the_summary_line_splits_the_run_time(tmp_path, capsys):
+    """The command line's one timing: the total, then compile, training and greedy
+    evaluation, from run_info.json's seconds."""
+    from apfjax import cli
+    from apfjax.host import provenance
+
+    seg = {"episodes": [0, 20], "seconds": {"compile": 8.04, "train": 2.33, "greedy": 0.41}}
+    provenance.write_run_info(str(tmp_path), [seg], 4, 20)
+    cli._summary(str(tmp_path))
+    assert capsys.readouterr().out.startswith(
+        "done: 20 episodes in 10.8 s over 1 segment(s): compile 8.0 s, training 2.3 s, greedy evaluation 0.4 s; "
+        f"results in {tmp_path}/ (run_info.json)")
+
+
 # ----------------------------------------------------------------------------- the config and the agent registry
 LATE_AGENT = """
 import dataclasses, sys, types

@@ -292,8 +292,8 @@ def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
           "that never reached the threshold / reached it and fell back. Greedy success: the final policies "
           "without exploration. The paper's t-test compares the seed-averaged per-episode curves, as the paper "
           f"does; it is not an endpoint here. {NA}: the point's report holds no such statistic. Wall time: "
-          "training, compile included (run_info.json), summed over a point's parts; points that trained in one "
-          "call each show that call's time.", "",
+          "compile, training and the greedy evaluation (run_info.json's wall_s), summed over a point's parts; "
+          "points that trained in one call each show that call's time.", "",
           "| " + " | ".join(h for h, _ in ENDPOINT_COLUMNS) + " |", "|" + "---|" * len(ENDPOINT_COLUMNS)]
     for a, b in _pairs(rows):
         md.append("| " + " | ".join(cell(a, b) for _, cell in ENDPOINT_COLUMNS) + " |")

@@ -6,6 +6,7 @@ timings over all its segments (``run_info.json``'s). The files themselves are
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import subprocess
@@ -128,6 +129,63 @@ class CompileClock:
             cls._total += duration
 
 
+class SegmentClock:
+    """A segment's wall time from its start (this object's creation), split three ways,
+    the ``seconds`` of run_info.json: ``compile``, the time JAX spent tracing, lowering
+    and compiling programs or loading them from the persistent compile cache
+    (``CompileClock``); ``greedy``, the greedy evaluation of the final policies, its
+    compile aside (timed with ``greedy_evaluation``); ``train``, the rest: the chunks
+    of episodes and the checkpoints between them. The runner reads it before each
+    checkpoint, which records it, so the last checkpoint's save and the files written
+    after it are not counted (well under a second for the smoke run)."""
+
+    def __init__(self):
+        self._start, self._compiled = time.time(), CompileClock.seconds()
+        self._greedy = 0.0
+
+    @contextlib.contextmanager
+    def greedy_evaluation(self):
+        start, compiled = time.time(), CompileClock.seconds()
+        try:
+            yield
+        finally:
+            self._greedy += (time.time() - start) - (CompileClock.seconds() - compiled)
+
+    def seconds(self) -> dict:
+        """{compile, train, greedy}: seconds so far; they add up to the wall time."""
+        compile_s = CompileClock.seconds() - self._compiled
+        wall = time.time() - self._start
+        return {"compile": compile_s, "train": wall - compile_s - self._greedy, "greedy": self._greedy}
+
+
+TIMED = ("compile", "train", "greedy")  # the keys of ``seconds``
+
+
+def segment_seconds(segment: dict) -> dict:
+    """A segment's ``seconds`` ({compile, train, greedy}). A segment recorded without
+    them has ``wall_s`` (its training loop, compile included), ``compile_s`` (that
+    loop's compile) and ``greedy_evaluation_s`` (the greedy evaluation, its compile
+    included): they give the same split, the greedy evaluation's compile in ``greedy``."""
+    given = segment.get("seconds")
+    if isinstance(given, dict):
+        return {k: float(given.get(k) or 0.0) for k in TIMED}
+    compile_s = float(segment.get("compile_s") or 0.0)
+    return {"compile": compile_s, "train": float(segment.get("wall_s") or 0.0) - compile_s,
+            "greedy": float(segment.get("greedy_evaluation_s") or 0.0)}
+
+
+def total_seconds(info: dict) -> dict | None:
+    """run_info.json's ``seconds`` over all its segments (summed from the segments for a
+    file written without them); None when it has neither."""
+    if isinstance(info.get("seconds"), dict):
+        return segment_seconds(info)
+    segments = info.get("segments")
+    if not segments:
+        return None
+    each = [segment_seconds(s) for s in segments]
+    return {k: sum(s[k] for s in each) for k in TIMED}
+
+
 SUMMED = ("wall_s", "compile_s", "loop_steps", "run_steps_taken", "run_steps_computed")
 
 
@@ -148,9 +206,17 @@ def environment(devices) -> dict:
 
 def run_info(segments: list[dict], runs: int, episodes_done: int) -> dict:
     """``run_info.json``: totals over every segment (a fresh start or a resume), the
-    latest segment's environment, and the segments themselves (oldest first)."""
+    latest segment's environment, and the segments themselves (oldest first).
+
+    Times, in seconds, in the file and in each segment: ``seconds`` {compile, train,
+    greedy} (``SegmentClock``), ``wall_s`` (their sum) and ``compile_s`` (= ``seconds``'
+    compile); per segment ``first_chunk_s_incl_compile`` (from the segment's start to
+    its first chunk's metrics) and ``us_per_loop_step_after_first_chunk`` (the later
+    chunks' wall time per loop step), the latest segment's of these in the file."""
     last = segments[-1]
     info = {k: sum(s.get(k) or 0 for s in segments) for k in SUMMED}
+    each = [segment_seconds(s) for s in segments]
+    info["seconds"] = {k: sum(s[k] for s in each) for k in TIMED}
     info.update({
         "episodes_done": episodes_done,
         "runs": runs,

@@ -176,7 +176,7 @@ def _train_loop(loop: Loop):
     cfg0 = plans[0].cfg
     start, total, chunk = plans[0].start, cfg0.train.episodes, cfg0.train.chunk_episodes
     per_point, n_runs, n_padded = plans[0].n_runs, layout.n_runs, metrics["length"].shape[0]
-    t_start, clock0 = time.time(), provenance.CompileClock.seconds()
+    t_start, clock = time.time(), provenance.SegmentClock()
     init_fn, _ = programs.jitted(cfg0, chunk, mesh)
     inputs = run_inputs(layout)
     rows = []
@@ -224,13 +224,12 @@ def _train_loop(loop: Loop):
             stop = done >= total or (loop.stop_after_chunks is not None and chunks_run >= loop.stop_after_chunks)
             pending = None if stop else dispatch(state, done)
             segment.update(_segment_figures(layout, metrics, start, done, chunk, mesh, cfg0,
-                                            wall=time.time() - t_start, first_chunk_s=first_chunk_s,
-                                            compile_s=provenance.CompileClock.seconds() - clock0))
+                                            loop_s=time.time() - t_start, first_chunk_s=first_chunk_s))
             greedy = None
             if done >= total:  # the final policies: their greedy evaluation goes with this save
-                t_greedy = time.time()
-                greedy = _greedy_points(layout, cfg0, state, mesh)
-                segment["greedy_evaluation_s"] = time.time() - t_greedy
+                with clock.greedy_evaluation():
+                    greedy = _greedy_points(layout, cfg0, state, mesh)
+            segment.update(_times(clock))  # as the checkpoint records it: up to this save
             guard.saving = True
             host = jax.device_get(state)
             if not managers:
@@ -283,7 +282,15 @@ def _stop_diverged(loop: Loop, diverged: list, m: dict, done: int, segment: dict
                             "change the config (e.g. lower learning rates) and start a new run", out)
 
 
-def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, first_chunk_s, compile_s) -> dict:
+def _times(clock: provenance.SegmentClock) -> dict:
+    """A segment's times so far (see ``provenance.run_info``)."""
+    seconds = clock.seconds()
+    return {"seconds": seconds, "wall_s": sum(seconds.values()), "compile_s": seconds["compile"]}
+
+
+def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, loop_s, first_chunk_s) -> dict:
+    """The segment's work so far, and its speed after the first chunk (``loop_s``: from
+    the segment's start to its latest chunk's metrics)."""
     n_runs = layout.n_runs
     n_padded = metrics["length"].shape[0]
     # One loop step = every run's act, env step and update; an episode takes as many
@@ -297,15 +304,13 @@ def _segment_figures(layout, metrics, start, done, chunk, mesh, cfg0, *, wall, f
                    for d in range(0, n_padded, shard))
     return {
         "episodes": [start, done],
-        "wall_s": wall,
-        "compile_s": compile_s,
         "first_chunk_s_incl_compile": first_chunk_s,
         "loop_steps": int(per_episode[start:done].sum()),
         # RL steps the runs took, and run-steps computed (a masked run counts, one
         # outside a compacted sub-batch does not): their ratio is the work that is not wasted
         "run_steps_taken": int(lengths[:n_runs].sum()),
         "run_steps_computed": computed,
-        "us_per_loop_step_after_first_chunk": (wall - first_chunk_s) / later_steps * 1e6 if later_steps else None,
+        "us_per_loop_step_after_first_chunk": (loop_s - first_chunk_s) / later_steps * 1e6 if later_steps else None,
     }
 
 
