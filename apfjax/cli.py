@@ -162,12 +162,14 @@ def cmd_train(args, argv) -> int:
     plan = runner.prepare(cfg, found, tensorboard=args.tensorboard)
     if args.resume:
         _devices_note(found, n_devices)
-    if plan.finished:
-        runner.finish_without_training(plan, argv)
-        _say(f"{out}: all {plan.start} episodes are done; nothing to train")
+    wrote = True
+    if plan.finished:  # a command that changes nothing writes nothing
+        wrote = runner.finish_without_training(plan, argv, report=not args.no_report)
+        kept = "the same config" + ("" if args.no_report else ", a report there")
+        _say(f"{out}: all {plan.start} episodes are done; nothing to train"
+             + ("" if wrote else f", and nothing written ({kept})"))
     else:
         _cpu_warning([cfg])
-        t0 = time.time()
         try:
             runner.run_plans([plan], argv=argv, progress=not args.quiet, n_devices=args.devices)
         except Interrupted as stop:
@@ -179,8 +181,7 @@ def cmd_train(args, argv) -> int:
                 _say(f"interrupted; {out} holds a checkpoint at episode {done}. "
                      f"Resume with: python run.py --out {out} --resume{tb}")
             return 130
-        _say(f"trained episodes {plan.start}..{cfg.train.episodes} in {time.time() - t0:.1f} s")
-    if not args.no_report:
+    if wrote and not args.no_report:
         _report_one(out)
     _summary(out)
     return 0
@@ -199,14 +200,18 @@ def _cmd(argv) -> str:
 
 
 def _summary(out: str) -> None:
-    """The run's total time over all its segments, and where its files are."""
+    """The run's time over all its segments, split into compile, training and greedy
+    evaluation (run_info.json's ``seconds``), and where its files are."""
     from apfjax import run_files
+    from apfjax.host.provenance import total_seconds
 
     info = run_files.read_run_info(out)
     try:
-        total = (f"{info['episodes_done']} episodes in {info['wall_s']:.1f} s over {info['segments_count']} "
-                 f"segment(s), compile included ({info['compile_s']:.1f} s)")
-    except (KeyError, TypeError, ValueError):
+        t = total_seconds(info)
+        total = (f"{info['episodes_done']} episodes in {sum(t.values()):.1f} s over {info['segments_count']} "
+                 f"segment(s): compile {t['compile']:.1f} s, training {t['train']:.1f} s, greedy evaluation "
+                 f"{t['greedy']:.1f} s")
+    except (AttributeError, KeyError, TypeError, ValueError):
         total = "no run info"
     names = [n for n in (run_files.REPORT, run_files.STATS, run_files.METRICS, run_files.METRICS_CSV,
                          run_files.GREEDY_CSV, run_files.RUN_INFO, run_files.COMMAND) if run_files.has(out, n)]
@@ -371,6 +376,27 @@ def _check_new_clip(path: str, force: bool) -> None:
         raise UserError(f"--out {what} already exists; allowed: another file, or --force to overwrite it")
 
 
+def _check_new_default_clip(args, tag: str) -> None:
+    """Without --out, render writes RUN_DIR/render_AGENT_seedID[TAG].mp4 (or .gif) for the
+    agent and seed it picks: refuse, before any work, to replace that file (unless
+    --force). Reads the actors file's meta, or for --checkpoint the run's config."""
+    from apfjax import run_files
+    from apfjax.host.checkpoint_actors import checkpoint_meta
+    from apfjax.policies import actors
+    from apfjax.policies.clip_files import clip_path
+
+    try:
+        meta = actors.read_meta(args.run_dir) if args.checkpoint is None else checkpoint_meta(args.run_dir,
+                                                                                               args.checkpoint)
+        agent, seed = actors.pick(meta, args.agent, args.seed)
+    except actors.PolicyFileError as err:
+        raise UserError(str(err)) from None
+    target = clip_path(run_files.render_path(args.run_dir, agent, seed, tag))
+    if os.path.exists(target) and not args.force:
+        raise UserError(f"{target} already exists (render's file without --out); allowed: --out another file, "
+                        "or --force to overwrite it")
+
+
 def _checkpoint_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", type=int, default=None, metavar="K",
                    help="the policy of checkpoint K (episodes done; see checkpoints/ and train.keep_checkpoints) "
@@ -389,7 +415,8 @@ def _render_arguments(p: argparse.ArgumentParser) -> None:
     _pick(p)
     p.add_argument("--episodes", type=int, default=1, metavar="N", help="greedy episodes to show (default 1)")
     p.add_argument("--out", metavar="FILE", help="output file, .mp4 or .gif (default RUN_DIR/render_AGENT_seedID.mp4)")
-    p.add_argument("--force", action="store_true", help="overwrite the file --out names if it exists")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the output file (--out's, or the default one) if it exists")
 
 
 @command("render", "a video of one run's final greedy policy", _render_arguments)
@@ -398,15 +425,17 @@ def cmd_render(args, argv) -> int:
         raise UserError(f"--episodes {args.episodes}: allowed values are integers >= 1")
     if args.out and os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
         raise UserError(f"--out {args.out}: allowed file types are .mp4 and .gif")
+    tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
     if args.out:
         _check_writable_file(args.out)
         _check_new_clip(args.out, args.force)
+    else:
+        _check_new_default_clip(args, tag)
     from apfjax.policies import render  # first: it picks the OpenGL backend before mujoco loads
     from apfjax.policies.actors import PolicyFileError
 
     try:
         with _loader(args) as load:
-            tag = "" if args.checkpoint is None else f"_checkpoint{args.checkpoint}"
             path, eps = render.render_run(args.run_dir, args.agent, args.seed, args.episodes, args.out, load=load,
                                           tag=tag)
     except (PolicyFileError, render.RenderUnavailable) as err:
@@ -459,7 +488,8 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @command("evaluate", "greedy episodes of a run's policies: mean return, success rate (Wilson CI), final distance "
-                     "(bootstrap CI), as a table and RUN_DIR/evaluate.json", _evaluate_arguments)
+                     "(bootstrap CI), as a table and a JSON file in RUN_DIR named by what differs from the defaults "
+                     "(evaluate.json: nothing)", _evaluate_arguments)
 def cmd_evaluate(args, argv) -> int:
     from apfjax.host import evaluate
 
@@ -469,7 +499,7 @@ def cmd_evaluate(args, argv) -> int:
         evaluate.evaluate(args.run_dir, args.agent, args.seed, args.episodes, args.goals, args.checkpoint)
     except PolicyFileError as err:
         raise UserError(str(err)) from None
-    _record(args.run_dir, argv)  # evaluate.json went into the run directory
+    _record(args.run_dir, argv)  # the evaluation's file went into the run directory
     return 0
 
 
