@@ -198,11 +198,11 @@ def log_rank_pair(a: str, b: str, tts: Mapping) -> dict:
     return out
 
 
-def _power_entry(seeds_for, power_at, rate_a: float, rate_b: float, alpha: float, power: float,
-                 run_seeds: int, **fields) -> dict:
-    """One exact power entry: the seeds ``seeds_for`` finds for ``power`` at ``alpha``
-    (None beyond EXACT_POWER_MAX_SEEDS), ``power_at`` there and at ``run_seeds``, and
-    the test's own ``fields`` first."""
+def _power_entry(fields: dict, seeds_for, power_at, rate_a: float, rate_b: float, alpha: float, power: float,
+                 run_seeds: int) -> dict:
+    """One exact power entry: the test's own ``fields`` first, then the seeds
+    ``seeds_for`` finds for ``power`` at ``alpha`` (None beyond EXACT_POWER_MAX_SEEDS)
+    and ``power_at`` there and at ``run_seeds``."""
     n = seeds_for(rate_a, rate_b, alpha, power, EXACT_POWER_MAX_SEEDS)
     entry: dict[str, Any] = {
         **fields, "searched_up_to": EXACT_POWER_MAX_SEEDS, "seeds_per_agent": n,
@@ -216,9 +216,9 @@ def _power_entry(seeds_for, power_at, rate_a: float, rate_b: float, alpha: float
 
 
 def _exact_entry(rate_a: float, rate_b: float, settings: Mapping, run_seeds: int) -> dict:
-    return _power_entry(stats.seeds_for_power_fisher, stats.fisher_exact_power, rate_a, rate_b,
-                        settings["alpha"], settings["power"], run_seeds, rate_a=rate_a, rate_b=rate_b,
-                        test="fisher_exact_two_sided", method="exact_enumeration")
+    fields = {"rate_a": rate_a, "rate_b": rate_b, "test": "fisher_exact_two_sided", "method": "exact_enumeration"}
+    return _power_entry(fields, stats.seeds_for_power_fisher, stats.fisher_exact_power, rate_a, rate_b,
+                        settings["alpha"], settings["power"], run_seeds)
 
 
 def mcnemar_power_entry(rate_a: float, rate_b: float, alpha: float, power: float, run_seeds: int) -> dict:
@@ -226,10 +226,10 @@ def mcnemar_power_entry(rate_a: float, rate_b: float, alpha: float, power: float
     that reach ``power`` at level ``alpha`` and the power at ``run_seeds`` pairs, by
     exact enumeration under independent arms (a lower bound, see
     stats.mcnemar_exact_power)."""
-    return _power_entry(stats.seeds_for_power_mcnemar, stats.mcnemar_exact_power, rate_a, rate_b, alpha, power,
-                        run_seeds, test="mcnemar_exact_two_sided", alpha=alpha,
-                        method="exact_enumeration_under_independence",
-                        bound="lower: common keys correlate the arms positively, which can only raise it")
+    fields = {"test": "mcnemar_exact_two_sided", "alpha": alpha, "method": "exact_enumeration_under_independence",
+              "bound": "lower: common keys correlate the arms positively, which can only raise it"}
+    return _power_entry(fields, stats.seeds_for_power_mcnemar, stats.mcnemar_exact_power, rate_a, rate_b, alpha,
+                        power, run_seeds)
 
 
 def fisher_power_entries(a: str, b: str, primary: Mapping, settings: Mapping,
