@@ -33,7 +33,8 @@
 #   seed of each agent) per run, steps.log.
 #
 #   STUDY       space-separated POINT:K or POINT (see above)
-#   ACTORS_FOR  study points whose best actors come back (default: authors_kinematic)
+#   ACTORS_FOR  study points whose best actors come back (default: the co-primary points,
+#               authors_kinematic and authors_kinematic_clean)
 #   RUNS        ';'-separated NAME:RUN.PY-ARGS (default: the paper protocol, "paper:")
 #   ENV_ARGS    bench_env.py arguments (default: --worlds 40)
 #   TRAIN_ARGS  bench_train.py arguments (default: --config configs/paper.yaml
@@ -131,7 +132,7 @@ if [ -n "${STUDY:-}" ]; then
     [ $? = 99 ] && continue
     { echo "--- $name output"; cat "$logs/$name.log"; cat "$dir/run_info.json" 2>/dev/null; echo; } >> "$log"
     [ -d "$dir" ] || continue
-    keep=(); [[ " ${ACTORS_FOR:-authors_kinematic} " == *" $point "* ]] && keep=(--best-actors)
+    keep=(); [[ " ${ACTORS_FOR:-authors_kinematic authors_kinematic_clean} " == *" $point "* ]] && keep=(--best-actors)
     python3 benchmarks/lib/gpu_tools.py pack "$dir" ${keep[@]+"${keep[@]}"} >> "$log" 2>&1
     tar czf "$out/$name.tgz" --exclude=checkpoints -C results/study "$name"
     [ -n "$part" ] && [ -f "results/study/$point/config.yaml" ] && pooled+=("$point")
