@@ -79,11 +79,13 @@ RERUN_RUN = "python run.py --config DIR/config.yaml --out NEW_DIR"
 RERUN_SWEEP = "python run.py sweep DIR/sweep.yaml --out NEW_DIR"
 
 
-def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, started: float | None = None) -> str:
+def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, started: float | None = None,
+                 device: str | None = None) -> str:
     """Text of ``command.txt``: how to rerun from this directory's own files, then one
     block per command that wrote to it (the command line, when it started (``started``,
-    default ``launch_time()``), commit, source digest, device, XLA_FLAGS). ``previous``
-    (the file so far) keeps the earlier blocks."""
+    default ``launch_time()``), commit, source digest, device (``device``, default this
+    process's first JAX device), XLA_FLAGS). ``previous`` (the file so far) keeps the
+    earlier blocks."""
     started = launch_time() if started is None else started
     block = [
         f"command: {command_line(argv)}",
@@ -91,7 +93,7 @@ def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, star
         f"commit: {git_commit()}",
         f"source digest: {source_digest()}  (python -c 'from apfjax.host.provenance import source_digest;"
         " print(source_digest())' in a checkout gives the same for the same code)",
-        f"device: {device_label()}",
+        f"device: {device_label() if device is None else device}",
         f"XLA_FLAGS: {os.environ.get('XLA_FLAGS', '')}",
     ]
     if previous:
@@ -101,9 +103,10 @@ def command_text(argv, rerun: str = RERUN_RUN, previous: str | None = None, star
     return "\n".join(head + [""] + block) + "\n"
 
 
-def record_command(out_dir: str, argv, rerun: str = RERUN_RUN, started: float | None = None) -> None:
+def record_command(out_dir: str, argv, rerun: str = RERUN_RUN, started: float | None = None,
+                   device: str | None = None) -> None:
     """Write ``out_dir``'s command.txt, appending a block if it exists (a resume, a report)."""
-    run_files.write_command(out_dir, command_text(argv, rerun, run_files.read_command(out_dir), started))
+    run_files.write_command(out_dir, command_text(argv, rerun, run_files.read_command(out_dir), started, device))
 
 
 class CompileClock:

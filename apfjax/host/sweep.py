@@ -18,6 +18,12 @@ directory is the point's result. A part gets no report of its own (``report
 DIR/<point>_part<K>`` writes one), so that no part is read as the point. Runs depend only on their seed id, so on one device
 the pooled point has the unsplit point's numbers (up to last-bit rounding that can
 depend on the batch size, see docs/design.md, Determinism).
+
+**Two ways to train.** ``run_sweep`` trains here, batch after batch (``train_batch``);
+``cluster.run_sweep`` makes one Ray task per unit, each ``train_unit``: the same checks
+(``check_units``), checkpoint read (``prepare_units``) and training, for one unit,
+resuming from its newest checkpoint if it has one. Both write the sweep directory's own
+files once (``write_sweep_files``), and pool and compare with ``compare``.
 """
 
 from __future__ import annotations
@@ -78,7 +84,7 @@ def units(points: list[Point], picked: Sequence[int], part: int | None, out_dir:
     return out
 
 
-def _label(points: list[Point], unit: Unit) -> str:
+def label(points: list[Point], unit: Unit) -> str:
     part = "" if unit.part is None else f" part {unit.part}"
     return f"sweep point {unit.point} ({points[unit.point].name}){part}"
 
@@ -114,6 +120,86 @@ def _check_pooled_dirs(out_dir: str, points: list[Point]) -> None:
                             "where the pooled parts go; allowed: a directory without checkpoints")
 
 
+class Checked(NamedTuple):
+    """A sweep command checked, nothing written yet: the sweep's points, ``sweep.yaml``'s
+    text (the file made self-contained), the run directories this command trains
+    (``todo``) and what each held (``found``: unit directory -> ``rundir.RunDir``)."""
+
+    points: list[Point]
+    sweep_yaml: str
+    todo: list[Unit]
+    found: dict
+
+
+def check_sweep(path: str, out_dir: str, *, resume: bool = False, overrides: dict | None = None,
+                points: str | Sequence[int] | None = None, part: int | None = None, base: str | None = None,
+                tensorboard: str | None = None) -> Checked:
+    """Every check of a sweep command that needs no JAX (the file, the sweep directory,
+    each run directory's files); writes nothing and raises ``UserError`` on a refusal.
+    Arguments as ``run_sweep``'s."""
+    all_points = load_sweep(path, overrides, base)
+    copy = self_contained(path, overrides, base)
+    names = [p.name for p in all_points]
+    picked = parse_points(points, names) if isinstance(points, (str, type(None))) else list(points)
+    picked = list(range(len(all_points))) if picked is None else picked
+    _check_part(part, all_points, picked)
+    rundir.check_writable(out_dir)
+    has_files = os.path.isdir(out_dir) and bool(os.listdir(out_dir))
+    if os.path.exists(os.path.join(out_dir, SWEEP_FILE)):
+        _check_against_stored(out_dir, all_points, resume)
+    elif resume:
+        raise UserError(f"--resume: {out_dir} holds no sweep (no sweep.yaml); allowed: a sweep directory")
+    elif has_files:
+        raise UserError(f"{out_dir} is not empty and holds no sweep; allowed: a new or empty directory")
+    _check_pooled_dirs(out_dir, all_points)
+    todo = units(all_points, picked, part, out_dir)
+    return Checked(all_points, _yaml_dump(copy), todo, check_units(todo, all_points, resume, tensorboard))
+
+
+def check_units(todo: list[Unit], all_points: list[Point], resume: bool, tensorboard: str | None) -> dict:
+    """The file-level checks of each run directory in ``todo`` (no JAX): a new run, or
+    (one with checkpoints, only if ``resume``) a resume. Returns unit directory ->
+    ``rundir.RunDir``."""
+    found = {}
+    for u in todo:
+        resumed = bool(run_files.checkpoint_steps(u.dir))
+        if resumed and not resume:
+            raise UserError(f"{label(all_points, u)} already has results in {u.dir}; "
+                            "pass --resume to continue it, or leave it out of --points")
+        try:
+            found[u.dir] = rundir.check(u.cfg, u.dir, resumed)
+            if tensorboard is not None:
+                from apfjax.host import tensorboard as tb
+
+                tb.check_directory(tensorboard_dir(tensorboard, u), u.cfg.agents, resumed)
+        except UserError as err:
+            raise UserError(f"{label(all_points, u)}: {err}") from None
+    return found
+
+
+def prepare_units(todo: list[Unit], found: dict, all_points: list[Point], tensorboard: str | None) -> dict:
+    """Each unit's ``runner.Plan``: a resumed directory's newest readable checkpoint is
+    read here (JAX starts). Returns unit directory -> plan; writes nothing."""
+    from apfjax.host import runner
+
+    plans = {}
+    for u in todo:
+        try:
+            plans[u.dir] = runner.prepare(u.cfg, found[u.dir],
+                                          tensorboard=tensorboard_dir(tensorboard, u) if tensorboard else None)
+        except UserError as err:
+            raise UserError(f"{label(all_points, u)}: {err}") from None
+    return plans
+
+
+def write_sweep_files(out_dir: str, sweep_yaml: str, argv, device: str | None = None) -> None:
+    """The sweep directory's own files, once per command: sweep.yaml and command.txt
+    (``device``: where the runs train, if not on this process's device)."""
+    os.makedirs(out_dir, exist_ok=True)
+    io_utils.write_text(os.path.join(out_dir, SWEEP_FILE), sweep_yaml)
+    provenance.record_command(out_dir, argv, rerun=provenance.RERUN_SWEEP, device=device)
+
+
 def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool = True,
               n_devices: int | None = None, report: bool = True, overrides: dict | None = None,
               points: str | Sequence[int] | None = None, part: int | None = None, argv=None,
@@ -136,83 +222,56 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     import sys
 
     argv = list(sys.argv if argv is None else argv)
-    all_points = load_sweep(path, overrides, base)
-    copy = self_contained(path, overrides, base)
-    names = [p.name for p in all_points]
-    picked = parse_points(points, names) if isinstance(points, (str, type(None))) else list(points)
-    picked = list(range(len(all_points))) if picked is None else picked
-    _check_part(part, all_points, picked)
-    rundir.check_writable(out_dir)
-    has_files = os.path.isdir(out_dir) and bool(os.listdir(out_dir))
-    if os.path.exists(os.path.join(out_dir, SWEEP_FILE)):
-        _check_against_stored(out_dir, all_points, resume)
-    elif resume:
-        raise UserError(f"--resume: {out_dir} holds no sweep (no sweep.yaml); allowed: a sweep directory")
-    elif has_files:
-        raise UserError(f"{out_dir} is not empty and holds no sweep; allowed: a new or empty directory")
-    _check_pooled_dirs(out_dir, all_points)
-    todo = units(all_points, picked, part, out_dir)
-    found = {}
-    for u in todo:  # the file-level checks of every run directory first, once each: they need no JAX
-        resumed = bool(run_files.checkpoint_steps(u.dir))
-        if resumed and not resume:
-            raise UserError(f"{_label(all_points, u)} already has results in {u.dir}; "
-                            "pass --resume to continue it, or leave it out of --points")
-        try:
-            found[u.dir] = rundir.check(u.cfg, u.dir, resumed)
-            if tensorboard is not None:
-                from apfjax.host import tensorboard as tb
-
-                tb.check_directory(_tensorboard_dir(tensorboard, u), u.cfg.agents, resumed)
-        except UserError as err:
-            raise UserError(f"{_label(all_points, u)}: {err}") from None
-    from apfjax.host import runner
-
-    plans = {}
-    for u in todo:  # then read each resumed directory's newest readable checkpoint
-        try:
-            plans[u.dir] = runner.prepare(u.cfg, found[u.dir],
-                                          tensorboard=_tensorboard_dir(tensorboard, u) if tensorboard else None)
-        except UserError as err:
-            raise UserError(f"{_label(all_points, u)}: {err}") from None
-
+    checked = check_sweep(path, out_dir, resume=resume, overrides=overrides, points=points, part=part, base=base,
+                          tensorboard=tensorboard)
+    todo = checked.todo
+    plans = prepare_units(todo, checked.found, checked.points, tensorboard)
     if before_training is not None:
         before_training([plans[u.dir].cfg for u in todo if not plans[u.dir].finished])
     # every check has passed: from here on, write
-    os.makedirs(out_dir, exist_ok=True)
-    io_utils.write_text(os.path.join(out_dir, SWEEP_FILE), _yaml_dump(copy))
-    provenance.record_command(out_dir, argv, rerun=provenance.RERUN_SWEEP)
+    write_sweep_files(out_dir, checked.sweep_yaml, argv)
     try:
-        _train_units(todo, plans, all_points, argv, progress, n_devices)
+        for batch in _batches(todo):
+            train_batch(batch, plans, checked.points, argv, progress, n_devices)
     except Interrupted as stop:
         stop.checkpointed = [u.dir for u in todo if run_files.checkpoint_steps(u.dir)]
         raise
     trained = {u.point for u in todo}
-    return _compare(all_points, out_dir, argv, fresh=trained if report else set(), report=report)
+    return compare(checked.points, out_dir, argv, fresh=trained if report else set(), report=report)
 
 
-def _train_units(todo: list[Unit], plans: dict, all_points: list[Point], argv, progress: bool,
-                 n_devices: int | None) -> None:
-    """Train the run directories ``todo`` (their ``plans``), batch after batch."""
+def train_batch(batch: list[Unit], plans: dict, all_points: list[Point], argv, progress: bool,
+                n_devices: int | None) -> None:
+    """Train the run directories of one batch (``_batches``; their ``plans``) as one
+    jitted call per start episode, or record the command in those with nothing left
+    to train. NaN/inf raises ``TrainingDiverged`` naming the point."""
     from apfjax.host import runner
 
-    for batch in _batches(todo):
-        by_start: dict = {}
-        for u in batch:
-            by_start.setdefault(plans[u.dir].start, []).append(plans[u.dir])
-        for same_start in by_start.values():
-            if same_start[0].finished:
-                for plan in same_start:
-                    runner.finish_without_training(plan, argv)
-                continue
-            try:
-                runner.run_plans(same_start, argv=argv, progress=progress, n_devices=n_devices)
-            except TrainingDiverged as err:  # the sweep stops here, naming the point
-                unit = next(u for u in batch if u.dir == err.out)
-                raise TrainingDiverged(f"{_label(all_points, unit)}: {err}", err.out) from None
+    by_start: dict = {}
+    for u in batch:
+        by_start.setdefault(plans[u.dir].start, []).append(plans[u.dir])
+    for same_start in by_start.values():
+        if same_start[0].finished:
+            for plan in same_start:
+                runner.finish_without_training(plan, argv)
+            continue
+        try:
+            runner.run_plans(same_start, argv=argv, progress=progress, n_devices=n_devices)
+        except TrainingDiverged as err:  # stop here, naming the point
+            unit = next(u for u in batch if u.dir == err.out)
+            raise TrainingDiverged(f"{label(all_points, unit)}: {err}", err.out) from None
 
 
-def _tensorboard_dir(tensorboard: str, unit: Unit) -> str:
+def train_unit(unit: Unit, all_points: list[Point], argv, *, progress: bool = False, n_devices: int | None = None,
+               tensorboard: str | None = None) -> None:
+    """Train one unit (a point, or a part) into its directory, resuming from its newest
+    checkpoint if it has one: the same checks, checkpoint read and training as a sweep
+    command's, for one unit (a cluster task's work, and its retry's)."""
+    found = check_units([unit], all_points, True, tensorboard)
+    train_batch([unit], prepare_units([unit], found, all_points, tensorboard), all_points, argv, progress, n_devices)
+
+
+def tensorboard_dir(tensorboard: str, unit: Unit) -> str:
     """Where a unit's event files go under the sweep's ``--tensorboard`` directory."""
     return os.path.join(tensorboard, os.path.basename(unit.dir))
 
@@ -241,7 +300,7 @@ def report_sweep(out_dir: str, argv=None) -> tuple[list[dict], list[str]]:
     rundir.check_writable(out_dir)
     _check_pooled_dirs(out_dir, points)
     provenance.record_command(out_dir, argv, rerun=provenance.RERUN_SWEEP)
-    return _compare(points, out_dir, argv, fresh=set(range(len(points))), report=True)
+    return compare(points, out_dir, argv, fresh=set(range(len(points))), report=True)
 
 
 def is_sweep_dir(path: str) -> bool:
@@ -251,9 +310,9 @@ def is_sweep_dir(path: str) -> bool:
 
 # ------------------------------------------------------------------------ parts and pooling
 def part_states(point: Point, parts: list) -> list[str]:
-    """Per part of ``point`` (``parts``: each part's metrics.npz arrays, None where it has
-    none): "done" (all its episodes), "missing" (no metrics yet) or "unfinished (E of N
-    episodes)"."""
+    """Per run directory of ``point`` (its parts, or the point's own; ``parts``: each one's
+    metrics.npz arrays, None where it has none): "done" (all its episodes), "missing" (no
+    metrics yet) or "unfinished (E of N episodes)"."""
     out = []
     total = point.cfg.train.episodes
     for metrics in parts:
@@ -329,7 +388,25 @@ def pool_point(out_dir: str, point: Point, metrics: list[dict], argv) -> tuple[d
     return stats, None
 
 
-def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: bool) -> tuple[list[dict], list[str]]:
+def _pool(out_dir: str, point: Point, parts: list[dict], argv) -> tuple[dict | None, dict | None]:
+    """``pool_point``, saying so when it pooled."""
+    stats, current = pool_point(out_dir, point, parts, argv)
+    if stats is not None:
+        say(f"pooled the {point.parts} parts of {point.name} into {point_dir(out_dir, point)}")
+    return stats, current
+
+
+def pool_if_finished(out_dir: str, point: Point, argv) -> bool:
+    """Pool ``point``'s parts into its directory once every one has finished (unless
+    it holds their current pooling): what a cluster sweep does as a point's last part
+    finishes. True when it pooled."""
+    parts = [_read_if_there(part_dir(out_dir, point, k)) for k in range(point.parts)]
+    if not all(s == "done" for s in part_states(point, parts)):
+        return False
+    return _pool(out_dir, point, parts, argv)[0] is not None
+
+
+def compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: bool) -> tuple[list[dict], list[str]]:
     """Pool what can be pooled, then write the comparison over every point with a
     complete result. ``fresh``: points whose report is rewritten (the others' is read).
     Each metrics.npz is read once."""
@@ -338,8 +415,9 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
         run_dir = point_dir(out_dir, p)
         if p.parts < 2:
             metrics = _read_if_there(run_dir)
-            if metrics is None:
-                notes.append(f"{p.name}: not run")
+            state = "not run" if metrics is None else part_states(p, [metrics])[0]
+            if state != "done":  # e.g. stopped on NaN/inf, or interrupted: not a result yet
+                notes.append(f"{p.name}: {state}")
                 continue
             stats, timed, point_fresh = None, [run_dir], i in fresh
         else:
@@ -349,9 +427,7 @@ def _compare(points: list[Point], out_dir: str, argv, *, fresh: set, report: boo
             if not all(s == "done" for s in states):
                 notes.append(_missing_note(p, states))
                 continue
-            stats, metrics = pool_point(out_dir, p, parts, argv)
-            if stats is not None:
-                say(f"pooled the {p.parts} parts of {p.name} into {run_dir}")
+            stats, metrics = _pool(out_dir, p, parts, argv)
             point_fresh = i in fresh and stats is None
         if report and stats is None:
             stats = _stats(run_dir, point_fresh, metrics)
