@@ -539,3 +539,23 @@ def test_a_sweep_report_reads_each_metrics_file_once(tmp_path, monkeypatch, caps
     assert cli.main(["report", str(out / "split_part0"), str(out / "split_part1"), "--out", str(tmp_path / "p")]) == 0
     assert loads == {"out/split_part0": 1, "out/split_part1": 1}
     capsys.readouterr()
+
+
+def test_a_plain_point_short_of_its_episodes_is_noted_not_compared(tmp_path):
+    """A point's own directory that holds fewer episodes than its config asks for (it
+    stopped on NaN/inf, or was interrupted) is noted as unfinished, as a part would be,
+    and stays out of the comparison."""
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump({"base": os.path.join(ROOT, "configs", "smoke.yaml"), "seed": 0,
+                                    "set": {"train.episodes": 6, "train.chunk_episodes": 3},
+                                    "points": [{"name": "short"}, {"name": "whole"}]}))
+    short, whole = sweep_file.load_sweep(str(path))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sweep.yaml").write_text(yaml.safe_dump(sweep_file.self_contained(str(path))))
+    _fake_run(out / "short", short.cfg.replace(**{"train.episodes": 4}), 0, 10.0)
+    _fake_run(out / "whole", whole.cfg, 1, 10.0)
+    rows, notes = sweep.report_sweep(str(out), argv=["run.py", "report", str(out)])
+    assert notes == ["short: unfinished (4 of 6 episodes)"]
+    assert [(r["point"], r["agent"]) for r in rows] == [("whole", "ddpg"), ("whole", "apf_ddpg")]
+    assert "| short |" not in (out / "comparison.md").read_text()
