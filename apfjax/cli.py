@@ -6,6 +6,7 @@
   python run.py report RUN_DIR RUN_DIR ... --out DIR
   python run.py sweep SWEEP_FILE [--config FILE] [--set KEY=VALUE ...] [--points LIST] [--part K] [--out DIR]
                 [--resume] [--devices N] [--quiet] [--tensorboard DIR]
+                [--ray [ADDRESS] [--task-gpus G] [--task-cpus C]]
   python run.py report SWEEP_DIR
   python run.py render RUN_DIR [--agent NAME] [--seed ID] [--episodes N] [--checkpoint K] [--out FILE] [--force]
   python run.py export RUN_DIR [--agent NAME] [--seed ID] [--checkpoint K] --out DIR [--force]
@@ -17,7 +18,8 @@ Without --config, train runs the paper experiment (configs/paper.yaml); with
 --resume and no --config, it continues the run in --out with its own config.yaml.
 A refused command (exit status 2, one line naming what is wrong) writes nothing. Training
 that goes NaN/inf stops with one line and exit status 3; the run directory keeps its
-config, command.txt and the metrics of the episodes before (it can't be resumed).
+config, command.txt and the metrics of the episodes before (it can't be resumed). A sweep
+on a Ray cluster goes on past a part that fails, names it, and ends with exit status 3.
 """
 
 from __future__ import annotations
@@ -285,14 +287,42 @@ def _sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--part", type=int, default=None, metavar="K",
                    help="train only part K of each of --points (points with 'parts:' in the sweep file); once "
                         "every part of a point has finished, the parts are pooled into DIR/<point>/")
+    p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
+                   help="one Ray task per unfinished point or part, on the Ray cluster at ADDRESS (default: auto, "
+                        "the running cluster, else a new local one); --out must be storage every node sees; needs "
+                        "the [ray] extra")
+    p.add_argument("--task-gpus", type=int, default=None, metavar="G",
+                   help="with --ray: GPUs per task (default: 1 where the cluster has GPUs, else 0)")
+    p.add_argument("--task-cpus", type=int, default=None, metavar="C", help="with --ray: CPUs per task (default 1)")
     _run_flags(p)
 
 
-@command("sweep", "run a sweep file (all its points, or --points)", _sweep_arguments)
+def _check_ray_flags(args) -> None:
+    """--task-gpus/--task-cpus need --ray; --ray can't honour --devices."""
+    if args.ray is None:
+        given = [f for f, v in (("--task-gpus", args.task_gpus), ("--task-cpus", args.task_cpus)) if v is not None]
+        if given:
+            raise UserError(f"{given[0]} needs --ray (the resources of each task on a Ray cluster); allowed: "
+                            f"{given[0]} with --ray")
+        return
+    if args.devices is not None:
+        raise UserError(f"--devices {args.devices} with --ray: each task uses the GPUs Ray assigns it; allowed: "
+                        "--task-gpus G in place of --devices")
+    if args.task_gpus is not None and args.task_gpus < 0:
+        raise UserError(f"--task-gpus {args.task_gpus}: allowed: an integer >= 0")
+    if args.task_cpus is not None and args.task_cpus < 1:
+        raise UserError(f"--task-cpus {args.task_cpus}: allowed: an integer >= 1")
+
+
+@command("sweep", "run a sweep file (all its points, or --points), here or on a Ray cluster (--ray)", _sweep_arguments)
 def cmd_sweep(args, argv) -> int:
     from apfjax import config
-    from apfjax.host.sweep import run_sweep
 
+    _check_ray_flags(args)
+    if args.ray is not None:
+        from apfjax.host import cluster
+
+        cluster.import_ray()  # first: without Ray, nothing else is worth checking
     _check_tensorboard(args)
     overrides = config.parse_overrides(args.set)
     if args.resume and not args.out:
@@ -302,16 +332,27 @@ def cmd_sweep(args, argv) -> int:
     name = os.path.splitext(os.path.basename(args.file))[0]
     out = args.out or os.path.join("runs", f"sweep-{name}-{_stamp()}")
     quick = f"python run.py sweep {args.file} --config {SMOKE} ..."
+    warn = lambda cfgs: _cpu_warning(cfgs, "this sweep", quick)  # noqa: E731
+    common = dict(resume=args.resume, progress=not args.quiet, overrides=overrides, points=args.points, part=args.part,
+                  argv=argv, base=args.config, tensorboard=args.tensorboard)
+    failed = []
     try:
-        rows, notes = run_sweep(args.file, out, resume=args.resume, progress=not args.quiet, n_devices=args.devices,
-                         overrides=overrides, points=args.points, part=args.part, argv=argv, base=args.config,
-                         before_training=lambda cfgs: _cpu_warning(cfgs, "this sweep", quick),
-                         tensorboard=args.tensorboard)
+        if args.ray is None:
+            from apfjax.host.sweep import run_sweep
+
+            rows, notes = run_sweep(args.file, out, n_devices=args.devices, before_training=warn, **common)
+        else:
+            rows, notes, failed = cluster.run_sweep(
+                args.file, out, address=args.ray, task_gpus=args.task_gpus, task_cpus=args.task_cpus or 1,
+                before_training=warn, **common)
     except Interrupted as stop:
+        ray = [] if args.ray is None else ["--ray", args.ray]
+        ray += [] if args.task_gpus is None else ["--task-gpus", str(args.task_gpus)]
+        ray += [] if args.task_cpus is None else ["--task-cpus", str(args.task_cpus)]
         again = " ".join(["python run.py sweep", args.file, *(["--config", args.config] if args.config else []),
                           *(f"--set {s}" for s in args.set), *(["--points", args.points] if args.points else []),
                           *(["--part", str(args.part)] if args.part is not None else []), "--out", out,
-                          *(["--tensorboard", args.tensorboard] if args.tensorboard else [])])
+                          *(["--tensorboard", args.tensorboard] if args.tensorboard else []), *ray])
         kept = stop.checkpointed
         if not kept:
             _say("interrupted before any run directory of this command held a checkpoint. Start again with: "
@@ -321,11 +362,13 @@ def cmd_sweep(args, argv) -> int:
             _say(f"interrupted; {len(kept)} run director{'y holds' if len(kept) == 1 else 'ies hold'} checkpoints "
                  f"({names}). Resume with: {again} --resume")
         return 130
-    _sweep_summary(out, rows, notes)
-    return 0
+    _sweep_summary(out, rows, notes, failed)
+    return 3 if failed else 0
 
 
-def _sweep_summary(out: str, rows: list, notes: list) -> None:
+def _sweep_summary(out: str, rows: list, notes: list, failed: list = ()) -> None:
+    for line in failed:
+        print(f"failed: {line}")
     for note in notes:
         print(f"incomplete: {note}")
     points = len({r["point"] for r in rows})
