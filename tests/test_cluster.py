@@ -56,7 +56,7 @@ def ray_cluster(tmp_path_factory):
     ray = pytest.importorskip("ray")
     hidden = str(tmp_path_factory.mktemp("unshared"))
     pids = str(tmp_path_factory.mktemp("pids"))
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING",
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING",  # never another's
              runtime_env={"env_vars": {cluster.HIDDEN_ENV: hidden, cluster.PID_DIR_ENV: pids}})
     yield {"hidden": hidden, "pids": pids}
     ray.shutdown()
@@ -205,8 +205,10 @@ def test_the_probe_refuses_an_out_that_the_workers_do_not_see(ray_cluster, tmp_p
                      recursive=True) == []  # nor left on the workers' own disks
     import ray
 
-    shared = str(tmp_path / "shared")  # the same probe passes where the workers see the folder
-    cluster.probe(ray, [n for n in ray.nodes() if n["Alive"]], [("--out", shared)])
+    # the same probe passes where the workers see the folder, also for two directories
+    # whose nearest existing folder is the same one
+    nodes = [n for n in ray.nodes() if n["Alive"]]
+    cluster.probe(ray, nodes, [("--out", str(tmp_path / "out")), ("--tensorboard", str(tmp_path / "events"))])
     assert os.listdir(tmp_path) == ["sweep.in.yaml"]
 
 

@@ -73,8 +73,8 @@ def import_ray():
 def connect(ray, address: str) -> bool:
     """Connect to the cluster at ``address`` (``auto``: the running one this host
     knows, else a new local one). An existing connection of this process (a script's
-    own ``ray.init``) is used as it is. Returns whether this call connected (and so
-    should disconnect)."""
+    own ``ray.init``) is used as it is, whatever ``address`` names. Returns whether
+    this call connected (and so should disconnect)."""
     host, _, port = address.rpartition(":")
     if address != "auto" and (not host or not port.isdigit()):
         raise UserError(f"--ray {address}: not an address; allowed: auto, or HOST:PORT of the cluster's head node "
@@ -87,7 +87,7 @@ def connect(ray, address: str) -> bool:
             ray.init(address="auto", **quiet)
             return True
         except ConnectionError:  # no running cluster on this host
-            ray.init(include_dashboard=False, **quiet)
+            ray.init(address="local", include_dashboard=False, **quiet)
             say("started a local Ray cluster on this host")
             return True
     try:
@@ -150,24 +150,24 @@ def _as_this_node_sees(path: str) -> str:
     return path
 
 
-def _write_markers(folders: list[str], name: str, token: str) -> dict:
-    """A probe task: ``token`` into ``folder/name`` for each folder, as this node sees
-    it. Returns the files written, this node's host name and source digest, and an
-    error (None, or why a folder could not be written)."""
+def _write_markers(folders: list[str], names: list[str], token: str) -> dict:
+    """A probe task: ``token`` into ``folder/name`` for each folder and name, as this
+    node sees the folder. Returns the files written, this node's host name and source
+    digest, and an error (None, or (the folder's index, why it could not be written))."""
     from apfjax.source import source_digest
 
     written, error = [], None
-    for folder in folders:
+    for folder, name in zip(folders, names):
         here = _as_this_node_sees(folder)
         if not os.path.isdir(here):
-            error = f"{folder} does not exist there"
+            error = (len(written), f"{folder} does not exist there")
             break
         path = os.path.join(here, name)
         try:
             with open(path, "w") as fh:
                 fh.write(token)
         except OSError as err:
-            error = f"{folder} can't be written there ({err.strerror})"
+            error = (len(written), f"{folder} can't be written there ({err.strerror})")
             break
         written.append(path)
     return {"written": written, "host": socket.gethostname(), "digest": source_digest(), "error": error}
@@ -191,9 +191,10 @@ def probe(ray, nodes: list[dict], dirs: list[tuple[str, str]]) -> None:
     folders = [_nearest_folder(path) for _, path in dirs]
     token = uuid.uuid4().hex
     task = ray.remote(num_cpus=0, max_retries=0)(_write_markers)
-    names = [f"{MARKER_PREFIX}{token}-{i}" for i in range(len(nodes))]
+    # one name per node and directory: two directories may share their nearest folder
+    names = [[f"{MARKER_PREFIX}{token}-{i}-{j}" for j in range(len(dirs))] for i in range(len(nodes))]
     refs = [task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False))
-            .remote(folders, name, token) for n, name in zip(nodes, names)]
+            .remote(folders, node_names, token) for n, node_names in zip(nodes, names)]
     try:
         results = ray.get(refs)
     except ray.exceptions.RayError as err:
@@ -201,8 +202,8 @@ def probe(ray, nodes: list[dict], dirs: list[tuple[str, str]]) -> None:
                         f"({str(err).strip().splitlines()[-1]}); allowed: a cluster whose nodes run tasks") from None
     unseen: dict = {}  # flag -> labels of the nodes that do not see its directory
     leftovers = []  # (node, the markers it wrote that did not appear here)
-    for node, name, result in zip(nodes, names, results):
-        for (flag, _), folder, written in zip(dirs, folders, result["written"] + [None] * len(dirs)):
+    for node, node_names, result in zip(nodes, names, results):
+        for (flag, _), folder, name, written in zip(dirs, folders, node_names, result["written"] + [None] * len(dirs)):
             marker = os.path.join(folder, name)
             seen = _read(marker) == token
             if os.path.exists(marker):
@@ -213,7 +214,9 @@ def probe(ray, nodes: list[dict], dirs: list[tuple[str, str]]) -> None:
     _remove_leftovers(ray, leftovers)
     for node, result in zip(nodes, results):
         if result["error"] is not None:
-            raise UserError(f"--ray: on node {_node_label(node)}, {result['error']}; allowed: a directory on storage "
+            index, why = result["error"]
+            flag, path = dirs[index]
+            raise UserError(f"{flag} {path}: on node {_node_label(node)}, {why}; allowed: a directory on storage "
                             "that every node mounts at the same path")
     for (flag, path), folder in zip(dirs, folders):
         if flag in unseen:
