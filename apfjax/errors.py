@@ -15,7 +15,7 @@ class Interrupted(Exception):
     """Ctrl-C during training: it stopped after finishing any checkpoint save under way.
     ``episodes_saved``: episodes in the newest checkpoint (None if this command saved
     none); ``checkpointed``: for a sweep, its command's run directories that hold a
-    checkpoint (set by ``sweep.run_sweep``)."""
+    checkpoint (set by ``sweep.run_sweep`` and ``cluster.run_sweep``)."""
 
     def __init__(self, episodes_saved: int | None):
         super().__init__(episodes_saved)

@@ -31,6 +31,7 @@ import os
 import socket
 import sys
 import tempfile
+import time
 import uuid
 from typing import NamedTuple
 
@@ -85,10 +86,11 @@ def connect(ray, address: str) -> bool:
     if address == "auto":
         try:
             ray.init(address="auto", **quiet)
+            say(f"joined the running Ray cluster ({describe(_live_nodes(ray))})")
             return True
         except ConnectionError:  # no running cluster on this host
             ray.init(address="local", include_dashboard=False, **quiet)
-            say("started a local Ray cluster on this host")
+            say(f"started a local Ray cluster on this host ({describe(_live_nodes(ray))})")
             return True
     try:
         socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
@@ -101,6 +103,10 @@ def connect(ray, address: str) -> bool:
         raise UserError(f"--ray {address}: no Ray cluster answers there ({str(err).splitlines()[0]}); allowed: "
                         "auto, or HOST:PORT of a running cluster's head node") from None
     return True
+
+
+def _live_nodes(ray) -> list[dict]:
+    return [n for n in ray.nodes() if n.get("Alive")]
 
 
 def _resource(node: dict, name: str) -> float:
@@ -227,7 +233,7 @@ def probe(ray, nodes: list[dict], dirs: list[tuple[str, str]]) -> None:
     other = [f"{_node_label(n)} ({r['digest']})" for n, r in zip(nodes, results) if r["digest"] != here]
     if other:
         raise UserError(f"--ray: node(s) {', '.join(other)} run other apfjax code than this one (source digest "
-                        f"{here}); allowed: the same apfjax checkout or version on every node")
+                        f"{here}); allowed: a copy of the same apfjax checkout on every node")
 
 
 def _read(path: str) -> str | None:
@@ -286,8 +292,10 @@ def _cancel(ray, refs: list) -> None:
     say("interrupted: stopping the tasks; each keeps its newest checkpoint (Ctrl-C again to kill them now)")
     for ref in refs:
         ray.cancel(ref, force=False)
+    deadline = time.time() + CANCEL_GRACE_S
     try:
-        ray.wait(refs, num_returns=len(refs), timeout=CANCEL_GRACE_S)
+        while refs and time.time() < deadline:  # short waits, so that a second Ctrl-C is seen
+            _, refs = ray.wait(refs, num_returns=len(refs), timeout=1.0)
     except KeyboardInterrupt:
         pass
     for ref in refs:
@@ -324,7 +332,7 @@ def run_sweep(path: str, out_dir: str, *, address: str = "auto", task_gpus: int 
                                 tensorboard=tensorboard)
     owned = connect(ray, address)
     try:
-        nodes = [n for n in ray.nodes() if n.get("Alive")]
+        nodes = _live_nodes(ray)
         if task_gpus is None:
             task_gpus = 1 if any(_resource(n, "GPU") > 0 for n in nodes) else 0
         fit = nodes_for(nodes, task_gpus, task_cpus)
