@@ -517,11 +517,17 @@ def seeds_for_power_fisher(p_a: float, p_b: float, alpha: float = 0.05, power: f
     The exact power saw-tooths in n (the test's discreteness), so every n from 2 up
     is tried, not a bisection. None when p_a == p_b or no n <= n_max suffices.
     """
+    return _smallest_n(fisher_exact_power, p_a, p_b, alpha, power, n_max)
+
+
+def _smallest_n(power_at, p_a: float, p_b: float, alpha: float, power: float, n_max: int) -> int | None:
+    """The smallest n in 2 .. n_max with power_at(p_a, p_b, n, alpha) >= power, trying
+    every n (exact power saw-tooths in n); None when p_a == p_b or none suffices."""
     _check_power(alpha, power)
     if p_a == p_b:
         return None
     for n in range(2, int(n_max) + 1):
-        if fisher_exact_power(p_a, p_b, n, alpha) >= power:
+        if power_at(p_a, p_b, n, alpha) >= power:
             return n
     return None
 
@@ -562,13 +568,7 @@ def seeds_for_power_mcnemar(p_a: float, p_b: float, alpha: float = 0.05, power: 
     """Smallest seed pairs n at which mcnemar_exact_power reaches `power`; every n from
     2 up is tried (the exact power saw-tooths in n). None when p_a == p_b or no
     n <= n_max suffices."""
-    _check_power(alpha, power)
-    if p_a == p_b:
-        return None
-    for n in range(2, int(n_max) + 1):
-        if mcnemar_exact_power(p_a, p_b, n, alpha) >= power:
-            return n
-    return None
+    return _smallest_n(mcnemar_exact_power, p_a, p_b, alpha, power, n_max)
 
 
 def holm(pvalues, alpha: float = 0.05) -> dict:
