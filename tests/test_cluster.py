@@ -165,42 +165,27 @@ def test_a_diverging_point_is_named_and_the_others_finish(ray_cluster, tmp_path,
 
 
 @pytest.mark.ray
-def test_ctrl_c_cancels_the_tasks_and_resume_finishes_them_bitwise(ray_cluster, serial, tmp_path, capsys,
-                                                                    monkeypatch):
+def test_ctrl_c_cancels_the_tasks_and_resume_finishes_them_bitwise(ray_cluster, serial, tmp_path):
+    """The driver runs as its own process, as from a terminal, and gets SIGINT once b's
+    first part holds a checkpoint; a resume then finishes every part bitwise."""
+    import ray
+
     path, reference = serial
     out = str(tmp_path / "out")
-    cancelling, returned = threading.Event(), threading.Event()
-    cancel = cluster._cancel
-
-    def seen_cancel(ray, refs):
-        cancelling.set()
-        return cancel(ray, refs)
-
-    monkeypatch.setattr(cluster, "_cancel", seen_cancel)
-
-    def interrupt_once_b_has_a_checkpoint():
-        deadline = time.time() + 300
-        while time.time() < deadline and not run_files.checkpoint_steps(os.path.join(out, "b_part0")):
-            time.sleep(0.01)
-        import _thread
-
-        # Ctrl-C, as the terminal sends it to the driver. On a loaded machine one
-        # simulated signal can land where Ray's wait does not pass it on, so it is sent
-        # again until the driver starts cancelling (then never again: a second Ctrl-C
-        # seen would kill the tasks instead of stopping them).
-        while not (cancelling.is_set() or returned.is_set()) and time.time() < deadline:
-            _thread.interrupt_main()
-            cancelling.wait(2.0)
-
-    threading.Thread(target=interrupt_once_b_has_a_checkpoint, daemon=True).start()
-    try:
-        code = cli.main(["sweep", path, "--ray", "--out", out, "--quiet"])
-    finally:
-        returned.set()
-    assert code == 130 and cancelling.is_set()
-    said = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[apfjax] interrupted; ")]
+    address = ray.get_runtime_context().gcs_address  # the module's cluster
+    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "run.py"), "sweep", path, "--ray", address,
+                             "--out", out, "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 300
+    while proc.poll() is None and time.time() < deadline and not run_files.checkpoint_steps(
+            os.path.join(out, "b_part0")):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)  # Ctrl-C, as the terminal sends it to the driver
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    said = [line for line in err.splitlines() if line.startswith("[apfjax] interrupted; ")]
     assert len(said) == 1 and re.fullmatch(r"\[apfjax\] interrupted; \d run director(y holds|ies hold) checkpoints "
-                                           r"\(.*b_part0.*\)\. Resume with: python run\.py sweep .* --ray auto "
+                                           r"\(.*b_part0.*\)\. Resume with: python run\.py sweep .* --ray \S+ "
                                            r"--resume", said[0]), said
     assert not os.path.exists(os.path.join(out, "b", "metrics.npz"))  # nothing pooled from unfinished parts
     assert cli.main(["sweep", path, "--ray", "--out", out, "--quiet", "--resume"]) == 0
