@@ -32,6 +32,7 @@ import yaml
 
 from apfjax import run_files
 
+import foreground
 import tfevents
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -620,7 +621,7 @@ def test_refusal_is_one_line_and_writes_nothing(refusals, name):
 def test_ctrl_c_before_the_first_checkpoint_writes_nothing(root):
     out = root / "stopped_early"
     cmd = [sys.executable, RUN, "--config", SMOKE, *TINY, "--set", "train.episodes=4", "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = foreground.popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
     seen = ""
     while "compiling" not in seen and time.time() < deadline:

@@ -31,6 +31,8 @@ import yaml
 from apfjax import cli, run_files
 from apfjax.host import cluster, sweep
 
+import foreground
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "configs", "smoke.yaml")
 
@@ -173,7 +175,7 @@ def test_ctrl_c_cancels_the_tasks_and_resume_finishes_them_bitwise(ray_cluster, 
     path, reference = serial
     out = str(tmp_path / "out")
     address = ray.get_runtime_context().gcs_address  # the module's cluster
-    proc = subprocess.Popen([sys.executable, os.path.join(ROOT, "run.py"), "sweep", path, "--ray", address,
+    proc = foreground.popen([sys.executable, os.path.join(ROOT, "run.py"), "sweep", path, "--ray", address,
                              "--out", out, "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.time() + 300
