@@ -71,6 +71,28 @@ def _damaged(where: str, err: Exception, allowed: str) -> UserError:
     return UserError(f"{where} can't be read ({type(err).__name__}: {first}); allowed: {allowed}")
 
 
+def _read_text(where: str, allowed: str) -> str | None:
+    """The text of file ``where`` (None when absent); an unreadable one is refused."""
+    if not os.path.exists(where):
+        return None
+    try:
+        with open(where) as fh:
+            return fh.read()
+    except (OSError, UnicodeDecodeError) as err:
+        raise _damaged(where, err, allowed) from None
+
+
+def _read_json(where: str, allowed: str):
+    """The JSON document in file ``where`` (None when absent); an unreadable one is refused."""
+    text = _read_text(where, allowed)
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError as err:
+        raise _damaged(where, err, allowed) from None
+
+
 # ----------------------------------------------------------------------------- config.yaml
 def read_config_mapping(run_dir: str, required: bool = True) -> dict:
     """config.yaml as written, ``pooled_from`` included ({} when absent and not
@@ -111,14 +133,7 @@ def write_config(run_dir: str, cfg: config.Config, pooled_from: list | None = No
 # ----------------------------------------------------------------------------- command.txt
 def read_command(run_dir: str) -> str | None:
     """command.txt's text (None: no command has written there yet)."""
-    where = path(run_dir, COMMAND)
-    if not os.path.exists(where):
-        return None
-    try:
-        with open(where) as fh:
-            return fh.read()
-    except (OSError, UnicodeDecodeError) as err:
-        raise _damaged(where, err, "a command.txt written by apfjax") from None
+    return _read_text(path(run_dir, COMMAND), "a command.txt written by apfjax")
 
 
 def write_command(run_dir: str, text: str) -> None:
@@ -130,14 +145,10 @@ def read_run_info(run_dir: str) -> dict:
     """run_info.json ({} when absent), its ``notes`` a list of strings, ``segments`` a
     list and ``diverged`` a mapping where it has them."""
     where = path(run_dir, RUN_INFO)
-    if not os.path.exists(where):
-        return {}
     allowed = "a run_info.json written by apfjax"
-    try:
-        with open(where) as fh:
-            info = json.load(fh)
-    except (OSError, ValueError) as err:
-        raise _damaged(where, err, allowed) from None
+    info = _read_json(where, allowed)
+    if info is None:
+        return {}
     if not isinstance(info, dict):
         raise UserError(f"{where} holds no mapping; allowed: {allowed}")
     notes = info.get("notes", [])
@@ -169,9 +180,7 @@ def read_metrics(run_dir: str, needed: tuple = ("env_return",)) -> dict:
             metrics = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise _damaged(where, err, allowed) from None
-    missing = [k for k in (AGENTS, "env_return", *needed) if k not in metrics]
-    if missing:
-        raise UserError(f"{where} lacks the array {missing[0]!r}; allowed: {allowed}")
+    require_arrays(run_dir, metrics, (AGENTS, "env_return", *needed))
     shape = metrics["env_return"].shape
     if len(shape) != 3 or shape[0] != len(np.atleast_1d(metrics[AGENTS])):
         raise UserError(f"{where}: env_return has shape {shape}; allowed: (agents, seeds, episodes)")
@@ -179,6 +188,15 @@ def read_metrics(run_dir: str, needed: tuple = ("env_return",)) -> dict:
         raise UserError(f"{where}: seed_ids has shape {metrics[SEED_IDS].shape}; allowed: ({shape[1]},), one id "
                         "per seed")
     return metrics
+
+
+def require_arrays(run_dir: str, metrics: dict, names) -> None:
+    """Refuse ``run_dir``'s metrics.npz arrays ``metrics`` unless they hold every array
+    of ``names``."""
+    missing = [k for k in names if k not in metrics]
+    if missing:
+        raise UserError(f"{path(run_dir, METRICS)} lacks the array {missing[0]!r}; allowed: a {METRICS} written by "
+                        "apfjax")
 
 
 def write_metrics_file(run_dir: str, arrays: dict, compressed: bool = False) -> None:
@@ -283,11 +301,11 @@ def checkpoint_steps(run_dir: str) -> list[int]:
 def read_stats(run_dir: str) -> dict:
     """stats.json, the report's statistics."""
     where = path(run_dir, STATS)
-    try:
-        with open(where) as fh:
-            return json.load(fh)
-    except (OSError, ValueError) as err:
-        raise _damaged(where, err, "a stats.json written by apfjax (report RUN_DIR writes it again)") from None
+    allowed = "a stats.json written by apfjax (report RUN_DIR writes it again)"
+    stats = _read_json(where, allowed)
+    if stats is None:
+        raise UserError(f"{where} not found; allowed: {allowed}")
+    return stats
 
 
 def write_stats(out_dir: str, stats: dict) -> None:
@@ -296,11 +314,7 @@ def write_stats(out_dir: str, stats: dict) -> None:
 
 def read_report(run_dir: str) -> str | None:
     """report.md's text (None: no report yet)."""
-    where = path(run_dir, REPORT)
-    if not os.path.exists(where):
-        return None
-    with open(where) as fh:
-        return fh.read()
+    return _read_text(path(run_dir, REPORT), "a report.md written by apfjax (report RUN_DIR writes it again)")
 
 
 def write_report(out_dir: str, text: str) -> None:
@@ -310,13 +324,9 @@ def write_report(out_dir: str, text: str) -> None:
 def read_clips(run_dir: str) -> dict | None:
     """clips.json, the record of ``report --clips`` (None when absent)."""
     where = path(run_dir, CLIPS)
-    if not os.path.exists(where):
+    record = _read_json(where, "a clips.json written by report --clips")
+    if record is None:
         return None
-    try:
-        with open(where) as fh:
-            record = json.load(fh)
-    except (OSError, ValueError) as err:
-        raise _damaged(where, err, "a clips.json written by report --clips") from None
     if not isinstance(record, dict) or not isinstance(record.get("clips"), list):
         raise UserError(f"{where} holds no list of clips; allowed: a clips.json written by report --clips")
     return record

@@ -36,10 +36,7 @@ def check_parts(run_dirs: Sequence[str], metrics: Sequence[dict] | None = None
     cfgs, parts = [], []
     for i, d in enumerate(run_dirs):
         metrics_d = run_files.read_metrics(d) if metrics is None else metrics[i]
-        missing = [k for k in METRIC_NAMES if k not in metrics_d]
-        if missing:
-            raise UserError(f"{run_files.path(d, run_files.METRICS)} lacks the array {missing[0]!r}; allowed: a "
-                            f"{run_files.METRICS} written by apfjax")
+        run_files.require_arrays(d, metrics_d, METRIC_NAMES)
         if not run_files.has(d, run_files.CONFIG):
             raise UserError(f"{d} has no {run_files.CONFIG}; allowed: run directories written by apfjax")
         cfg = run_files.read_config(d)
