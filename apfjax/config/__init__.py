@@ -5,8 +5,8 @@ batch keys). Importing it loads no JAX: the agent registry is read when a config
 built."""
 
 from apfjax.config.compare import (  # noqa: F401
-    RESUME_ALLOWED, RESUME_FREE, REPORT_ONLY, batch_key, differences, flat, program_key, resume_conflicts, show,
-    static_part, vmappable_fields,
+    RESUME_ALLOWED, RESUME_FREE, REPORT_ONLY, batch_key, changes, differences, flat, program_key, resume_conflicts,
+    show, static_part, vmappable_fields,
 )
 from apfjax.config.loader import (  # noqa: F401
     Loader, dump, load, parse_overrides, read_mapping, read_yaml_file, yaml_load,

@@ -34,6 +34,12 @@ def differences(old: Config, new: Config) -> list[tuple[str, Any, Any]]:
     return [(k, a.get(k), b.get(k)) for k in keys if a.get(k) != b.get(k) or (k in a) != (k in b)]
 
 
+def changes(old: Config, new: Config, ignore=()) -> list[str]:
+    """``key: old -> new`` for every field that differs (``differences``), those in
+    ``ignore`` aside: how a refusal names them."""
+    return [f"{k}: {show(a)} -> {show(b)}" for k, a, b in differences(old, new) if k not in ignore]
+
+
 def resume_conflicts(old: Config, new: Config) -> list[str]:
     """What forbids continuing a run of ``old`` with config ``new``, one entry per field
     (``key: old -> new``). Allowed: report-only fields, ``RESUME_FREE`` and a larger

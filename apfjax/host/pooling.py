@@ -46,15 +46,16 @@ def check_parts(run_dirs: Sequence[str], metrics: Sequence[dict] | None = None
         cfgs.append(cfg)
         parts.append(metrics_d)
     for d, cfg in zip(run_dirs[1:], cfgs[1:]):
-        diff = [f"{k}: {config.show(a)} -> {config.show(b)}" for k, a, b in config.differences(cfgs[0], cfg)
-                if k not in SEED_FIELDS]
+        diff = config.changes(cfgs[0], cfg, ignore=SEED_FIELDS)
         if diff:
             raise UserError(f"{d} can't be pooled with {run_dirs[0]}: their configs differ in " + "; ".join(diff)
                             + f" (allowed to differ: {', '.join(SEED_FIELDS)})")
+    first = [str(a) for a in parts[0][AGENTS]]
     for d, m in zip(run_dirs[1:], parts[1:]):  # agent i of every part is one arm: its seeds pair by id
-        if [str(a) for a in m[AGENTS]] != [str(a) for a in parts[0][AGENTS]]:
-            raise UserError(f"{run_files.path(d, run_files.METRICS)} lists the agents {[str(a) for a in m[AGENTS]]}, {run_dirs[0]} "
-                            f"{[str(a) for a in parts[0][AGENTS]]}; allowed: parts with the same agents in the same order")
+        agents = [str(a) for a in m[AGENTS]]
+        if agents != first:
+            raise UserError(f"{run_files.path(d, run_files.METRICS)} lists the agents {agents}, {run_dirs[0]} "
+                            f"{first}; allowed: parts with the same agents in the same order")
     # each part's seed ids: its metrics.npz's, or (a file written without them) its config's
     ids = [seeds.of_metrics(m, seeds.of_config(c), c.train.seeds) for c, m in zip(cfgs, parts)]
     for i in range(len(cfgs)):

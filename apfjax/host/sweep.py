@@ -105,7 +105,7 @@ def _check_against_stored(out_dir: str, points: list[Point], resume: bool) -> No
         if resume:
             problems = config.resume_conflicts(old.cfg, new.cfg)
         else:
-            problems = [f"{k}: {config.show(a)} -> {config.show(b)}" for k, a, b in config.differences(old.cfg, new.cfg)]
+            problems = config.changes(old.cfg, new.cfg)
         if problems:
             allowed = f"{config.RESUME_ALLOWED}, with --resume" if resume else "none without --resume"
             raise UserError(f"{out_dir}: point {i} ({new.name}) differs from the sweep there in "
