@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -89,12 +90,16 @@ def label(points: list[Point], unit: Unit) -> str:
     return f"sweep point {unit.point} ({points[unit.point].name}){part}"
 
 
-def _check_against_stored(out_dir: str, points: list[Point], resume: bool) -> None:
-    stored_path = os.path.join(out_dir, SWEEP_FILE)
+def _stored_points(out_dir: str) -> list[Point]:
+    """The points of the sweep directory's own sweep.yaml; an unreadable one is refused."""
     try:
-        stored = load_sweep(stored_path)
+        return load_sweep(os.path.join(out_dir, SWEEP_FILE))
     except config.ConfigError as err:
         raise UserError(f"{out_dir} holds a sweep.yaml that can't be read: {err}") from None
+
+
+def _check_against_stored(out_dir: str, points: list[Point], resume: bool) -> None:
+    stored = _stored_points(out_dir)
     if [p.name for p in stored] != [p.name for p in points]:
         raise UserError(f"{out_dir} holds another sweep: its points are {[p.name for p in stored]}, "
                         f"the requested ones {[p.name for p in points]}; choose another --out")
@@ -219,8 +224,6 @@ def run_sweep(path: str, out_dir: str, *, resume: bool = False, progress: bool =
     written; a refusal raises ``UserError`` and changes nothing. Ctrl-C raises
     ``Interrupted`` with ``checkpointed``: the run directories of this command that
     hold a checkpoint then; NaN/inf raises ``TrainingDiverged`` naming the point."""
-    import sys
-
     argv = list(sys.argv if argv is None else argv)
     checked = check_sweep(path, out_dir, resume=resume, overrides=overrides, points=points, part=part, base=base,
                           tensorboard=tensorboard)
@@ -312,13 +315,8 @@ def report_sweep(out_dir: str, argv=None) -> tuple[list[dict], list[str]]:
     finished (again if a part changed), rewrite the report of every point with a
     complete result and the comparison. Returns (comparison rows, notes on the points
     without a complete result)."""
-    import sys
-
     argv = list(sys.argv if argv is None else argv)
-    try:
-        points = load_sweep(os.path.join(out_dir, SWEEP_FILE))
-    except config.ConfigError as err:
-        raise UserError(f"{out_dir} holds a sweep.yaml that can't be read: {err}") from None
+    points = _stored_points(out_dir)
     rundir.check_writable(out_dir)
     _check_pooled_dirs(out_dir, points)
     provenance.record_command(out_dir, argv, rerun=provenance.RERUN_SWEEP)
