@@ -26,13 +26,10 @@ from typing import Callable, Mapping, NamedTuple
 import numpy as np
 
 from apfjax import io_utils, run_files
-from apfjax.config import ConfigError
 from apfjax.metric_names import NAMES as METRIC_NAMES
 
 NA = "n/a"  # a statistic the point's report does not hold
 MARKDOWN, CSV, JSON, FIGURE = "comparison.md", "comparison.csv", "comparison.json", "fig_sweep.png"
-CONFIRMATORY_KEYS = ("family_alpha", "correction", "hypotheses")
-HYPOTHESIS_KEYS = ("point", "states")
 
 
 class PointResult(NamedTuple):
@@ -301,42 +298,10 @@ def endpoint_table(rows: list[dict], definitions: dict) -> list[str]:
 
 
 # ------------------------------------------------------------------------ the confirmatory hypotheses
-def check_confirmatory(section, names, path: str) -> None:
-    """Refuse a sweep file's ``confirmatory`` section unless it is a mapping of
-    ``family_alpha`` (in (0, 1); default 0.05), ``correction`` (holm, the default) and
-    ``hypotheses``: a non-empty list of {point: a point's name, states: what it tests},
-    each point once. ``names``: the sweep's point names. Raises ConfigError in one line."""
-    if section is None:
-        return
-    where = f"sweep file {path}: confirmatory"
-    if not isinstance(section, Mapping):
-        raise ConfigError(f"{where} must be a mapping with keys {list(CONFIRMATORY_KEYS)}")
-    unknown = [k for k in section if k not in CONFIRMATORY_KEYS]
-    if unknown:
-        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {list(CONFIRMATORY_KEYS)}")
-    alpha = section.get("family_alpha", 0.05)
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
-        raise ConfigError(f"{where}.family_alpha={alpha!r}; allowed: a number > 0 and < 1")
-    if section.get("correction", "holm") != "holm":
-        raise ConfigError(f"{where}.correction={section['correction']!r}; allowed: holm")
-    hypotheses = section.get("hypotheses")
-    if not isinstance(hypotheses, list) or not hypotheses:
-        raise ConfigError(f"{where}.hypotheses must be a non-empty list of {{point: NAME, states: TEXT}}")
-    seen = set()
-    for i, h in enumerate(hypotheses):
-        if not isinstance(h, Mapping) or set(h) != set(HYPOTHESIS_KEYS) or not isinstance(h["states"], str):
-            raise ConfigError(f"{where}.hypotheses[{i}]={h!r}; allowed: a mapping {{point: NAME, states: TEXT}}")
-        if h["point"] not in names or h["point"] in seen:
-            what = "is named twice" if h["point"] in seen else "is not a point of the sweep"
-            raise ConfigError(f"{where}.hypotheses[{i}].point={h['point']!r} {what}; allowed: one of {sorted(names)}, "
-                            "each once")
-        seen.add(h["point"])
-
-
 def confirmatory_plan(section, seeds: Mapping[str, int]) -> dict | None:
-    """The checked ``confirmatory`` section with its defaults, each hypothesis labelled
-    H1, H2, ... in order and given its point's seeds per agent (``seeds``: point name ->
-    train.seeds); None without the section."""
+    """The ``confirmatory`` section (checked by ``sweep_file.check_confirmatory``) with
+    its defaults, each hypothesis labelled H1, H2, ... in order and given its point's
+    seeds per agent (``seeds``: point name -> train.seeds); None without the section."""
     if section is None:
         return None
     return {"family_alpha": float(section.get("family_alpha", 0.05)), "correction": "holm",
@@ -353,7 +318,7 @@ def _decisive_row(rows: list[dict], point: str) -> dict | None:
 
 
 def holm_decisions(plan: dict, rows: list[dict]) -> list[dict]:
-    """Each hypothesis of ``plan`` (confirmatory_plan) with its point's primary p-value
+    """Each hypothesis of ``plan`` (``confirmatory_plan``) with its point's primary p-value
     (the test its report names in ``decided_by``), and Holm's step-down at
     ``family_alpha`` once every hypothesis has one: ``level`` (the level its p is tested
     at), ``adjusted`` (Holm's adjusted p), ``rejected``; all None while one is missing.
@@ -427,7 +392,7 @@ def write_comparison(out_dir: str, rows: list[dict], notes=(), definitions: dict
                      confirmatory: dict | None = None) -> None:
     """comparison.md, .csv and .json over ``rows`` (``agent_rows`` of each point), and
     fig_sweep.png; ``notes``: one line per point without a complete result;
-    ``confirmatory``: the sweep's hypotheses (confirmatory_plan), whose section leads
+    ``confirmatory``: the sweep's hypotheses (``confirmatory_plan``), whose section leads
     comparison.md."""
     keys = []
     for r in rows:

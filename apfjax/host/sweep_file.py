@@ -15,7 +15,7 @@ Sweep file::
       - {name: big, train.seeds: 100, parts: 3}   # 100 seeds per agent, in 3 run directories
     grid:                        # ... and/or a Cartesian grid (optional)
       apf.gamma_f: [1.0, 0.99]
-    confirmatory:                # the hypotheses the sweep tests (optional; see comparison.py)
+    confirmatory:                # the hypotheses the sweep tests (optional; check_confirmatory)
       family_alpha: 0.05         # Holm's step-down over their primary p-values
       hypotheses:
         - {point: big, states: APF-X fails at another rate than X}
@@ -43,14 +43,15 @@ from __future__ import annotations
 
 import itertools
 import os
-from typing import NamedTuple, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 from apfjax import config
 from apfjax.errors import UserError
-from apfjax.host import comparison
 
 SWEEP_KEYS = ("base", "seed", "set", "points", "grid", "description", "confirmatory")
 POINT_KEYS = ("name", "config", "parts")  # a point entry's own keys; the others are dotted overrides
+CONFIRMATORY_KEYS = ("family_alpha", "correction", "hypotheses")
+HYPOTHESIS_KEYS = ("point", "states")
 
 
 class Point(NamedTuple):
@@ -199,8 +200,43 @@ def load_sweep(path: str, overrides: dict | None = None, base: str | None = None
                                          "< seeds")
             points.append(Point(name, over, cfg, parts))
     _check_directory_names(points, path)
-    comparison.check_confirmatory(raw.get("confirmatory"), {p.name for p in points}, path)
+    check_confirmatory(raw.get("confirmatory"), {p.name for p in points}, path)
     return points
+
+
+# ------------------------------------------------------------------------ the confirmatory hypotheses
+def check_confirmatory(section, names, path: str) -> None:
+    """Refuse a sweep file's ``confirmatory`` section unless it is a mapping of
+    ``family_alpha`` (in (0, 1); default 0.05), ``correction`` (holm, the default) and
+    ``hypotheses``: a non-empty list of {point: a point's name, states: what it tests},
+    each point once. ``names``: the sweep's point names. Raises ConfigError in one line."""
+    if section is None:
+        return
+    where = f"sweep file {path}: confirmatory"
+    if not isinstance(section, Mapping):
+        raise config.ConfigError(f"{where} must be a mapping with keys {list(CONFIRMATORY_KEYS)}")
+    unknown = [k for k in section if k not in CONFIRMATORY_KEYS]
+    if unknown:
+        raise config.ConfigError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {list(CONFIRMATORY_KEYS)}")
+    alpha = section.get("family_alpha", 0.05)
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
+        raise config.ConfigError(f"{where}.family_alpha={alpha!r}; allowed: a number > 0 and < 1")
+    if section.get("correction", "holm") != "holm":
+        raise config.ConfigError(f"{where}.correction={section['correction']!r}; allowed: holm")
+    hypotheses = section.get("hypotheses")
+    if not isinstance(hypotheses, list) or not hypotheses:
+        raise config.ConfigError(f"{where}.hypotheses must be a non-empty list of "
+                                 "{point: NAME, states: TEXT}")
+    seen = set()
+    for i, h in enumerate(hypotheses):
+        if not isinstance(h, Mapping) or set(h) != set(HYPOTHESIS_KEYS) or not isinstance(h["states"], str):
+            raise config.ConfigError(f"{where}.hypotheses[{i}]={h!r}; allowed: a mapping "
+                                     "{point: NAME, states: TEXT}")
+        if h["point"] not in names or h["point"] in seen:
+            what = "is named twice" if h["point"] in seen else "is not a point of the sweep"
+            raise config.ConfigError(f"{where}.hypotheses[{i}].point={h['point']!r} {what}; allowed: one of "
+                                     f"{sorted(names)}, each once")
+        seen.add(h["point"])
 
 
 def _check_directory_names(points: list[Point], path: str) -> None:
