@@ -313,10 +313,9 @@ def _check_ray_flags(args) -> None:
     if args.devices is not None:
         raise UserError(f"--devices {args.devices} with --ray: each task uses the GPUs Ray assigns it; allowed: "
                         "--task-gpus G in place of --devices")
-    if args.task_gpus is not None and args.task_gpus < 0:
-        raise UserError(f"--task-gpus {args.task_gpus}: allowed: an integer >= 0")
-    if args.task_cpus is not None and args.task_cpus < 1:
-        raise UserError(f"--task-cpus {args.task_cpus}: allowed: an integer >= 1")
+    from apfjax.host import cluster
+
+    cluster.check_task_resources(args.task_gpus, args.task_cpus)
 
 
 @command("sweep", "run a sweep file (all its points, or --points), here or on a Ray cluster (--ray)", _sweep_arguments)

@@ -70,6 +70,14 @@ def import_ray():
     return ray
 
 
+def check_task_resources(task_gpus: int | None, task_cpus: int | None) -> None:
+    """Refuse (one line) ``--task-gpus`` below 0 or ``--task-cpus`` below 1 (None: the default)."""
+    if task_gpus is not None and task_gpus < 0:
+        raise UserError(f"--task-gpus {task_gpus}: allowed: an integer >= 0")
+    if task_cpus is not None and task_cpus < 1:
+        raise UserError(f"--task-cpus {task_cpus}: allowed: an integer >= 1")
+
+
 # ------------------------------------------------------------------------ the cluster
 def connect(ray, address: str) -> bool:
     """Connect to the cluster at ``address`` (``auto``: the running one this host
@@ -321,10 +329,7 @@ def run_sweep(path: str, out_dir: str, *, address: str = "auto", task_gpus: int 
     is named in ``Result.failed``; Ctrl-C raises ``Interrupted`` with ``checkpointed``.
     ``before_training(configs)`` is called only when the tasks train on the CPU."""
     argv = list(sys.argv if argv is None else argv)
-    if task_gpus is not None and task_gpus < 0:
-        raise UserError(f"--task-gpus {task_gpus}: allowed: an integer >= 0")
-    if task_cpus < 1:
-        raise UserError(f"--task-cpus {task_cpus}: allowed: an integer >= 1")
+    check_task_resources(task_gpus, task_cpus)
     ray = import_ray()
     out_dir = os.path.abspath(out_dir)  # the tasks' working directories differ from this one
     tensorboard = os.path.abspath(tensorboard) if tensorboard else None
