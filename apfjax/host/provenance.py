@@ -185,6 +185,11 @@ def total_seconds(info: dict) -> dict | None:
     segments = info.get("segments")
     if not segments:
         return None
+    return _summed_seconds(segments)
+
+
+def _summed_seconds(segments: list[dict]) -> dict:
+    """The segments' ``seconds`` ({compile, train, greedy}), summed."""
     each = [segment_seconds(s) for s in segments]
     return {k: sum(s[k] for s in each) for k in TIMED}
 
@@ -218,8 +223,7 @@ def run_info(segments: list[dict], runs: int, episodes_done: int) -> dict:
     chunks' wall time per loop step), the latest segment's of these in the file."""
     last = segments[-1]
     info = {k: sum(s.get(k) or 0 for s in segments) for k in SUMMED}
-    each = [segment_seconds(s) for s in segments]
-    info["seconds"] = {k: sum(s[k] for s in each) for k in TIMED}
+    info["seconds"] = _summed_seconds(segments)
     info.update({
         "episodes_done": episodes_done,
         "runs": runs,
