@@ -86,18 +86,10 @@ def test_student_ttest_matches_scipy_and_formula():
     assert got["t"] < 0  # a worse first sample gives negative t, as in the paper
 
 
-def test_welch_matches_scipy():
-    a = np.array([-60.0, -55.0, -20.0, -5.0, -4.0])
-    b = np.array([-4.0, -3.5, -3.0, -30.0])
-    got = stats.welch_ttest(a, b)
-    ref = sps.ttest_ind(a, b, equal_var=False)
-    assert got["t"] == pytest.approx(ref.statistic, rel=1e-12)
-    assert got["p"] == pytest.approx(ref.pvalue, rel=1e-12)
-
-
 def test_ttests_need_two_values():
-    with pytest.raises(ValueError):
-        stats.welch_ttest([1.0], [1.0, 2.0])
+    for ttest in (stats.student_ttest, stats.paired_ttest):
+        with pytest.raises(ValueError):
+            ttest([1.0], [1.0, 2.0])
 
 
 # ------------------------------------------------------------------ IQM
@@ -419,24 +411,6 @@ def test_n_eff_of_a_trend_is_small():
     ep = np.arange(2000)
     curve = -60 + 55 * (1 - np.exp(-ep / 300)) + np.random.default_rng(9).normal(0, 2, 2000)
     assert stats.effective_sample_size(curve) < 50
-
-
-def test_ttest_effective_matches_welch_at_full_n_and_shrinks():
-    rng = np.random.default_rng(10)
-    a, b = rng.normal(0, 1, 50), rng.normal(0.5, 2, 60)
-    full = stats.ttest_effective(a, b, 50, 60)
-    ref = sps.ttest_ind(a, b, equal_var=False)
-    assert full["t"] == pytest.approx(ref.statistic, rel=1e-10)
-    assert full["p"] == pytest.approx(ref.pvalue, rel=1e-10)
-    # Hand Welch-Satterthwaite with n_eff in place of n.
-    va, vb = a.var(ddof=1) / 5, b.var(ddof=1) / 6
-    t = (a.mean() - b.mean()) / math.sqrt(va + vb)
-    df = (va + vb) ** 2 / (va ** 2 / 4 + vb ** 2 / 5)
-    eff = stats.ttest_effective(a, b, 5, 6)
-    assert eff["t"] == pytest.approx(t, rel=1e-10)
-    assert eff["df"] == pytest.approx(df, rel=1e-10)
-    assert eff["p"] == pytest.approx(2 * sps.t.sf(abs(t), df), rel=1e-8)
-    assert math.isnan(stats.ttest_effective(a, b, 1.0, 6)["p"])
 
 
 # ------------------------------------------------------------------ power

@@ -19,7 +19,6 @@ __all__ = [
     "seed_curves",
     "last_window_mean",
     "student_ttest",
-    "welch_ttest",
     "paired_ttest",
     "iqm",
     "iqm_bootstrap_ci",
@@ -46,7 +45,6 @@ __all__ = [
     "paired_bootstrap_ci",
     "autocorrelation",
     "effective_sample_size",
-    "ttest_effective",
     "seeds_for_power_proportions",
     "ttest_power",
     "seeds_for_power_ttest",
@@ -136,17 +134,6 @@ def student_ttest(a, b) -> dict:
     """
     a, b = _two_sample(a, b)
     res = _sps.ttest_ind(a, b, equal_var=True)
-    return {"t": float(res.statistic), "p": float(res.pvalue)}
-
-
-def welch_ttest(a, b) -> dict:
-    """Welch's unequal-variance t-test, e.g. on per-seed last-window means.
-
-    a, b: 1-D samples, each (seeds,) with at least 2 entries.
-    Returns {"t": float, "p": float} (two-sided p).
-    """
-    a, b = _two_sample(a, b)
-    res = _sps.ttest_ind(a, b, equal_var=False)
     return {"t": float(res.statistic), "p": float(res.pvalue)}
 
 
@@ -667,25 +654,6 @@ def effective_sample_size(x) -> float:
     keep = gamma[: nonpos[0]] if nonpos.size else gamma
     tau = -1.0 + 2.0 * keep.sum() if keep.size else 1.0
     return float(n / tau)
-
-
-def ttest_effective(a, b, n_eff_a: float, n_eff_b: float) -> dict:
-    """Welch's t-test of mean(a) vs mean(b) with each sample counted as n_eff values.
-
-    a, b: 1-D series (e.g. the paper's two seed-averaged curves, (episodes,));
-    n_eff_a, n_eff_b: their effective sample sizes. Uses the sample means and
-    standard deviations (ddof=1) with scipy.stats.ttest_ind_from_stats(nobs=n_eff,
-    equal_var=False). Returns {"t", "p", "df"}; all NaN unless both n_eff > 1.
-    """
-    a, b = _two_sample(a, b)
-    if not (n_eff_a > 1.0 and n_eff_b > 1.0):
-        return {"t": float("nan"), "p": float("nan"), "df": float("nan")}
-    va, vb = a.var(ddof=1) / n_eff_a, b.var(ddof=1) / n_eff_b
-    res = _sps.ttest_ind_from_stats(a.mean(), a.std(ddof=1), n_eff_a,
-                                    b.mean(), b.std(ddof=1), n_eff_b, equal_var=False)
-    df = (va + vb) ** 2 / (va ** 2 / (n_eff_a - 1) + vb ** 2 / (n_eff_b - 1)) \
-        if va + vb > 0 else float("nan")
-    return {"t": float(res.statistic), "p": float(res.pvalue), "df": float(df)}
 
 
 def _check_power(alpha: float, power: float) -> None:
