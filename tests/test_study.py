@@ -167,3 +167,20 @@ def test_the_size_check_counts_what_travels_and_refuses_above_the_limit(tmp_path
     assert gpu_tools.main(["size", "--limit-mib", "0.001"]) == 1
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 2 and lines[0].endswith(": ok") and "REFUSED" in lines[1]
+
+
+def test_the_gpu_jobs_checkpoint_probe_passes_here_and_catches_a_changed_restore(monkeypatch):
+    """gpu_tools.checkpoint_round_trip (the GPU job's probe) saves and restores through
+    apfjax's checkpoints; a restore that hands back other numbers stops it."""
+    from apfjax.host import checkpoint
+
+    gpu_tools.checkpoint_round_trip()
+    real = checkpoint.restore
+
+    def off_by_one(*args):
+        state, metrics, progress = real(*args)
+        return {**state, "step": np.int32(state["step"] + 1)}, metrics, progress
+
+    monkeypatch.setattr(checkpoint, "restore", off_by_one)
+    with pytest.raises(RuntimeError, match="did not come back bitwise"):
+        gpu_tools.checkpoint_round_trip()

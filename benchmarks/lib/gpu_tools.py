@@ -2,7 +2,8 @@
 GPU machine and what comes back.
 
   python benchmarks/lib/gpu_tools.py size [--limit-mib 60]   # tracked + untracked files + .whl/: one line, exit 1 above
-  python benchmarks/lib/gpu_tools.py probe                  # import what a study run imports; the distributions it loads
+  python benchmarks/lib/gpu_tools.py probe                  # import what a study run imports, save and restore one
+                                                        # checkpoint; the distributions it loads
   python benchmarks/lib/gpu_tools.py image                  # on the GPU image, before installing: the wheels it has
   python benchmarks/lib/gpu_tools.py trim [--image-has A,B] # delete the wheels in .whl/ that the probe does not load
                                                         # (and those the image has)
@@ -88,15 +89,45 @@ def _norm(name: str) -> str:
     return re.sub(r"[-_.]+", "_", name).lower()
 
 
+def checkpoint_round_trip() -> None:
+    """Save and restore one small state through apfjax's checkpoints (orbax on
+    tensorstore) and check it comes back bitwise: a tensorstore or orbax that imports
+    but can't write stops the job here, not at a part's first checkpoint."""
+    import tempfile
+
+    import numpy as np
+
+    from apfjax.host import checkpoint
+
+    state = {"w": np.arange(12, dtype=np.float32).reshape(3, 4), "step": np.int32(7)}
+    metrics = {"env_return": np.linspace(-1.0, 0.0, 6, dtype=np.float32)}
+    with tempfile.TemporaryDirectory() as folder:
+        checkpoint.save(checkpoint.manager(folder), 1, state, metrics, {"episodes": 1})
+        got_state, got_metrics, progress = checkpoint.restore(checkpoint.manager(folder, create=False), 1, state, metrics)
+    same = all(np.array_equal(np.asarray(got_state[k]), state[k]) for k in state)
+    if not (same and np.array_equal(np.asarray(got_metrics["env_return"]), metrics["env_return"])
+            and progress == {"episodes": 1}):
+        raise RuntimeError("a checkpoint did not come back bitwise")
+
+
 def cmd_probe(args) -> int:
+    import importlib.metadata as md
+
     try:
         used = study_distributions()
     except ImportError as err:
         print(f"import probe failed: {err}", file=sys.stderr)
         return 1
+    try:
+        checkpoint_round_trip()
+    except Exception as err:  # noqa: BLE001 - any failure here means the job can't keep checkpoints
+        print(f"checkpoint probe failed ({type(err).__name__}: {str(err)[:200]})", file=sys.stderr)
+        return 1
     import jax
 
-    print(f"import probe ok on {jax.devices()}: {' '.join(sorted(used))}")
+    store = md.version("tensorstore"), md.version("orbax-checkpoint")
+    print(f"import probe ok on {jax.devices()}, checkpoint round trip ok "
+          f"(tensorstore {store[0]}, orbax-checkpoint {store[1]}): {' '.join(sorted(used))}")
     return 0
 
 
