@@ -2,7 +2,9 @@
 # A GPU job for a machine without network access, bounded in time.
 #
 #   bash benchmarks/gpu.sh wheels   # with network, Python 3.12 x86-64 target: fetch the
-#                                   # wheels the GPU image lacks into .whl/ (~42 MiB)
+#                                   # wheels the GPU image lacks into .whl/ and strip them (~36 MiB)
+#   bash benchmarks/gpu.sh strip    # drop the data no run reads from .whl/'s wheels
+#                                   # (mujoco-mjx's test models, 6.2 MiB)
 #   bash benchmarks/gpu.sh trim     # here: delete the wheels a study run does not import
 #                                   # (IMAGE_HAS=a,b: also those the GPU image has)
 #   bash benchmarks/gpu.sh size     # here, before each GPU call: tracked + untracked files
@@ -65,13 +67,15 @@ case "${1:-}" in
         --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
         --platform manylinux2014_x86_64 --platform manylinux1_x86_64 -d .whl "$p"
     done
+    python3 benchmarks/lib/gpu_tools.py strip  # mujoco-mjx's test models, which no run reads
     du -sh .whl
     exit 0 ;;
   trim) exec "$py" benchmarks/lib/gpu_tools.py trim --image-has "${IMAGE_HAS:-}" ;;
+  strip) exec python3 benchmarks/lib/gpu_tools.py strip ;;
   size) exec "$py" benchmarks/lib/gpu_tools.py size --limit-mib 60 ;;
   image) exec python3 benchmarks/lib/gpu_tools.py image ;;
   "") ;;
-  *) echo "bash benchmarks/gpu.sh [wheels|trim|size|image]: unknown mode '$1'"; exit 2 ;;
+  *) echo "bash benchmarks/gpu.sh [wheels|strip|trim|size|image]: unknown mode '$1'"; exit 2 ;;
 esac
 
 out=${OUT:-/tmp/apfjax-gpu}; mkdir -p "$out"

@@ -2,7 +2,7 @@
 Holm's step-down, as comparison.md applies it), and what a study part brings back
 from the GPU machine (benchmarks/lib/gpu_tools.py): compressed metrics with every
 array, no metrics.csv, the best actor of each agent only where asked, and the size
-check of what travels. No training: the run directory is written by hand."""
+check of what travels and the stripping of the wheels that travel. No training: the run directory is written by hand."""
 
 from __future__ import annotations
 
@@ -184,3 +184,30 @@ def test_the_gpu_jobs_checkpoint_probe_passes_here_and_catches_a_changed_restore
     monkeypatch.setattr(checkpoint, "restore", off_by_one)
     with pytest.raises(RuntimeError, match="did not come back bitwise"):
         gpu_tools.checkpoint_round_trip()
+
+
+def test_stripping_a_wheel_drops_only_the_named_folder_and_its_record_lines(tmp_path, monkeypatch, capsys):
+    """gpu_tools.strip_wheel against the zip read back: the other entries keep their
+    bytes, dates and compression, RECORD loses exactly the dropped files' lines, and a
+    second pass leaves the file as it is."""
+    record = "pkg/__init__.py,sha256=a,3\npkg/test_data/m.xml,sha256=b,900\npkg_x-1.0.dist-info/RECORD,,\n"
+    entries = {"pkg/__init__.py": (b"x=1", zipfile.ZIP_STORED), "pkg/test_data/m.xml": (b"<m/>" * 225, zipfile.ZIP_DEFLATED),
+               "pkg_x-1.0.dist-info/RECORD": (record.encode(), zipfile.ZIP_DEFLATED)}
+    wheel = tmp_path / ".whl" / "pkg_x-1.0-py3-none-any.whl"
+    wheel.parent.mkdir()
+    with zipfile.ZipFile(wheel, "w") as z:
+        for name, (data, how) in entries.items():
+            z.writestr(zipfile.ZipInfo(name, date_time=(2020, 1, 2, 3, 4, 6)), data, compress_type=how)
+    assert gpu_tools.strip_wheel(str(wheel), ("pkg/test_data/",)) > 0
+    with zipfile.ZipFile(wheel) as z:
+        assert z.namelist() == ["pkg/__init__.py", "pkg_x-1.0.dist-info/RECORD"]
+        assert z.read("pkg/__init__.py") == b"x=1" and z.getinfo("pkg/__init__.py").compress_type == zipfile.ZIP_STORED
+        assert z.getinfo("pkg/__init__.py").date_time == (2020, 1, 2, 3, 4, 6)
+        assert z.read("pkg_x-1.0.dist-info/RECORD").decode() == "pkg/__init__.py,sha256=a,3\npkg_x-1.0.dist-info/RECORD,,\n"
+    before = wheel.read_bytes()
+    assert gpu_tools.strip_wheel(str(wheel), ("pkg/test_data/",)) == 0 and wheel.read_bytes() == before
+    # the command strips only the distributions it names
+    monkeypatch.setattr(gpu_tools, "ROOT", str(tmp_path))
+    monkeypatch.setattr(gpu_tools, "UNREAD_IN_WHEELS", {"other": ("pkg/",)})
+    assert gpu_tools.main(["strip"]) == 0 and wheel.read_bytes() == before
+    assert capsys.readouterr().out.strip() == "stripped what no run reads: nothing left to strip"

@@ -6,7 +6,8 @@ GPU machine and what comes back.
                                                         # checkpoint; the distributions it loads
   python benchmarks/lib/gpu_tools.py image                  # on the GPU image, before installing: the wheels it has
   python benchmarks/lib/gpu_tools.py trim [--image-has A,B] # delete the wheels in .whl/ that the probe does not load
-                                                        # (and those the image has)
+                                                        # (and those the image has), then strip
+  python benchmarks/lib/gpu_tools.py strip                  # drop the data no run reads from the wheels in .whl/
   python benchmarks/lib/gpu_tools.py state RUN_DIR          # done, unfinished or missing
   python benchmarks/lib/gpu_tools.py pack RUN_DIR [--best-actors]   # shrink a run directory for the trip back
   python benchmarks/lib/gpu_tools.py actors RUN_DIR DEST    # actors.npz of the first, best and worst seed of each agent
@@ -165,6 +166,45 @@ def cmd_trim(args) -> int:
     print(f"deleted {len(dropped)} wheel(s) a study run does not import or the image has: "
           f"{' '.join(dropped) or 'none'}")
     print(f"kept {len(kept)}: {' '.join(n.split('-')[0] for n in kept)}")
+    return cmd_strip(args)
+
+
+# Folders inside a wheel that no study run reads, by distribution: mujoco-mjx's test
+# models are 6.2 MiB of its 7.3 MiB wheel and only its own tests load them.
+UNREAD_IN_WHEELS = {"mujoco_mjx": ("mujoco/mjx/test_data/",)}
+
+
+def strip_wheel(path: str, prefixes) -> int:
+    """Rewrite the wheel at ``path`` without its entries under ``prefixes`` (and their
+    RECORD lines); every other entry is copied as it was (bytes, date, compression).
+    Returns the bytes saved, 0 (the file untouched) where nothing matched."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as src:
+        infos = src.infolist()
+        keep = [i for i in infos if not i.filename.startswith(tuple(prefixes))]
+        if len(keep) == len(infos):
+            return 0
+        before = os.path.getsize(path)
+        tmp = path + ".part"
+        with zipfile.ZipFile(tmp, "w") as dst:
+            for info in keep:
+                data = src.read(info)
+                if info.filename.endswith(".dist-info/RECORD"):
+                    lines = data.decode().splitlines(keepends=True)
+                    data = "".join(ln for ln in lines if not ln.startswith(tuple(prefixes))).encode()
+                dst.writestr(info, data, compress_type=info.compress_type)
+    os.replace(tmp, path)
+    return before - os.path.getsize(path)
+
+
+def cmd_strip(args) -> int:
+    """Strip ``UNREAD_IN_WHEELS`` from the wheels of .whl/ (idempotent)."""
+    folder = os.path.join(ROOT, ".whl")
+    saved = {name: strip_wheel(os.path.join(folder, name), UNREAD_IN_WHEELS[_norm(name.split("-")[0])])
+             for name in _wheels() if _norm(name.split("-")[0]) in UNREAD_IN_WHEELS}
+    done = [f"{n.split('-')[0]} -{b / MIB:.1f} MiB" for n, b in saved.items() if b]
+    print("stripped what no run reads: " + (", ".join(done) or "nothing left to strip"))
     return 0
 
 
@@ -253,6 +293,7 @@ def main(argv=None) -> int:
     s = sub.add_parser("trim")
     s.add_argument("--image-has", default="", help="comma-separated distributions the GPU image has (from `image`)")
     s.set_defaults(run=cmd_trim)
+    sub.add_parser("strip").set_defaults(run=cmd_strip)
     s = sub.add_parser("state")
     s.add_argument("run_dir")
     s.set_defaults(run=cmd_state)
