@@ -1,8 +1,9 @@
 """The study's decision rule (configs/sweeps/study.yaml's co-primary hypotheses under
 Holm's step-down, as comparison.md applies it), and what a study part brings back
 from the GPU machine (benchmarks/lib/gpu_tools.py): compressed metrics with every
-array, no metrics.csv, the best actor of each agent only where asked, and the size
-check of what travels and the stripping of the wheels that travel. No training: the run directory is written by hand."""
+array, no metrics.csv, the best actor of each agent only where asked, the size check
+of what travels and the stripping of the wheels that travel. No training: the run
+directory is written by hand."""
 
 from __future__ import annotations
 
