@@ -137,6 +137,11 @@ def _wheels() -> list[str]:
     return sorted(n for n in os.listdir(folder) if n.endswith(".whl")) if os.path.isdir(folder) else []
 
 
+def _distribution(wheel: str) -> str:
+    """A wheel file name's distribution, normalised (``mujoco_mjx-3.17.0-py3-none-any.whl`` -> ``mujoco_mjx``)."""
+    return _norm(wheel.split("-")[0])
+
+
 def cmd_image(args) -> int:
     """Which wheels of .whl/ the running Python has already (run it on the GPU image
     before the wheels are installed)."""
@@ -145,7 +150,7 @@ def cmd_image(args) -> int:
     have = []
     for name in _wheels():
         try:
-            have.append(f"{_norm(name.split('-')[0])}=={md.version(name.split('-')[0])}")
+            have.append(f"{_distribution(name)}=={md.version(name.split('-')[0])}")
         except md.PackageNotFoundError:
             pass
     print("image has: " + (" ".join(have) or "none of the wheels"))
@@ -159,7 +164,7 @@ def cmd_trim(args) -> int:
     used = study_distributions() - {_norm(n.split("==")[0]) for n in (args.image_has or "").split(",") if n}
     dropped = []
     for name in _wheels():
-        if _norm(name.split("-")[0]) not in used:
+        if _distribution(name) not in used:
             dropped.append(name)
             os.remove(os.path.join(wheels, name))
     kept = _wheels()
@@ -180,9 +185,10 @@ def strip_wheel(path: str, prefixes) -> int:
     Returns the bytes saved, 0 (the file untouched) where nothing matched."""
     import zipfile
 
+    prefixes = tuple(prefixes)
     with zipfile.ZipFile(path) as src:
         infos = src.infolist()
-        keep = [i for i in infos if not i.filename.startswith(tuple(prefixes))]
+        keep = [i for i in infos if not i.filename.startswith(prefixes)]
         if len(keep) == len(infos):
             return 0
         before = os.path.getsize(path)
@@ -192,7 +198,7 @@ def strip_wheel(path: str, prefixes) -> int:
                 data = src.read(info)
                 if info.filename.endswith(".dist-info/RECORD"):
                     lines = data.decode().splitlines(keepends=True)
-                    data = "".join(ln for ln in lines if not ln.startswith(tuple(prefixes))).encode()
+                    data = "".join(ln for ln in lines if not ln.startswith(prefixes)).encode()
                 dst.writestr(info, data, compress_type=info.compress_type)
     os.replace(tmp, path)
     return before - os.path.getsize(path)
@@ -201,8 +207,8 @@ def strip_wheel(path: str, prefixes) -> int:
 def cmd_strip(args) -> int:
     """Strip ``UNREAD_IN_WHEELS`` from the wheels of .whl/ (idempotent)."""
     folder = os.path.join(ROOT, ".whl")
-    saved = {name: strip_wheel(os.path.join(folder, name), UNREAD_IN_WHEELS[_norm(name.split("-")[0])])
-             for name in _wheels() if _norm(name.split("-")[0]) in UNREAD_IN_WHEELS}
+    saved = {name: strip_wheel(os.path.join(folder, name), UNREAD_IN_WHEELS[_distribution(name)])
+             for name in _wheels() if _distribution(name) in UNREAD_IN_WHEELS}
     done = [f"{n.split('-')[0]} -{b / MIB:.1f} MiB" for n, b in saved.items() if b]
     print("stripped what no run reads: " + (", ".join(done) or "nothing left to strip"))
     return 0
